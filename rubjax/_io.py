@@ -1,0 +1,138 @@
+"""Files: metadata, atomic writes, and npz reading/writing without pickle.
+
+Every results file is an `.npz` of plain numeric arrays plus one array `meta`
+holding a JSON string (parameters, derived quantities, protocol, solver,
+package versions, format version). Files are written to a temporary name in
+the same folder and renamed into place, so an interrupted write never leaves
+a truncated file under the final name; they are read with
+`allow_pickle=False`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import tempfile
+from collections.abc import Iterator
+from importlib import metadata as _md
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FORMAT_VERSION", "atomic_path", "load_npz", "metadata", "save_npz", "versions"]
+
+#: version of the file layout; bumped when a reader could misread older files
+FORMAT_VERSION = 1
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the packages that determine the numbers."""
+    out = {"python": platform.python_version()}
+    for pkg in ("rubjax", "jax", "jaxlib", "diffrax", "equinox", "numpy"):
+        try:
+            out[pkg] = _md.version(pkg)
+        except _md.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def _method_info(method) -> dict[str, object]:
+    from ._solve import Adaptive, FixedStep
+
+    info: dict[str, object] = {"solver": type(method.solver).__name__}
+    if isinstance(method, FixedStep):
+        info.update(kind="fixed_step", steps_per_period=method.steps_per_period)
+    elif isinstance(method, Adaptive):
+        info.update(kind="adaptive", rtol=method.rtol, atol=method.atol)
+    return info
+
+
+def metadata(params, *, model, method, protocol: dict, **extra) -> dict[str, object]:
+    """Everything needed to reproduce a result, as JSON-ready values."""
+    from ._contact import Smooth
+
+    contact = model.contact
+    meta: dict[str, object] = {
+        "format": "rubjax",
+        "format_version": FORMAT_VERSION,
+        "params": params.to_dict(),
+        "derived": params.derived(),
+        "model": model.name,
+        "contact": type(contact).__name__.lower(),
+        "equations": model.equations,
+        "protocol": protocol,
+        "method": _method_info(method),
+        "units": {"x": "m", "y": "m", "t": "s", "theta": "rad", "s": "-"},
+        "versions": versions(),
+    }
+    if isinstance(contact, Smooth):
+        meta["contact_width_m"] = float(contact.width)
+    meta.update(extra)
+    return meta
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; rename it onto `path` on success.
+
+    The rename is atomic on POSIX filesystems, so readers see either the old
+    file or the complete new one. On any error the temporary file is removed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def save_npz(path, meta: dict, **arrays) -> Path:
+    """Write arrays and a JSON `meta` to `path` (.npz) atomically."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"output file must end in .npz, got {str(path)!r}")
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    payload["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **payload)
+    return path
+
+
+def load_npz(path, *, required: tuple[str, ...] = ()) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a rubjax `.npz`: (arrays, meta). Refuses foreign or damaged files."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {str(path)!r}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as err:  # zipfile/format errors: the file is not readable npz
+        raise ValueError(f"{str(path)!r} is not a readable .npz file ({err})") from None
+    if "meta" not in arrays:
+        raise ValueError(f"{str(path)!r} has no 'meta' entry: not a rubjax results file")
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{str(path)!r} has a damaged 'meta' entry ({err})") from None
+    if meta.get("format") != "rubjax":
+        raise ValueError(f"{str(path)!r} is not a rubjax results file")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{str(path)!r} has format version {meta.get('format_version')!r}; "
+            f"this rubjax reads version {FORMAT_VERSION}"
+        )
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise ValueError(f"{str(path)!r} lacks the arrays {missing}")
+    return arrays, meta

@@ -1,0 +1,314 @@
+"""Physical parameters of the rotor/stator system and the constants derived from them.
+
+`Params` holds the physical inputs of Table 1 of Edwards, Lees & Friswell (1999)
+in SI units (angles in degrees, as in the table). It is an `equinox.Module`, so a
+`Params` is a pytree: it can be passed through `jax.jit`, batched with
+`jax.vmap` (give any field a leading batch axis) and differentiated with
+`jax.grad`. Everything the equations of motion need is derived from it on demand,
+as properties, so there is one source of truth for each number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+__all__ = ["Coefficients", "Params", "PARAM_RANGES"]
+
+_PI = math.pi
+
+# name: (lower bound, lower inclusive, upper bound, upper inclusive, unit, meaning)
+# The bounds are physical: what the model needs to make sense, not what is typical.
+PARAM_RANGES: dict[str, tuple[float, bool, float, bool, str, str]] = {
+    "E": (0.0, False, math.inf, False, "Pa", "Young's modulus of the shaft"),
+    "G": (0.0, False, math.inf, False, "Pa", "shear modulus of the shaft"),
+    "L": (0.0, False, math.inf, False, "m", "shaft length (simply supported)"),
+    "R0": (0.0, False, math.inf, False, "m", "radial clearance in the stator"),
+    "d": (0.0, False, math.inf, False, "m", "shaft diameter"),
+    "a": (0.0, False, math.inf, False, "m", "disk radius (friction lever arm)"),
+    "h": (0.0, False, math.inf, False, "m", "disk thickness"),
+    "me": (0.0, True, math.inf, False, "kg m", "unbalance magnitude m*e"),
+    "alpha": (-math.inf, False, math.inf, False, "deg", "unbalance phase angle"),
+    "beta": (0.0, False, 1.0, True, "-", "stiffness ratio K1/K2"),
+    "delta": (0.0, True, math.inf, False, "m", "vertical offset of the rotor at rest"),
+    "rho": (0.0, False, math.inf, False, "kg/m^3", "disk density"),
+    "mu": (0.0, True, math.inf, False, "-", "Coulomb friction coefficient"),
+    "zeta_t": (0.0, True, math.inf, False, "-", "torsional damping ratio"),
+    "zeta_l": (0.0, True, math.inf, False, "-", "lateral damping ratio (on K2)"),
+    "rts": (0.0, False, math.inf, False, "-", "relative torsional stiffness"),
+    "Kt_ref": (0.0, False, math.inf, False, "N m/rad", "torsional stiffness at RTS=1"),
+}
+
+KT_LENGTHS = ("shaft", "half")
+
+
+def _describe_range(name: str) -> str:
+    lo, lo_inc, hi, hi_inc, unit, _ = PARAM_RANGES[name]
+    left = "[" if lo_inc else "("
+    right = "]" if hi_inc else ")"
+    hi_s = "inf" if math.isinf(hi) else f"{hi:g}"
+    lo_s = "-inf" if math.isinf(lo) else f"{lo:g}"
+    return f"{left}{lo_s}, {hi_s}{right}" + (f" {unit}" if unit != "-" else "")
+
+
+def check_param_value(name: str, value) -> None:
+    """Raise `ValueError` if a concrete value lies outside the range of `name`.
+
+    Tracers (values inside `jit`/`vmap`/`grad`) are skipped: their values are not
+    known here and are checked, where it matters, inside the computation.
+    """
+    if isinstance(value, jax.core.Tracer):
+        return
+    lo, lo_inc, hi, hi_inc, _, meaning = PARAM_RANGES[name]
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(
+            f"parameter {name!r} ({meaning}) must be finite, got {value!r}; "
+            f"allowed range {_describe_range(name)}"
+        )
+    ok = (arr >= lo if lo_inc else arr > lo) & (arr <= hi if hi_inc else arr < hi)
+    if not np.all(ok):
+        bad = arr[~ok] if arr.ndim else arr
+        raise ValueError(
+            f"parameter {name!r} ({meaning}) must lie in {_describe_range(name)}, "
+            f"got {np.asarray(bad).ravel()[0]:g}"
+        )
+
+
+def _as_float(value):
+    if isinstance(value, jax.core.Tracer):
+        return value
+    if isinstance(value, bool) or isinstance(value, str):
+        raise TypeError(f"expected a real number, got {type(value).__name__} {value!r}")
+    return jnp.asarray(value, dtype=float)
+
+
+def _field(default: float):
+    return eqx.field(default=default, converter=_as_float)
+
+
+class Coefficients(eqx.Module):
+    """The constants that enter the equations of motion, for one speed (SI units).
+
+    Built by `Params.coefficients(s)`; computing them once per run keeps the
+    vector field down to the arithmetic of the equations themselves.
+    """
+
+    M: Float[Array, ""]  # disk mass, kg
+    J: Float[Array, ""]  # disk polar inertia, kg m^2
+    K1: Float[Array, ""]  # rotor stiffness, N/m
+    K2: Float[Array, ""]  # combined rotor + stator stiffness, N/m
+    Kt: Float[Array, ""]  # torsional stiffness, N m/rad
+    Cl: Float[Array, ""]  # lateral damping, N s/m
+    Ct: Float[Array, ""]  # torsional damping, N m s/rad
+    me: Float[Array, ""]  # unbalance, kg m
+    alpha: Float[Array, ""]  # unbalance phase, rad
+    R0: Float[Array, ""]  # clearance, m
+    delta: Float[Array, ""]  # offset at rest, m
+    a: Float[Array, ""]  # disk radius, m
+    mu: Float[Array, ""]  # friction coefficient
+    Omega: Float[Array, ""]  # drive speed, rad/s
+
+
+class Params(eqx.Module):
+    """Physical inputs of the rotor/stator model (Table 1 defaults, SI units).
+
+    Every field is a float (or an array, for batches). Invalid concrete values
+    raise `ValueError` naming the parameter and its allowed range.
+
+    Attributes:
+        E: Young's modulus of the shaft, Pa.
+        G: shear modulus of the shaft, Pa.
+        L: shaft length between the simple supports, m.
+        R0: radial clearance between rotor and stator, m.
+        d: shaft diameter, m.
+        a: disk radius, m (the lever arm of the friction torque).
+        h: disk thickness, m.
+        me: unbalance magnitude m*e, kg m.
+        alpha: unbalance phase angle, degrees.
+        beta: stiffness ratio K1/K2, in (0, 1]; 1 is a linear rotor.
+        delta: vertical offset of the rotor from the stator centre at rest, m.
+        rho: density of the disk, kg/m^3.
+        mu: Coulomb friction coefficient, >= 0.
+        zeta_t: torsional damping ratio, Ct / (2 sqrt(Kt J)).
+        zeta_l: lateral damping ratio, Cl / (2 sqrt(K2 M)) (on K2, as eq. 13).
+        rts: relative torsional stiffness; Kt = rts * Kt_ref.
+        Kt_ref: torsional stiffness at rts = 1, N m/rad. `None` (the default)
+            derives it as G Ip / Lt, with Lt set by `kt_length`.
+        kt_length: which torsional length Lt derives Kt_ref (the paper does not
+            say): "shaft" -> Lt = L (default; 25 007 N m/rad for Table 1),
+            "half" -> Lt = L/2 (drive at one bearing, disk at mid-span).
+    """
+
+    E: Float[Array, "..."] = _field(210.0e9)
+    G: Float[Array, "..."] = _field(79.6e9)
+    L: Float[Array, "..."] = _field(0.800)
+    R0: Float[Array, "..."] = _field(1.0e-3)
+    d: Float[Array, "..."] = _field(0.040)
+    a: Float[Array, "..."] = _field(0.150)
+    h: Float[Array, "..."] = _field(0.030)
+    me: Float[Array, "..."] = _field(25.0e-6)
+    alpha: Float[Array, "..."] = _field(0.0)
+    beta: Float[Array, "..."] = _field(0.040)
+    delta: Float[Array, "..."] = _field(1.0e-3)
+    rho: Float[Array, "..."] = _field(7800.0)
+    mu: Float[Array, "..."] = _field(0.50)
+    zeta_t: Float[Array, "..."] = _field(0.01)
+    zeta_l: Float[Array, "..."] = _field(0.01)
+    rts: Float[Array, "..."] = _field(1.0)
+    Kt_ref: Float[Array, "..."] | None = eqx.field(
+        default=None, converter=lambda v: None if v is None else _as_float(v)
+    )
+    kt_length: str = eqx.field(default="shaft", static=True)
+
+    #: names of the fields that are physical numbers (what `--set` accepts)
+    NUMERIC: ClassVar[tuple[str, ...]] = tuple(PARAM_RANGES)
+
+    def __check_init__(self):
+        if self.kt_length not in KT_LENGTHS:
+            raise ValueError(
+                f"parameter 'kt_length' must be one of {KT_LENGTHS}, "
+                f"got {self.kt_length!r}"
+            )
+        for name in self.NUMERIC:
+            value = getattr(self, name)
+            if value is not None:
+                check_param_value(name, value)
+
+    # -- construction helpers -------------------------------------------------
+
+    def replace(self, **changes) -> Params:
+        """A copy with some fields changed (validated like the constructor)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            from ._checks import unknown_name_error
+
+            raise unknown_name_error("parameter", sorted(unknown)[0], self.NUMERIC)
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, object]:
+        """The inputs as plain Python values (for metadata files)."""
+        out: dict[str, object] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = v if (v is None or isinstance(v, str)) else np.asarray(v).tolist()
+        return out
+
+    # -- derived quantities (SI units) -----------------------------------------
+
+    @property
+    def M(self):
+        """Disk mass rho pi a^2 h, kg (the shaft's mass is neglected)."""
+        return self.rho * _PI * self.a**2 * self.h
+
+    @property
+    def I(self):
+        """Second moment of area of the shaft pi d^4/64, m^4."""
+        return _PI * self.d**4 / 64.0
+
+    @property
+    def Ip(self):
+        """Polar moment of area of the shaft pi d^4/32, m^4."""
+        return _PI * self.d**4 / 32.0
+
+    @property
+    def K1(self):
+        """Rotor stiffness 48 E I / L^3 (central disk, simple supports), N/m."""
+        return 48.0 * self.E * self.I / self.L**3
+
+    @property
+    def K2(self):
+        """Combined rotor + stator stiffness K1 / beta, N/m."""
+        return self.K1 / self.beta
+
+    @property
+    def J(self):
+        """Polar inertia of the disk M a^2 / 2, kg m^2."""
+        return 0.5 * self.M * self.a**2
+
+    @property
+    def Lt(self):
+        """Torsional length used for Kt_ref (see `kt_length`), m."""
+        return self.L if self.kt_length == "shaft" else 0.5 * self.L
+
+    @property
+    def Kt(self):
+        """Torsional stiffness rts * Kt_ref, N m/rad."""
+        ref = self.G * self.Ip / self.Lt if self.Kt_ref is None else self.Kt_ref
+        return self.rts * ref
+
+    @property
+    def Cl(self):
+        """Lateral damping 2 zeta_l sqrt(K2 M), N s/m (eq. 13, on K2)."""
+        return 2.0 * self.zeta_l * jnp.sqrt(self.K2 * self.M)
+
+    @property
+    def Ct(self):
+        """Torsional damping 2 zeta_t sqrt(Kt J), N m s/rad (eq. 12)."""
+        return 2.0 * self.zeta_t * jnp.sqrt(self.Kt * self.J)
+
+    @property
+    def Omega2(self):
+        """Natural frequency in contact sqrt(K2/M), rad/s (eq. 14)."""
+        return jnp.sqrt(self.K2 / self.M)
+
+    @property
+    def Omega_y(self):
+        """Ratio of the vertical natural frequency to Omega2, 2/(1+beta^-1/2) (eq. 15)."""
+        return 2.0 / (1.0 + self.beta**-0.5)
+
+    @property
+    def Omega_s1(self):
+        """Drive speed at s = 1, Omega2 * Omega_y, rad/s."""
+        return self.Omega2 * self.Omega_y
+
+    @property
+    def omega_t(self):
+        """Torsional natural frequency sqrt(Kt/J), rad/s."""
+        return jnp.sqrt(self.Kt / self.J)
+
+    def omega(self, s):
+        """Drive speed Omega = s Omega2 Omega_y for speed ratio `s`, rad/s (eq. 16)."""
+        return s * self.Omega_s1
+
+    def period(self, s):
+        """Shaft revolution period T = 2 pi / Omega, s."""
+        return 2.0 * _PI / self.omega(s)
+
+    def speed_ratio(self, hz):
+        """Speed ratio s of a drive speed given in Hz."""
+        return 2.0 * _PI * hz / self.Omega_s1
+
+    def derived(self) -> dict[str, float]:
+        """The derived quantities as plain floats (SI units), for metadata."""
+        names = ("M", "I", "Ip", "K1", "K2", "J", "Lt", "Kt", "Cl", "Ct",
+                 "Omega2", "Omega_y", "Omega_s1", "omega_t")  # fmt: skip
+        out = {n: np.asarray(getattr(self, n)).tolist() for n in names}
+        out["f_s1_Hz"] = np.asarray(self.Omega_s1 / (2 * _PI)).tolist()
+        return out
+
+    def coefficients(self, s) -> Coefficients:
+        """Constants of the equations of motion at speed ratio `s`."""
+        return Coefficients(
+            M=self.M,
+            J=self.J,
+            K1=self.K1,
+            K2=self.K2,
+            Kt=self.Kt,
+            Cl=self.Cl,
+            Ct=self.Ct,
+            me=self.me,
+            alpha=jnp.deg2rad(self.alpha),
+            R0=self.R0,
+            delta=self.delta,
+            a=self.a,
+            mu=self.mu,
+            Omega=jnp.asarray(self.omega(s), dtype=float),
+        )

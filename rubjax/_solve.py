@@ -1,0 +1,364 @@
+"""One operating point: integrate a model from rest and sample it once a revolution.
+
+The unit of work is `simulate(params, s)`: integrate `n_rev` shaft revolutions
+(T = 2 pi / Omega each) and return the state at t = mT for the last `n_keep`
+revolutions (the Poincaré samples of the paper's bifurcation diagrams).
+
+Two integration methods, both built on diffrax solvers:
+
+* `FixedStep` (default): a whole number of steps per revolution, so the samples
+  fall exactly on step boundaries and need no interpolation. The steps are
+  driven by `solver.step` inside `lax.scan`/`fori_loop`: no step-size control
+  to carry, which keeps each step cheap, makes every run of a batch do the
+  same work per revolution, and makes reverse-mode `grad` a plain scan.
+* `Adaptive`: `diffrax.diffeqsolve` with a PID controller, for reference
+  solutions and convergence checks.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from ._checks import check_choice, check_int, check_real
+from ._contact import AbstractContact, Smooth, Switched
+from ._params import Coefficients, Params
+from ._rk4 import RK4
+from ._vector_field import MODELS, AbstractModel
+
+__all__ = [
+    "Adaptive",
+    "FixedStep",
+    "Solution",
+    "Status",
+    "make_model",
+    "simulate",
+    "steps_per_rev",
+]
+
+
+class Status:
+    """Per-run status codes (an int array in results and files)."""
+
+    OK = 0
+    NONFINITE = 1  # NaN or inf in the state
+    DIVERGED = 2  # displacement beyond DIVERGENCE_RADII clearances
+    MAX_STEPS = 3  # adaptive solver ran out of steps
+
+    names = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "max_steps"}
+
+
+#: a displacement this many clearances from the stator centre is a blow-up:
+#: the stator stiffness makes anything beyond a few clearances unphysical.
+DIVERGENCE_RADII = 100.0
+
+
+class FixedStep(eqx.Module):
+    """A diffrax solver with a fixed whole number of steps per revolution.
+
+    The step count per revolution is `ceil(steps_per_period * T / T_fast)`, with
+    T the revolution period and T_fast = 2 pi / max(Omega2, sqrt(Kt/J)) the
+    period of the fastest natural mode (contact, or torsion for very stiff
+    shafts). The default, classic RK4 at 48 steps per fast period, keeps the
+    Poincaré samples within 1e-4 of the response amplitude of a converged
+    reference in periodic regimes (docs/model.md, tests/test_convergence.py).
+    """
+
+    solver: diffrax.AbstractSolver = RK4()
+    steps_per_period: int = eqx.field(default=48, static=True)
+
+    def __check_init__(self):
+        check_int("steps_per_period", self.steps_per_period, minimum=4)
+
+
+class Adaptive(eqx.Module):
+    """`diffrax.diffeqsolve` with a PID step controller (reference solutions).
+
+    `atol` is dimensionless: it multiplies natural scales of the state (1 µm
+    for displacements, 1 µm * Omega2 for velocities, 1 µm / a for the twist,
+    and that * Omega2 for its rate), since the components differ by orders of
+    magnitude in SI units.
+    """
+
+    solver: diffrax.AbstractSolver = diffrax.Dopri8()
+    rtol: float = eqx.field(default=1e-9, static=True)
+    atol: float = eqx.field(default=1e-9, static=True)
+    max_steps: int = eqx.field(default=10_000_000, static=True)
+
+
+class Solution(eqx.Module):
+    """Result of `simulate` (SI units).
+
+    Attributes:
+        t: sample times m T of the kept revolutions, s, shape (n_keep,).
+        state: state at those times, shape (n_keep, n_state); columns are
+            `state_names` (x, y, vx, vy[, theta, omega]).
+        status: a `Status` code, int scalar.
+        orbit_t: times of the dense orbit over the kept revolutions, s, shape
+            (n_keep * steps_per_rev,), or None unless `dense=True`.
+        orbit: state along the orbit, shape (n_keep * steps_per_rev, n_state).
+    """
+
+    t: Float[Array, " n_keep"]
+    state: Float[Array, "n_keep n_state"]
+    status: Int[Array, ""]
+    orbit_t: Float[Array, " n_orbit"] | None = None
+    orbit: Float[Array, "n_orbit n_state"] | None = None
+    state_names: tuple[str, ...] = eqx.field(static=True, default=())
+
+    @property
+    def x(self):
+        """Horizontal displacement at the samples, m."""
+        return self.state[..., 0]
+
+    @property
+    def y(self):
+        """Vertical displacement at the samples, m."""
+        return self.state[..., 1]
+
+    @property
+    def theta(self):
+        """Twist phi - Omega t at the samples, rad (torsional model only)."""
+        if "theta" not in self.state_names:
+            raise AttributeError("the lateral model has no twist theta")
+        return self.state[..., 4]
+
+
+# ---------------------------------------------------------------------------
+# configuration helpers (run on concrete values, before any tracing)
+
+
+def make_model(model="torsional", contact="switched", equations="printed"):
+    """Build a model from names, or pass a model instance through.
+
+    Args:
+        model: "lateral", "torsional" or an `AbstractModel`.
+        contact: "switched", "smooth", or an `AbstractContact` instance.
+        equations: "printed" or "consistent" (see `_vector_field`).
+    """
+    if isinstance(model, AbstractModel):
+        return model
+    check_choice("model", model, MODELS)
+    if isinstance(contact, str):
+        contact = {"switched": Switched, "smooth": Smooth}[
+            check_choice("contact", contact, ("switched", "smooth"))
+        ]()
+    elif not isinstance(contact, AbstractContact):
+        raise TypeError(f"'contact' must be 'switched', 'smooth' or a contact law, got {contact!r}")
+    return MODELS[model](contact=contact, equations=equations)
+
+
+def _is_traced(*values) -> bool:
+    return any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(values))
+
+
+def steps_per_rev(params: Params, s, steps_per_period: int = 48) -> int:
+    """Steps per revolution of the `FixedStep` policy (the max over a batch).
+
+    Args:
+        params: the parameters (fields may be arrays).
+        s: speed ratio(s).
+        steps_per_period: steps per period of the fastest natural mode.
+    """
+    if _is_traced(params, s):
+        raise ValueError(
+            "the step count depends on s, beta and rts, which are being traced here "
+            "(inside jit/vmap/grad); pass steps_per_rev=N explicitly, e.g. "
+            "N = rubjax.steps_per_rev(params, s_values) computed outside"
+        )
+    omega_fast = np.maximum(np.asarray(params.Omega2), np.asarray(params.omega_t))
+    ratio = omega_fast / np.asarray(params.omega(np.asarray(s, dtype=float)))
+    return int(np.max(np.ceil(steps_per_period * ratio - 1e-9)))
+
+
+def _scales(c: Coefficients, n_state: int):
+    """Natural magnitudes of each state component (for error norms and checks)."""
+    length = 1e-6
+    w = jnp.sqrt(c.K2 / c.M)
+    s = [length, length, length * w, length * w]
+    if n_state == 6:
+        s += [length / c.a, length / c.a * w]
+    return jnp.stack(jnp.broadcast_arrays(*s))
+
+
+def _status(states, c: Coefficients) -> Int[Array, ""]:
+    """Status of a run from its once-per-revolution states (n_rev, n_state)."""
+    finite = jnp.all(jnp.isfinite(states))
+    r = jnp.sqrt(states[:, 0] ** 2 + (states[:, 1] - c.delta) ** 2)
+    diverged = jnp.any(r > DIVERGENCE_RADII * c.R0)
+    return jnp.where(
+        ~finite, Status.NONFINITE, jnp.where(diverged, Status.DIVERGED, Status.OK)
+    ).astype(jnp.int32)
+
+
+# ---------------------------------------------------------------------------
+# the integrators
+
+
+def _fixed_step_revs(model, solver, c, y0, T, n_steps: int, n_revs: int, record: bool):
+    """Integrate `n_revs` revolutions of `n_steps` fixed steps each.
+
+    Returns the final state, the states at each revolution end (n_revs, n), and
+    if `record`, the states after every step (n_revs * n_steps, n).
+    """
+    term = diffrax.ODETerm(model)
+    h = T / n_steps
+
+    def step(k, y, st):
+        # Time since the start of the revolution keeps the phase Omega t exact.
+        t0 = k * h
+        y1, _, _, st1, _ = solver.step(term, t0, t0 + h, y, c, st, made_jump=False)
+        return y1, st1
+
+    st0 = solver.init(term, 0.0, h, y0, c)
+
+    if record:
+
+        def one_rev(carry, _):
+            def body(carry, k):
+                y, st = step(k, *carry)
+                return (y, st), y
+
+            carry, ys = jax.lax.scan(body, carry, jnp.arange(n_steps))
+            return carry, (carry[0], ys)
+
+        (y, _), (ends, ys) = jax.lax.scan(one_rev, (y0, st0), None, length=n_revs)
+        return y, ends, ys.reshape(-1, y0.shape[-1])
+
+    def one_rev(carry, _):
+        carry = jax.lax.fori_loop(0, n_steps, lambda k, ca: step(k, *ca), carry)
+        return carry, carry[0]
+
+    (y, _), ends = jax.lax.scan(one_rev, (y0, st0), None, length=n_revs)
+    return y, ends, None
+
+
+@eqx.filter_jit
+def _simulate_core(model, method, c, y0, n_steps: int, n_rev: int, n_keep: int, dense: bool):
+    T = 2.0 * jnp.pi / c.Omega
+    m = jnp.arange(n_rev - n_keep + 1, n_rev + 1)
+    if isinstance(method, FixedStep):
+        n_trans = n_rev - n_keep
+        y, ends0, _ = _fixed_step_revs(model, method.solver, c, y0, T, n_steps, n_trans, False)
+        _, ends1, ys = _fixed_step_revs(model, method.solver, c, y, T, n_steps, n_keep, dense)
+        ends = jnp.concatenate([ends0, ends1])
+        status = _status(ends, c)
+        orbit_t = None
+        if dense:
+            k = jnp.arange(1, n_keep * n_steps + 1)
+            orbit_t = (n_trans * n_steps + k) * (T / n_steps)
+        return Solution(m * T, ends1, status, orbit_t, ys, model.state_names)
+
+    # Adaptive reference: diffeqsolve in global time.
+    scale = _scales(c, model.n_state)
+    ts = m * T
+    if dense:
+        k = jnp.arange(1, n_keep * n_steps + 1)
+        orbit_t = (n_rev - n_keep) * T + k * (T / n_steps)
+        ts_all = jnp.concatenate([ts, orbit_t])
+    else:
+        orbit_t, ts_all = None, ts
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(model),
+        method.solver,
+        t0=0.0,
+        t1=n_rev * T,
+        dt0=T / n_steps,
+        y0=y0,
+        args=c,
+        saveat=diffrax.SaveAt(ts=ts_all),
+        stepsize_controller=diffrax.PIDController(
+            rtol=method.rtol, atol=method.atol * scale
+        ),
+        max_steps=method.max_steps,
+        throw=False,
+    )
+    ys = sol.ys
+    status = jnp.where(
+        sol.result == diffrax.RESULTS.successful,
+        _status(ys[:n_keep], c),
+        Status.MAX_STEPS,
+    )
+    orbit = ys[n_keep:] if dense else None
+    return Solution(ts, ys[:n_keep], status, orbit_t, orbit, model.state_names)
+
+
+def simulate(
+    params: Params | None = None,
+    s=1.0,
+    *,
+    model="torsional",
+    contact="switched",
+    equations: str = "printed",
+    n_rev: int = 500,
+    n_keep: int = 125,
+    method: FixedStep | Adaptive | None = None,
+    steps_per_rev: int | None = None,
+    dense: bool = False,
+    y0=None,
+) -> Solution:
+    """Simulate one operating point from rest and return its Poincaré samples.
+
+    Args:
+        params: physical parameters (`Params()`, Table 1, by default).
+        s: speed ratio; the drive speed is Omega = s Omega2 Omega_y.
+        model: "torsional" (eqs 1-3), "lateral" (eqs 1-2, phi = Omega t) or a
+            model instance.
+        contact: "switched" (exact bilinear), "smooth" (rounded over 5 nm) or a
+            contact-law instance such as `Smooth(width=1e-8)`.
+        equations: "printed" (as in the paper) or "consistent" (sign-corrected).
+        n_rev: revolutions to integrate.
+        n_keep: revolutions kept at the end (one sample each).
+        method: `FixedStep()` (default) or `Adaptive()`.
+        steps_per_rev: override the step count per revolution (required when s,
+            beta or rts are traced by a surrounding jit/vmap/grad).
+        dense: also return the whole orbit over the kept revolutions.
+        y0: initial state (defaults to rest, all zeros), shape (n_state,).
+
+    Returns:
+        A `Solution`: `t` (n_keep,) s, `state` (n_keep, n_state) SI, `status`.
+
+    `jit`, `vmap` and `grad` all pass through `simulate`; checks on concrete
+    inputs happen here, before tracing.
+    """
+    params = Params() if params is None else params
+    if not isinstance(params, Params):
+        raise TypeError(f"'params' must be a rubjax.Params, got {type(params).__name__}")
+    check_real("s", s, lo=0.0)
+    n_rev = check_int("n_rev", n_rev, minimum=1)
+    n_keep = check_int("n_keep", n_keep, minimum=1, maximum=n_rev)
+    mdl = make_model(model, contact, equations)
+    method = FixedStep() if method is None else method
+    if not isinstance(method, FixedStep | Adaptive):
+        raise TypeError(f"'method' must be FixedStep(...) or Adaptive(...), got {method!r}")
+    if steps_per_rev is None:
+        n_steps = _steps_for(params, s, method)
+    else:
+        n_steps = check_int("steps_per_rev", steps_per_rev, minimum=1)
+    if n_steps * n_rev > 2**31 - 1:
+        raise ValueError(
+            f"s={s!r} needs {n_steps} steps per revolution; {n_rev} revolutions "
+            "exceed the step budget: raise s or lower n_rev"
+        )
+    if y0 is None:
+        y0 = jnp.zeros(mdl.n_state)
+    else:
+        y0 = jnp.asarray(y0, dtype=float)
+        if y0.shape != (mdl.n_state,):
+            raise ValueError(
+                f"'y0' must have shape ({mdl.n_state},) for the {mdl.name} model "
+                f"({', '.join(mdl.state_names)}), got {y0.shape}"
+            )
+    c = params.coefficients(jnp.asarray(s, dtype=float))
+    return _simulate_core(mdl, method, c, y0, n_steps, n_rev, n_keep, bool(dense))
+
+
+def _steps_for(params: Params, s, method) -> int:
+    """Step count per revolution for `method` at speed(s) `s` (concrete)."""
+    spp = method.steps_per_period if isinstance(method, FixedStep) else 48
+    return steps_per_rev(params, s, spp)
+

@@ -1,0 +1,181 @@
+"""The `rubjax` command line.
+
+Subcommands live beside the code they drive; each module exposes
+`register(subparsers)` that adds its parser and sets `func` to a handler
+`handler(args) -> int`. Errors in arguments (and any `ValueError`/`TypeError`
+from the library's checks) print one line and exit with status 2, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["main", "CLIError", "parse_set", "params_from_args", "add_common"]
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def parse_set(items: list[str] | None) -> dict[str, float]:
+    """Parse `--set NAME=VALUE` items into a dict of floats (names checked)."""
+    from ._checks import unknown_name_error
+    from ._params import Params
+
+    out: dict[str, float] = {}
+    for item in items or ():
+        if "=" not in item:
+            raise CLIError(f"--set expects NAME=VALUE, got {item!r}")
+        name, _, value = item.partition("=")
+        name = name.strip()
+        if name not in Params.NUMERIC:
+            raise CLIError(str(unknown_name_error("parameter", name, Params.NUMERIC)))
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise CLIError(f"--set {name}: {value!r} is not a number") from None
+    return out
+
+
+def params_from_args(args) -> object:
+    """A `Params` from `--rts`, `--kt-length` and `--set` options."""
+    from ._params import Params
+
+    values = parse_set(getattr(args, "set", None))
+    if getattr(args, "rts", None) is not None:
+        values["rts"] = args.rts
+    return Params(kt_length=getattr(args, "kt_length", "shaft"), **values)
+
+
+def add_common(p: argparse.ArgumentParser, *, model: bool = True) -> None:
+    """Options shared by the simulation subcommands."""
+    if model:
+        p.add_argument("--model", default="torsional", choices=("lateral", "torsional"))
+    p.add_argument("--contact", default="switched", choices=("switched", "smooth"))
+    p.add_argument(
+        "--width", type=float, default=None, help="smooth-contact width, m (default 5e-9)"
+    )
+    p.add_argument("--equations", default="printed", choices=("printed", "consistent"))
+    p.add_argument("--rts", type=float, default=None, help="relative torsional stiffness")
+    p.add_argument("--kt-length", default="shaft", choices=("shaft", "half"))
+    p.add_argument("--n-rev", type=int, default=500, help="revolutions integrated")
+    p.add_argument("--n-keep", type=int, default=125, help="revolutions kept")
+    p.add_argument(
+        "--steps-per-period", type=int, default=48,
+        help="fixed steps per period of the fastest natural mode",
+    )  # fmt: skip
+    p.add_argument(
+        "--set", action="append", metavar="NAME=VALUE",
+        help="set a physical parameter (Table 1 names: E G L R0 d a h me alpha "
+        "beta delta rho mu zeta_t zeta_l rts Kt_ref)",
+    )  # fmt: skip
+
+
+def contact_from_args(args):
+    from ._contact import Smooth, Switched
+
+    if args.contact == "smooth":
+        return Smooth() if args.width is None else Smooth(width=args.width)
+    if args.width is not None:
+        raise CLIError("--width applies only with --contact smooth")
+    return Switched()
+
+
+def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:
+    """Number of distinct values, merging those closer than rel * amplitude."""
+    v = np.sort(np.asarray(values).ravel())
+    if v.size == 0 or not np.all(np.isfinite(v)):
+        return 0
+    tol = rel * max(amplitude, 1e-300)
+    return int(1 + np.sum(np.diff(v) > tol))
+
+
+def _cmd_simulate(args) -> int:
+    from . import _io
+    from ._solve import FixedStep, Status, make_model, simulate
+
+    params = params_from_args(args)
+    model = make_model(args.model, contact_from_args(args), args.equations)
+    method = FixedStep(steps_per_period=args.steps_per_period)
+    t0 = time.perf_counter()
+    sol = simulate(params, args.s, model=model, n_rev=args.n_rev, n_keep=args.n_keep,
+                   method=method)  # fmt: skip
+    x, y, t = (np.asarray(v) for v in (sol.x, sol.y, sol.t))
+    elapsed = time.perf_counter() - t0
+    status = int(sol.status)
+    protocol = dict(s=args.s, n_rev=args.n_rev, n_keep=args.n_keep, start="rest",
+                    sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev")  # fmt: skip
+    meta = _io.metadata(params, model=model, method=method, protocol=protocol,
+                        status=Status.names[status])  # fmt: skip
+    arrays = dict(x=x, y=y, t=t, status=np.int32(status))
+    if "theta" in sol.state_names:
+        arrays["theta"] = np.asarray(sol.theta)
+    _io.save_npz(args.out, meta, **arrays)
+    amp = float(np.max(np.abs(y))) if np.all(np.isfinite(y)) else float("nan")
+    print(
+        f"{model.name} s={args.s:g}: {_distinct(y, amp)} distinct Poincaré points, "
+        f"y in [{np.min(y):.4e}, {np.max(y):.4e}] m, status {Status.names[status]}, "
+        f"{elapsed:.2f} s -> {args.out}"
+    )
+    if status != Status.OK:
+        print(f"error: the run {Status.names[status]}; results marked in the file",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    return 0
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rubjax", description="Rotor/stator rub with torsion, in JAX."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("simulate", help="one operating point -> Poincaré samples (.npz)")
+    p.add_argument("--s", type=float, required=True, help="speed ratio s")
+    add_common(p)
+    p.add_argument("--out", required=True, help="output .npz file")
+    p.set_defaults(func=_cmd_simulate)
+
+    # Subcommands defined beside the code they drive.
+    from . import _cli_sweep
+
+    _cli_sweep.register(sub)
+    try:
+        from . import _cli_identify
+    except ImportError:  # pragma: no cover - optional while under construction
+        pass
+    else:
+        _cli_identify.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `rubjax` console script; returns the exit status."""
+    parser = _build_parser()
+
+    def _error(message):  # one line, status 2, instead of argparse's usage dump
+        print(f"rubjax: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+    for action in parser._subparsers._group_actions:  # the subcommand parsers
+        for sp in action.choices.values():
+            sp.error = _error
+    parser.error = _error
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (CLIError, ValueError, TypeError, FileNotFoundError) as err:
+        print(f"rubjax: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rubjax: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
