@@ -23,6 +23,9 @@ from ._solve import (  # noqa: E402
     steps_per_rev,
 )
 from ._vector_field import AbstractModel, Lateral, Torsional  # noqa: E402
+from ._results import SweepResult  # noqa: E402
+from ._sweep import sweep  # noqa: E402
+from . import _plot as plot  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -38,9 +41,12 @@ __all__ = [
     "Smooth",
     "Solution",
     "Status",
+    "SweepResult",
     "Switched",
     "Torsional",
     "make_model",
     "simulate",
     "steps_per_rev",
+    "sweep",
+    "plot",
 ]

@@ -37,6 +37,7 @@ __all__ = [
     "Status",
     "make_model",
     "simulate",
+    "steps_array",
     "steps_per_rev",
 ]
 
@@ -156,13 +157,17 @@ def _is_traced(*values) -> bool:
     return any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(values))
 
 
-def steps_per_rev(params: Params, s, steps_per_period: int = 48) -> int:
-    """Steps per revolution of the `FixedStep` policy (the max over a batch).
+#: step counts per revolution are rounded up to a multiple of this, so that the
+#: batched sweep engine can run STEP_MULTIPLE steps between its bookkeeping
+#: checks; `simulate` uses the same counts, so sweeps and single runs agree.
+STEP_MULTIPLE = 8
 
-    Args:
-        params: the parameters (fields may be arrays).
-        s: speed ratio(s).
-        steps_per_period: steps per period of the fastest natural mode.
+
+def steps_array(params: Params, s, steps_per_period: int = 48) -> np.ndarray:
+    """Steps per revolution of the `FixedStep` policy, per point (concrete values).
+
+    `ceil(steps_per_period * max(Omega2, sqrt(Kt/J)) / Omega)`, rounded up to a
+    multiple of `STEP_MULTIPLE`; broadcasts over batched fields and `s`.
     """
     if _is_traced(params, s):
         raise ValueError(
@@ -172,7 +177,19 @@ def steps_per_rev(params: Params, s, steps_per_period: int = 48) -> int:
         )
     omega_fast = np.maximum(np.asarray(params.Omega2), np.asarray(params.omega_t))
     ratio = omega_fast / np.asarray(params.omega(np.asarray(s, dtype=float)))
-    return int(np.max(np.ceil(steps_per_period * ratio - 1e-9)))
+    n = np.ceil(steps_per_period * ratio - 1e-9)
+    return (STEP_MULTIPLE * np.ceil(n / STEP_MULTIPLE)).astype(np.int64)
+
+
+def steps_per_rev(params: Params, s, steps_per_period: int = 48) -> int:
+    """Steps per revolution of the `FixedStep` policy (the max over a batch).
+
+    Args:
+        params: the parameters (fields may be arrays).
+        s: speed ratio(s).
+        steps_per_period: steps per period of the fastest natural mode.
+    """
+    return int(np.max(steps_array(params, s, steps_per_period)))
 
 
 def _scales(c: Coefficients, n_state: int):

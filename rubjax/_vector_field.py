@@ -138,7 +138,7 @@ class AbstractModel(eqx.Module):
 
     def _friction_sign(self, u, c, omega, nx, ny):
         if self.equations == "printed":
-            return jnp.asarray(1.0)
+            return 1.0
         # Speed of the disk's contact point along the tangent (-ny, nx),
         # relative to the stator: spin plus the whirl's tangential velocity.
         v_slip = c.a * (c.Omega + omega) + (-u[2] * ny + u[3] * nx)
@@ -155,9 +155,9 @@ class Lateral(AbstractModel):
         self, t: Float[Array, ""], u: Float[Array, "4"], c: Coefficients
     ) -> Float[Array, "4"]:
         Fx, Fy, Fc, nx, ny = contact_forces(self.contact, u[0], u[1], c)
-        zero = jnp.zeros_like(u[0])
-        sign = self._friction_sign(u, c, zero, nx, ny)
-        ax, ay = self._lateral(t, u, c, zero, zero, zero, sign, Fx, Fy, Fc, nx, ny)
+        # Python zeros, not arrays: the spin terms then vanish at trace time.
+        sign = self._friction_sign(u, c, 0.0, nx, ny)
+        ax, ay = self._lateral(t, u, c, 0.0, 0.0, 0.0, sign, Fx, Fy, Fc, nx, ny)
         return jnp.stack([u[2], u[3], ax, ay])
 
 

@@ -154,8 +154,23 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _use_all_cores() -> None:
+    """Expose every CPU core as a JAX device (sweeps shard their lanes over them).
+
+    Only effective before JAX creates its CPU backend, which the CLI has not
+    done yet at this point; an explicit XLA_FLAGS setting is left alone.
+    """
+    import os
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        n = os.cpu_count() or 1
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rubjax` console script; returns the exit status."""
+    _use_all_cores()
     parser = _build_parser()
 
     def _error(message):  # one line, status 2, instead of argparse's usage dump

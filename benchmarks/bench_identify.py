@@ -1,0 +1,277 @@
+"""Benchmark: identification of mu and beta, gradient (shooting + implicit AD) vs FD.
+
+The same synthetic problem (Table 1 truth mu = 0.5, beta = 0.04; start mu = 0.25,
+beta = 0.08; lateral model, smooth contact 5e-8 m; Poincaré samples + 6 harmonic
+amplitudes of x, y at four period-1 speeds s = 0.75, 0.9, 1.05, 1.2; 1 % noise)
+is fitted twice:
+
+* rubjax: `rubjax.identify` (Newton shooting for the steady state, residual
+  Jacobian by forward-mode AD through the implicit function theorem,
+  Levenberg-Marquardt);
+* baseline: `scipy.optimize.least_squares` with a 2-point finite-difference
+  Jacobian on the same simulator run forward only: each residual evaluation
+  integrates `--baseline-revs` revolutions from rest at every speed (jitted,
+  vmapped over speeds; the same RK4, step count and features), as one would
+  without gradients.
+
+It also records the gradient check (AD vs central FD, smooth vs switched
+contact), the effect of the contact width, and what each kind of measurement
+constrains. Writes benchmarks/results/identify.md and identify.json.
+
+Run: .venv/bin/python -m benchmarks.bench_identify
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy
+from scipy.optimize import least_squares
+
+import rubjax as rj
+from rubjax import _io
+from rubjax._identify import (
+    _features,
+    _setup,
+    _to_natural,
+    identify,
+    make_loss,
+    synthesize,
+)
+from rubjax._solve import _fixed_step_revs
+
+TRUE = dict(mu=0.5, beta=0.04)
+INIT = dict(mu=0.25, beta=0.08)
+S_VALUES = (0.75, 0.9, 1.05, 1.2)
+
+
+def speeds_hz(s_values=S_VALUES):
+    p = rj.Params(**TRUE)
+    return [float(p.omega(s)) / (2 * np.pi) for s in s_values]
+
+
+def rel_err(values):
+    return {n: abs(v - TRUE[n]) / TRUE[n] for n, v in values.items()}
+
+
+def gradient_fit(data, contact, **kw):
+    res = identify(data, rj.Params(**INIT), contact=contact, **kw)
+    vals = dict(mu=res.mu, beta=res.beta)
+    return res, vals
+
+
+def baseline_fit(data, contact, n_rev: int):
+    """scipy least_squares + FD Jacobian on forward simulations from rest."""
+    params0 = rj.Params(**INIT)
+    problem, mdl, hz, n_steps, dat, weights = _setup(
+        data, params0, ("mu", "beta"), "lateral", contact, 96
+    )
+    hz_j = jnp.asarray(hz)
+    from rubjax._rk4 import RK4
+
+    @jax.jit
+    def residuals(theta):
+        p = problem.params(theta)
+
+        def one(h, d, w):
+            c = p.coefficients(p.speed_ratio(h))
+            T = 2.0 * jnp.pi / c.Omega
+            y0 = jnp.zeros(mdl.n_state)
+            y, _, _ = _fixed_step_revs(mdl, RK4(), c, y0, T, n_steps, n_rev - 1, False)
+            _, ends, ys = _fixed_step_revs(mdl, RK4(), c, y, T, n_steps, 1, True)
+            feats = _features(ends, ys, problem.kinds, 1, n_steps, problem.ppr,
+                              problem.nharm, d)  # fmt: skip
+            return jnp.concatenate([((feats[n] - d[n]) * w[n]).ravel() for n in problem.kinds])
+
+        return jax.vmap(one)(hz_j, dat, weights).ravel()
+
+    theta0 = np.array([np.log(INIT["mu"]), np.log(INIT["beta"] / (1 - INIT["beta"]))])
+    t0 = time.perf_counter()
+    residuals(jnp.asarray(theta0)).block_until_ready()
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = least_squares(lambda th: np.asarray(residuals(jnp.asarray(th))), theta0,
+                        jac="2-point", method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10)  # fmt: skip
+    t_run = time.perf_counter() - t0
+    vals = dict(mu=float(np.exp(sol.x[0])), beta=float(_to_natural("logit", sol.x[1])))
+    return dict(values=vals, nfev=int(sol.nfev), njev=int(sol.njev or 0),
+                sims=int(sol.nfev + 2 * (sol.njev or 0)), compile_s=t_compile,
+                run_s=t_run, total_s=t_compile + t_run, loss=float(sol.cost),
+                status=int(sol.status))  # fmt: skip
+
+
+def gradient_check(contact, label):
+    """AD gradient of the loss vs central FD at several relative steps."""
+    data = synthesize(rj.Params(**TRUE), speeds_hz((0.9, 1.2)), noise=0.01, seed=1,
+                      contact=contact)  # fmt: skip
+    v = jnp.array([0.4, 0.05])
+    f = make_loss(data, rj.Params(mu=0.4, beta=0.05), contact=contact)
+    g = np.asarray(jax.grad(f)(v))
+    rows = []
+    for h in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
+        fd = np.array([
+            (float(f(v.at[i].mul(1 + h))) - float(f(v.at[i].mul(1 - h)))) / (2 * h * float(v[i]))
+            for i in range(2)
+        ])  # fmt: skip
+        rows.append(dict(h=h, rel_mu=float(abs(fd[0] - g[0]) / abs(g[0])),
+                         rel_beta=float(abs(fd[1] - g[1]) / abs(g[1]))))  # fmt: skip
+    # Roughness: the AD derivative along a fine line in beta. For a C1 loss the
+    # second difference of the derivative is O(dbeta^2); a jump shows as O(1).
+    betas = 0.05 * (1 + np.linspace(-2e-3, 2e-3, 41))
+    gb = jax.vmap(lambda b: jax.grad(f)(jnp.array([0.4, b])))(jnp.asarray(betas))
+    gm = np.asarray(gb[:, 0])
+    rough = float(np.max(np.abs(np.diff(gm, 2))) / np.max(np.abs(gm)))
+    return dict(contact=label, ad=g.tolist(), rows=rows, roughness_dmu=rough)
+
+
+def machine():
+    return dict(
+        platform=platform.platform(), processor=platform.processor() or platform.machine(),
+        cpus=os.cpu_count(), device=str(jax.devices()[0]), python=platform.python_version(),
+    )  # fmt: skip
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--baseline-revs", type=int, default=300,
+                    help="revolutions per forward simulation in the FD baseline")  # fmt: skip
+    ap.add_argument("--out", default="benchmarks/results")
+    ap.add_argument("--quick", action="store_true", help="skip the width/kind studies")
+    args = ap.parse_args(argv)
+    out_dir = Path(args.out)
+    contact = rj.Smooth(width=5e-8)
+    hz = speeds_hz()
+    data = synthesize(rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=contact)
+    result: dict[str, object] = dict(
+        date=datetime.datetime.now().isoformat(timespec="seconds"),
+        command="python -m benchmarks.bench_identify " + " ".join(argv or sys.argv[1:]),
+        machine=machine(), versions=_io.versions() | {"scipy": scipy.__version__},
+        problem=dict(true=TRUE, init=INIT, s=S_VALUES, speeds_hz=hz, noise=0.01,
+                     kinds=list(data.kinds), model="lateral", contact="smooth 5e-8 m"),
+    )  # fmt: skip
+
+    print("gradient fit ...", file=sys.stderr)
+    # First call compiles; the second, on the same shapes, shows the run time.
+    res, vals = gradient_fit(data, contact)
+    res2, _ = gradient_fit(data, contact)
+    result["gradient"] = dict(
+        values=vals, rel_err=rel_err(vals), stderr=dict(mu=float(res.stderr[0]),
+        beta=float(res.stderr[1])), z=dict(mu=(vals["mu"] - 0.5) / float(res.stderr[0]),
+        beta=(vals["beta"] - 0.04) / float(res.stderr[1])),
+        correlation=float(res.correlation[0, 1]), sigma=res.sigma,
+        iterations=res.iterations, evaluations=res.evaluations, total_s=res.seconds,
+        warm_total_s=res2.seconds, loss=res.loss, converged=res.converged,
+        max_multiplier=res.max_multiplier,
+    )  # fmt: skip
+    print("FD baseline ...", file=sys.stderr)
+    base = baseline_fit(data, contact, args.baseline_revs)
+    base["rel_err"] = rel_err(base["values"])
+    base["rel_diff_to_gradient"] = {n: abs(base["values"][n] - vals[n]) / vals[n] for n in vals}
+    result["baseline"] = base
+    result["ratio_total"] = base["total_s"] / res.seconds
+    result["ratio_warm"] = base["run_s"] / res2.seconds
+
+    print("gradient checks ...", file=sys.stderr)
+    result["gradcheck"] = [gradient_check(rj.Smooth(width=5e-8), "smooth 5e-8 m"),
+                           gradient_check(rj.Switched(), "switched")]  # fmt: skip
+
+    if not args.quick:
+        print("width and kind studies ...", file=sys.stderr)
+        widths = []
+        for w in (1e-8, 5e-8, 1e-7):
+            c = rj.Smooth(width=w)
+            d = synthesize(rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=c)
+            r, v = gradient_fit(d, c)
+            widths.append(dict(width=w, values=v, rel_err=rel_err(v),
+                               stderr=r.stderr.tolist(), corr=float(r.correlation[0, 1]),
+                               iterations=r.iterations, seconds=r.seconds,
+                               converged=r.converged))  # fmt: skip
+        result["widths"] = widths
+        kinds = []
+        for kd in (("samples",), ("spectra",), ("orbits",), ("samples", "spectra")):
+            d = synthesize(rj.Params(**TRUE), hz, kinds=kd, noise=0.01, seed=0,
+                           contact=contact)  # fmt: skip
+            r, v = gradient_fit(d, contact)
+            kinds.append(dict(kinds=list(kd), n=d.size, values=v, rel_err=rel_err(v),
+                              rel_stderr=[float(r.stderr[0] / 0.5), float(r.stderr[1] / 0.04)],
+                              corr=float(r.correlation[0, 1]), iterations=r.iterations,
+                              converged=r.converged))  # fmt: skip
+        result["kinds"] = kinds
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "identify.json").write_text(json.dumps(result, indent=2))
+    (out_dir / "identify.md").write_text(_markdown(result))
+    print(_markdown(result))
+
+
+def _markdown(r) -> str:
+    g, b = r["gradient"], r["baseline"]
+    m = r["machine"]
+    lines = [
+        "# Identification benchmark: gradient (shooting + implicit AD) vs FD baseline",
+        "",
+        f"Date {r['date']}; command `{r['command']}`.",
+        f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, JAX device {m['device']}.",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()) + ".",
+        "",
+        "Problem: truth mu=0.5, beta=0.04; start mu=0.25, beta=0.08; lateral model, smooth",
+        f"contact 5e-8 m; speeds s={list(r['problem']['s'])} (period 1); measurements "
+        f"{r['problem']['kinds']}, 1 % noise.",
+        "",
+        "| method | mu | beta | rel. err mu | rel. err beta | iterations | simulations / evals | compile+run s | warm run s |",
+        "|---|---|---|---|---|---|---|---|---|",
+        f"| rubjax identify (LM, implicit AD) | {g['values']['mu']:.5f} | {g['values']['beta']:.6f} "
+        f"| {g['rel_err']['mu']:.2e} | {g['rel_err']['beta']:.2e} | {g['iterations']} "
+        f"| {g['evaluations']} residual+Jacobian evals | {g['total_s']:.2f} | {g['warm_total_s']:.2f} |",
+        f"| scipy least_squares, 2-point FD, {r['command'].count('baseline') and ''}forward sims from rest "
+        f"| {b['values']['mu']:.5f} | {b['values']['beta']:.6f} | {b['rel_err']['mu']:.2e} "
+        f"| {b['rel_err']['beta']:.2e} | {b['njev']} Jacobians | {b['nfev']} + {2 * b['njev']} FD = {b['sims']} "
+        f"| {b['total_s']:.2f} | {b['run_s']:.2f} |",
+        "",
+        f"Wall-time ratio baseline / gradient: {r['ratio_total']:.1f}x including compilation, "
+        f"{r['ratio_warm']:.1f}x warm (compiled) runs. The two optima differ by "
+        f"{b['rel_diff_to_gradient']['mu']:.1e} (mu) and {b['rel_diff_to_gradient']['beta']:.1e} (beta) relative.",
+        f"Gradient fit: stderr mu {g['stderr']['mu']:.2e}, beta {g['stderr']['beta']:.2e}; "
+        f"(fit - truth)/stderr = {g['z']['mu']:+.2f}, {g['z']['beta']:+.2f}; correlation "
+        f"{g['correlation']:+.2f}; sigma {g['sigma']:.4f}; converged {g['converged']}, "
+        f"largest Floquet multiplier {g['max_multiplier']:.3f}.",
+        "",
+        "## Gradient check: AD (implicit) vs central FD, relative error per component",
+        "",
+        "| contact | h (relative) | mu | beta |",
+        "|---|---|---|---|",
+    ]
+    for gc in r["gradcheck"]:
+        for row in gc["rows"]:
+            lines.append(f"| {gc['contact']} | {row['h']:.0e} | {row['rel_mu']:.1e} | {row['rel_beta']:.1e} |")
+    lines.append("")
+    lines.append("Roughness of dL/dmu along a line of 41 beta values within ±0.2 % "
+                 "(max |second difference| / max |dL/dmu|): "
+                 + ", ".join(f"{gc['contact']}: {gc['roughness_dmu']:.1e}" for gc in r["gradcheck"]) + ".")
+    if "widths" in r:
+        lines += ["", "## Contact width", "", "| width m | rel. err mu | rel. err beta | stderr mu | stderr beta | corr | iterations | s |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for w in r["widths"]:
+            lines.append(f"| {w['width']:.0e} | {w['rel_err']['mu']:.1e} | {w['rel_err']['beta']:.1e} "
+                         f"| {w['stderr'][0]:.1e} | {w['stderr'][1]:.1e} | {w['corr']:+.2f} | {w['iterations']} | {w['seconds']:.1f} |")
+        lines += ["", "## Which measurements constrain what", "",
+                  "| kinds | numbers | rel. err mu | rel. err beta | rel. stderr mu | rel. stderr beta | corr |",
+                  "|---|---|---|---|---|---|---|"]
+        for k in r["kinds"]:
+            lines.append(f"| {'+'.join(k['kinds'])} | {k['n']} | {k['rel_err']['mu']:.1e} | {k['rel_err']['beta']:.1e} "
+                         f"| {k['rel_stderr'][0]:.1e} | {k['rel_stderr'][1]:.1e} | {k['corr']:+.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,123 @@
+"""The paper's Figures 3 and 4: protocols, result files and plots.
+
+* Figure 3: both models, drive speeds 4-410 Hz in 1 Hz steps (407 values of
+  s), 500 revolutions from rest, the last 125 sampled once per revolution;
+  orbits at s = 1.4, 2.5, 2.85, 3.85.
+* Figure 4: torsional model at s = 2.5, RTS from 0.01 to 5.00 in steps of 0.01.
+
+`reduced=True` thins the grids (for notebooks and tests); the protocol in the
+metadata says which was run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from ._params import Params
+from ._plot import bifurcation, orbit
+from ._solve import FixedStep, make_model, simulate
+from ._sweep import sweep
+
+__all__ = ["ORBIT_SPEEDS", "figure3", "figure4", "figure3_speeds", "figure4_rts"]
+
+ORBIT_SPEEDS = (1.4, 2.5, 2.85, 3.85)
+
+
+def figure3_speeds(params: Params, reduced: bool = False) -> np.ndarray:
+    """Speed ratios of 4..410 Hz in 1 Hz steps (every 10th Hz if reduced)."""
+    hz = np.arange(4, 411, 10 if reduced else 1, dtype=float)
+    return np.asarray(params.speed_ratio(hz))
+
+
+def figure4_rts(reduced: bool = False) -> np.ndarray:
+    """RTS from 0.01 to 5.00 in steps of 0.01 (of 0.1 if reduced)."""
+    if reduced:
+        return np.round(np.arange(0.1, 5.0001, 0.1), 10)
+    return np.round(np.arange(1, 501) * 0.01, 10)
+
+
+def _save_fig(fig, path: Path) -> None:
+    with _io.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=150, format=path.suffix.lstrip("."))
+
+
+def figure3(out_dir, params: Params | None = None, *, reduced: bool = False,
+            n_rev: int = 500, n_keep: int = 125, method: FixedStep | None = None,
+            progress: bool = True, checkpoint=None, resume: bool = False):  # fmt: skip
+    """Run Figure 3 and write figure3.npz, figure3.png and orbits.png to `out_dir`.
+
+    Returns a dict with the two `SweepResult`s and the orbit solutions.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    params = Params() if params is None else params
+    method = FixedStep() if method is None else method
+    s = figure3_speeds(params, reduced)
+    results = {}
+    for name in ("lateral", "torsional"):
+        ck = None if checkpoint is None else Path(checkpoint) / f"figure3_{name}"
+        results[name] = sweep(params, {"s": s}, model=name, n_rev=n_rev, n_keep=n_keep,
+                              method=method, progress=progress, checkpoint=ck,
+                              resume=resume)  # fmt: skip
+    lat, tor = results["lateral"], results["torsional"]
+    meta = {**tor.meta, "figure": 3, "models": ["lateral", "torsional"],
+            "reduced": reduced, "hz": (np.arange(4, 411, 10 if reduced else 1)).tolist()}  # fmt: skip
+    meta.pop("model", None)
+    _io.save_npz(out / "figure3.npz", meta, s=s, y_lateral=lat.y, y_torsional=tor.y,
+                 x_lateral=lat.x, x_torsional=tor.x, theta_torsional=tor.theta,
+                 status_lateral=lat.status, status_torsional=tor.status)  # fmt: skip
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.0, 7.0), sharex=True, sharey=True,
+                             layout="constrained")  # fmt: skip
+    for ax, r, label in zip(axes, (lat, tor), ("(a) without torsion", "(b) with torsion")):
+        bifurcation(r.values, r.y, r.status, ax=ax, title=label)
+    axes[0].set_xlabel("")
+    _save_fig(fig, out / "figure3.png")
+    plt.close(fig)
+
+    orbits = {}
+    fig, axes = plt.subplots(2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained")
+    for j, sv in enumerate(ORBIT_SPEEDS):
+        for i, name in enumerate(("lateral", "torsional")):
+            sol = simulate(params, sv, model=make_model(name), n_rev=n_rev, n_keep=n_keep,
+                           method=method, dense=True)  # fmt: skip
+            orbits[(name, sv)] = sol
+            orbit(sol.orbit[:, 0], sol.orbit[:, 1], ax=axes[i, j],
+                  title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}")  # fmt: skip
+    _save_fig(fig, out / "orbits.png")
+    plt.close(fig)
+    return {"lateral": lat, "torsional": tor, "orbits": orbits}
+
+
+def figure4(out_dir, params: Params | None = None, *, reduced: bool = False,
+            s: float = 2.5, n_rev: int = 500, n_keep: int = 125,
+            method: FixedStep | None = None, progress: bool = True,
+            checkpoint=None, resume: bool = False):  # fmt: skip
+    """Run Figure 4 and write figure4.npz and figure4.png to `out_dir`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    params = Params() if params is None else params
+    rts = figure4_rts(reduced)
+    ck = None if checkpoint is None else Path(checkpoint) / "figure4"
+    r = sweep(params, {"rts": rts}, s=s, model="torsional", n_rev=n_rev, n_keep=n_keep,
+              method=method, progress=progress, checkpoint=ck, resume=resume)  # fmt: skip
+    meta = {**r.meta, "figure": 4, "reduced": reduced}
+    _io.save_npz(out / "figure4.npz", meta, rts=rts, y=r.y, x=r.x, theta=r.theta,
+                 status=r.status)  # fmt: skip
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), layout="constrained")
+    bifurcation(rts, r.y, r.status, ax=ax, xlabel="rts",
+                title=f"torsional model, s = {s}")  # fmt: skip
+    _save_fig(fig, out / "figure4.png")
+    plt.close(fig)
+    return r

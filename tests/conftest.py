@@ -1,0 +1,71 @@
+"""Shared fixtures for the core test suite.
+
+Importing rubjax turns on float64; every tolerance below is stated for float64.
+Runs are kept short (tens to a few hundred revolutions) wherever the physics
+allows, and the compiled kernels are reused across tests by keeping the static
+configuration (step count, revolutions, model, method) the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rubjax
+
+
+@pytest.fixture(scope="session")
+def table1() -> rubjax.Params:
+    """Table 1 parameters (the defaults)."""
+    return rubjax.Params()
+
+
+@pytest.fixture(scope="session")
+def amplitude():
+    """Size of a response sample set: max(peak-to-peak, max |value|), in its units.
+
+    Errors in the suite are quoted relative to this, so that a period-1 response
+    (zero spread) and a multi-periodic one (large spread) are measured alike.
+    """
+
+    def _amplitude(values) -> float:
+        v = np.asarray(values, dtype=float)
+        return float(max(np.ptp(v), np.max(np.abs(v))))
+
+    return _amplitude
+
+
+@pytest.fixture(scope="session")
+def linear_params() -> rubjax.Params:
+    """A linear Jeffcott rotor: beta = 1 (K2 = K1, no stator stiffness), mu = 0.
+
+    zeta_l = 0.05 (instead of Table 1's 0.01) makes the start-up transient decay
+    as exp(-zeta_l * 2 pi * n / s) over n revolutions, i.e. below 1e-9 of the
+    steady state after ~66 s revolutions, so 200 revolutions reach the steady
+    state for every s <= 2 used here.
+    """
+    return rubjax.Params(beta=1.0, mu=0.0, zeta_l=0.05)
+
+
+@pytest.fixture(scope="session")
+def jeffcott():
+    """Closed-form steady unbalance response of the linear rotor.
+
+    M z'' + Cl z' + K1 z = me Omega^2 exp(i (Omega t - alpha)), z = x + i y,
+    is the pair of equations M x'' + Cl x' + K1 x = me Omega^2 cos(Omega t - alpha)
+    and the same for y with sin. Its periodic solution is
+    z = Z exp(i Omega t), Z = me Omega^2 exp(-i alpha) / (K1 - M Omega^2 + i Cl Omega),
+    so at the Poincaré times t = m T the state is (Re Z, Im Z, Re iOmegaZ, Im iOmegaZ).
+
+    Returns a function `(params, s) -> (state (4,) SI, amplitude |Z| m)`.
+    """
+
+    def _steady(params: rubjax.Params, s: float):
+        M, K1, Cl = float(params.M), float(params.K1), float(params.Cl)
+        W = float(params.omega(s))
+        alpha = np.deg2rad(float(params.alpha))
+        Z = float(params.me) * W**2 * np.exp(-1j * alpha) / (K1 - M * W**2 + 1j * Cl * W)
+        V = 1j * W * Z
+        return np.array([Z.real, Z.imag, V.real, V.imag]), abs(Z)
+
+    return _steady
