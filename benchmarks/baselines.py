@@ -486,8 +486,12 @@ def poincare_numba_rk4_grid(
     n_rev: int = 500,
     n_keep: int = 125,
     steps_per_rev: int | None = None,
+    n_steps=None,
 ) -> np.ndarray:
     """:func:`poincare_numba_rk4` over many speeds, serially, each from rest.
+
+    One thread, one speed after the other: the plain loop a user would write
+    around a compiled single-run kernel.
 
     Parameters
     ----------
@@ -499,16 +503,33 @@ def poincare_numba_rk4_grid(
         Fixed steps per revolution for every speed; default picks
         :func:`default_steps_per_rev` per speed (so the step stays a fixed
         fraction of the fast period, and low speeds take more steps).
+    n_steps : array_like of int, shape (n,), optional
+        Steps per revolution for each speed, e.g. another implementation's
+        step counts so that both do exactly the same arithmetic work.
+        Exclusive with ``steps_per_rev``.
 
     Returns
     -------
     numpy.ndarray, shape (n, n_keep, 4) or (n, n_keep, 6)
         Poincaré samples per speed [SI].
     """
+    s_arr = np.asarray(s_values, dtype=float).reshape(-1)
+    if n_steps is None:
+        counts = [steps_per_rev] * len(s_arr)
+    else:
+        if steps_per_rev is not None:
+            raise ValueError("give steps_per_rev or n_steps, not both")
+        counts = [int(n) for n in np.asarray(n_steps).reshape(-1)]
+        if len(counts) != len(s_arr):
+            raise ValueError(
+                f"n_steps has {len(counts)} entries for {len(s_arr)} speeds"
+            )
+        if min(counts, default=1) < 1:
+            raise ValueError("every entry of n_steps must be at least 1")
     return np.stack(
         [
-            poincare_numba_rk4(s, model, params, n_rev, n_keep, steps_per_rev)
-            for s in np.asarray(s_values, dtype=float)
+            poincare_numba_rk4(s, model, params, n_rev, n_keep, n)
+            for s, n in zip(s_arr, counts, strict=True)
         ]
     )
 

@@ -89,9 +89,12 @@ def baseline_fit(data, contact, n_rev: int):
             y0 = jnp.zeros(mdl.n_state)
             y, _, _ = _fixed_step_revs(mdl, RK4(), c, y0, T, n_steps, n_rev - 1, False)
             _, ends, ys = _fixed_step_revs(mdl, RK4(), c, y, T, n_steps, 1, True)
-            feats = _features(ends, ys, problem.kinds, 1, n_steps, problem.ppr,
-                              problem.nharm, d)  # fmt: skip
-            return jnp.concatenate([((feats[n] - d[n]) * w[n]).ravel() for n in problem.kinds])
+            feats = _features(
+                ends, ys, problem.kinds, 1, n_steps, problem.ppr, problem.nharm, d
+            )
+            return jnp.concatenate(
+                [((feats[n] - d[n]) * w[n]).ravel() for n in problem.kinds]
+            )
 
         return jax.vmap(one)(hz_j, dat, weights).ravel()
 
@@ -100,31 +103,54 @@ def baseline_fit(data, contact, n_rev: int):
     residuals(jnp.asarray(theta0)).block_until_ready()
     t_compile = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = least_squares(lambda th: np.asarray(residuals(jnp.asarray(th))), theta0,
-                        jac="2-point", method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10)  # fmt: skip
+    sol = least_squares(
+        lambda th: np.asarray(residuals(jnp.asarray(th))),
+        theta0,
+        jac="2-point",
+        method="trf",
+        xtol=1e-10,
+        ftol=1e-10,
+        gtol=1e-10,
+    )
     t_run = time.perf_counter() - t0
     vals = dict(mu=float(np.exp(sol.x[0])), beta=float(_to_natural("logit", sol.x[1])))
-    return dict(values=vals, nfev=int(sol.nfev), njev=int(sol.njev or 0),
-                sims=int(sol.nfev + 2 * (sol.njev or 0)), compile_s=t_compile,
-                run_s=t_run, total_s=t_compile + t_run, loss=float(sol.cost),
-                status=int(sol.status))  # fmt: skip
+    return dict(
+        values=vals,
+        nfev=int(sol.nfev),
+        njev=int(sol.njev or 0),
+        sims=int(sol.nfev + 2 * (sol.njev or 0)),
+        compile_s=t_compile,
+        run_s=t_run,
+        total_s=t_compile + t_run,
+        loss=float(sol.cost),
+        status=int(sol.status),
+    )
 
 
 def gradient_check(contact, label):
     """AD gradient of the loss vs central FD at several relative steps."""
-    data = synthesize(rj.Params(**TRUE), speeds_hz((0.9, 1.2)), noise=0.01, seed=1,
-                      contact=contact)  # fmt: skip
+    data = synthesize(
+        rj.Params(**TRUE), speeds_hz((0.9, 1.2)), noise=0.01, seed=1, contact=contact
+    )
     v = jnp.array([0.4, 0.05])
     f = make_loss(data, rj.Params(mu=0.4, beta=0.05), contact=contact)
     g = np.asarray(jax.grad(f)(v))
     rows = []
     for h in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
-        fd = np.array([
-            (float(f(v.at[i].mul(1 + h))) - float(f(v.at[i].mul(1 - h)))) / (2 * h * float(v[i]))
-            for i in range(2)
-        ])  # fmt: skip
-        rows.append(dict(h=h, rel_mu=float(abs(fd[0] - g[0]) / abs(g[0])),
-                         rel_beta=float(abs(fd[1] - g[1]) / abs(g[1]))))  # fmt: skip
+        fd = np.array(
+            [
+                (float(f(v.at[i].mul(1 + h))) - float(f(v.at[i].mul(1 - h))))
+                / (2 * h * float(v[i]))
+                for i in range(2)
+            ]
+        )
+        rows.append(
+            dict(
+                h=h,
+                rel_mu=float(abs(fd[0] - g[0]) / abs(g[0])),
+                rel_beta=float(abs(fd[1] - g[1]) / abs(g[1])),
+            )
+        )
     # Roughness: the AD derivative along a fine line in beta. For a C1 loss the
     # second difference of the derivative is O(dbeta^2); a jump shows as O(1).
     betas = 0.05 * (1 + np.linspace(-2e-3, 2e-3, 41))
@@ -136,15 +162,22 @@ def gradient_check(contact, label):
 
 def machine():
     return dict(
-        platform=platform.platform(), processor=platform.processor() or platform.machine(),
-        cpus=os.cpu_count(), device=str(jax.devices()[0]), python=platform.python_version(),
-    )  # fmt: skip
+        platform=platform.platform(),
+        processor=platform.processor() or platform.machine(),
+        cpus=os.cpu_count(),
+        device=str(jax.devices()[0]),
+        python=platform.python_version(),
+    )
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--baseline-revs", type=int, default=300,
-                    help="revolutions per forward simulation in the FD baseline")  # fmt: skip
+    ap.add_argument(
+        "--baseline-revs",
+        type=int,
+        default=300,
+        help="revolutions per forward simulation in the FD baseline",
+    )
     ap.add_argument("--out", default="benchmarks/results")
     ap.add_argument("--quick", action="store_true", help="skip the width/kind studies")
     args = ap.parse_args(argv)
@@ -155,35 +188,58 @@ def main(argv=None):
     result: dict[str, object] = dict(
         date=datetime.datetime.now().isoformat(timespec="seconds"),
         command="python -m benchmarks.bench_identify " + " ".join(argv or sys.argv[1:]),
-        machine=machine(), versions=_io.versions() | {"scipy": scipy.__version__},
-        problem=dict(true=TRUE, init=INIT, s=S_VALUES, speeds_hz=hz, noise=0.01,
-                     kinds=list(data.kinds), model="lateral", contact="smooth 5e-8 m"),
-    )  # fmt: skip
+        machine=machine(),
+        versions=_io.versions() | {"scipy": scipy.__version__},
+        problem=dict(
+            true=TRUE,
+            init=INIT,
+            s=S_VALUES,
+            speeds_hz=hz,
+            noise=0.01,
+            kinds=list(data.kinds),
+            model="lateral",
+            contact="smooth 5e-8 m",
+        ),
+    )
 
     print("gradient fit ...", file=sys.stderr)
     # First call compiles; the second, on the same shapes, shows the run time.
     res, vals = gradient_fit(data, contact)
     res2, _ = gradient_fit(data, contact)
     result["gradient"] = dict(
-        values=vals, rel_err=rel_err(vals), stderr=dict(mu=float(res.stderr[0]),
-        beta=float(res.stderr[1])), z=dict(mu=(vals["mu"] - 0.5) / float(res.stderr[0]),
-        beta=(vals["beta"] - 0.04) / float(res.stderr[1])),
-        correlation=float(res.correlation[0, 1]), sigma=res.sigma,
-        iterations=res.iterations, evaluations=res.evaluations, total_s=res.seconds,
-        warm_total_s=res2.seconds, loss=res.loss, converged=res.converged,
+        values=vals,
+        rel_err=rel_err(vals),
+        stderr=dict(mu=float(res.stderr[0]), beta=float(res.stderr[1])),
+        z=dict(
+            mu=(vals["mu"] - 0.5) / float(res.stderr[0]),
+            beta=(vals["beta"] - 0.04) / float(res.stderr[1]),
+        ),
+        correlation=float(res.correlation[0, 1]),
+        sigma=res.sigma,
+        iterations=res.iterations,
+        evaluations=res.evaluations,
+        total_s=res.seconds,
+        warm_total_s=res2.seconds,
+        loss=res.loss,
+        converged=res.converged,
         max_multiplier=res.max_multiplier,
-    )  # fmt: skip
+    )
     print("FD baseline ...", file=sys.stderr)
     base = baseline_fit(data, contact, args.baseline_revs)
     base["rel_err"] = rel_err(base["values"])
-    base["rel_diff_to_gradient"] = {n: abs(base["values"][n] - vals[n]) / vals[n] for n in vals}
+    base["rel_diff_to_gradient"] = {
+        n: abs(base["values"][n] - vals[n]) / vals[n] for n in vals
+    }
     result["baseline"] = base
+    result["baseline_revs"] = args.baseline_revs
     result["ratio_total"] = base["total_s"] / res.seconds
     result["ratio_warm"] = base["run_s"] / res2.seconds
 
     print("gradient checks ...", file=sys.stderr)
-    result["gradcheck"] = [gradient_check(rj.Smooth(width=5e-8), "smooth 5e-8 m"),
-                           gradient_check(rj.Switched(), "switched")]  # fmt: skip
+    result["gradcheck"] = [
+        gradient_check(rj.Smooth(width=5e-8), "smooth 5e-8 m"),
+        gradient_check(rj.Switched(), "switched"),
+    ]
 
     if not args.quick:
         print("width and kind studies ...", file=sys.stderr)
@@ -192,20 +248,37 @@ def main(argv=None):
             c = rj.Smooth(width=w)
             d = synthesize(rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=c)
             r, v = gradient_fit(d, c)
-            widths.append(dict(width=w, values=v, rel_err=rel_err(v),
-                               stderr=r.stderr.tolist(), corr=float(r.correlation[0, 1]),
-                               iterations=r.iterations, seconds=r.seconds,
-                               converged=r.converged))  # fmt: skip
+            widths.append(
+                dict(
+                    width=w,
+                    values=v,
+                    rel_err=rel_err(v),
+                    stderr=r.stderr.tolist(),
+                    corr=float(r.correlation[0, 1]),
+                    iterations=r.iterations,
+                    seconds=r.seconds,
+                    converged=r.converged,
+                )
+            )
         result["widths"] = widths
         kinds = []
         for kd in (("samples",), ("spectra",), ("orbits",), ("samples", "spectra")):
-            d = synthesize(rj.Params(**TRUE), hz, kinds=kd, noise=0.01, seed=0,
-                           contact=contact)  # fmt: skip
+            d = synthesize(
+                rj.Params(**TRUE), hz, kinds=kd, noise=0.01, seed=0, contact=contact
+            )
             r, v = gradient_fit(d, contact)
-            kinds.append(dict(kinds=list(kd), n=d.size, values=v, rel_err=rel_err(v),
-                              rel_stderr=[float(r.stderr[0] / 0.5), float(r.stderr[1] / 0.04)],
-                              corr=float(r.correlation[0, 1]), iterations=r.iterations,
-                              converged=r.converged))  # fmt: skip
+            kinds.append(
+                dict(
+                    kinds=list(kd),
+                    n=d.size,
+                    values=v,
+                    rel_err=rel_err(v),
+                    rel_stderr=[float(r.stderr[0] / 0.5), float(r.stderr[1] / 0.04)],
+                    corr=float(r.correlation[0, 1]),
+                    iterations=r.iterations,
+                    converged=r.converged,
+                )
+            )
         result["kinds"] = kinds
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -214,62 +287,154 @@ def main(argv=None):
     print(_markdown(result))
 
 
+def _row(*cells) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _table(header, rows) -> list[str]:
+    return [_row(*header), _row(*(["---"] * len(header))), *(_row(*r) for r in rows)]
+
+
 def _markdown(r) -> str:
     g, b = r["gradient"], r["baseline"]
     m = r["machine"]
+    gv, bv = g["values"], b["values"]
+    d = b["rel_diff_to_gradient"]
     lines = [
-        "# Identification benchmark: gradient (shooting + implicit AD) vs FD baseline",
+        "# Identification benchmark: gradient (shooting + implicit AD) vs FD",
         "",
         f"Date {r['date']}; command `{r['command']}`.",
-        f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, JAX device {m['device']}.",
+        f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, "
+        f"JAX device {m['device']}.",
         "Versions: " + ", ".join(f"{k} {v}" for k, v in r["versions"].items()) + ".",
         "",
-        "Problem: truth mu=0.5, beta=0.04; start mu=0.25, beta=0.08; lateral model, smooth",
-        f"contact 5e-8 m; speeds s={list(r['problem']['s'])} (period 1); measurements "
-        f"{r['problem']['kinds']}, 1 % noise.",
+        "Problem: truth mu=0.5, beta=0.04; start mu=0.25, beta=0.08; lateral model,",
+        f"smooth contact 5e-8 m; speeds s={list(r['problem']['s'])} (period 1); "
+        f"measurements {r['problem']['kinds']}, 1 % noise.",
         "",
-        "| method | mu | beta | rel. err mu | rel. err beta | iterations | simulations / evals | compile+run s | warm run s |",
-        "|---|---|---|---|---|---|---|---|---|",
-        f"| rubjax identify (LM, implicit AD) | {g['values']['mu']:.5f} | {g['values']['beta']:.6f} "
-        f"| {g['rel_err']['mu']:.2e} | {g['rel_err']['beta']:.2e} | {g['iterations']} "
-        f"| {g['evaluations']} residual+Jacobian evals | {g['total_s']:.2f} | {g['warm_total_s']:.2f} |",
-        f"| scipy least_squares, 2-point FD, {r['command'].count('baseline') and ''}forward sims from rest "
-        f"| {b['values']['mu']:.5f} | {b['values']['beta']:.6f} | {b['rel_err']['mu']:.2e} "
-        f"| {b['rel_err']['beta']:.2e} | {b['njev']} Jacobians | {b['nfev']} + {2 * b['njev']} FD = {b['sims']} "
-        f"| {b['total_s']:.2f} | {b['run_s']:.2f} |",
+        *_table(
+            [
+                "method",
+                "mu",
+                "beta",
+                "rel. err mu",
+                "rel. err beta",
+                "iterations",
+                "simulations / evals",
+                "compile+run s",
+                "warm run s",
+            ],
+            [
+                [
+                    "rubjax identify (LM, implicit AD)",
+                    f"{gv['mu']:.5f}",
+                    f"{gv['beta']:.6f}",
+                    f"{g['rel_err']['mu']:.2e}",
+                    f"{g['rel_err']['beta']:.2e}",
+                    g["iterations"],
+                    f"{g['evaluations']} residual+Jacobian evals",
+                    f"{g['total_s']:.2f}",
+                    f"{g['warm_total_s']:.2f}",
+                ],
+                [
+                    f"scipy least_squares, FD, {r['baseline_revs']} revs from rest",
+                    f"{bv['mu']:.5f}",
+                    f"{bv['beta']:.6f}",
+                    f"{b['rel_err']['mu']:.2e}",
+                    f"{b['rel_err']['beta']:.2e}",
+                    f"{b['njev']} Jacobians",
+                    f"{b['nfev']} + {2 * b['njev']} FD = {b['sims']}",
+                    f"{b['total_s']:.2f}",
+                    f"{b['run_s']:.2f}",
+                ],
+            ],
+        ),
         "",
-        f"Wall-time ratio baseline / gradient: {r['ratio_total']:.1f}x including compilation, "
-        f"{r['ratio_warm']:.1f}x warm (compiled) runs. The two optima differ by "
-        f"{b['rel_diff_to_gradient']['mu']:.1e} (mu) and {b['rel_diff_to_gradient']['beta']:.1e} (beta) relative.",
-        f"Gradient fit: stderr mu {g['stderr']['mu']:.2e}, beta {g['stderr']['beta']:.2e}; "
-        f"(fit - truth)/stderr = {g['z']['mu']:+.2f}, {g['z']['beta']:+.2f}; correlation "
-        f"{g['correlation']:+.2f}; sigma {g['sigma']:.4f}; converged {g['converged']}, "
-        f"largest Floquet multiplier {g['max_multiplier']:.3f}.",
+        f"Wall-time ratio baseline / gradient: {r['ratio_total']:.1f}x including "
+        f"compilation, {r['ratio_warm']:.1f}x warm (compiled) runs. The two optima "
+        f"differ by {d['mu']:.1e} (mu) and {d['beta']:.1e} (beta) relative.",
+        f"Gradient fit: stderr mu {g['stderr']['mu']:.2e}, beta "
+        f"{g['stderr']['beta']:.2e}; (fit - truth)/stderr = {g['z']['mu']:+.2f}, "
+        f"{g['z']['beta']:+.2f}; correlation {g['correlation']:+.2f}; sigma "
+        f"{g['sigma']:.4f}; converged {g['converged']}, largest Floquet multiplier "
+        f"{g['max_multiplier']:.3f}.",
         "",
         "## Gradient check: AD (implicit) vs central FD, relative error per component",
         "",
-        "| contact | h (relative) | mu | beta |",
-        "|---|---|---|---|",
+        *_table(
+            ["contact", "h (relative)", "mu", "beta"],
+            [
+                [
+                    gc["contact"],
+                    f"{row['h']:.0e}",
+                    f"{row['rel_mu']:.1e}",
+                    f"{row['rel_beta']:.1e}",
+                ]
+                for gc in r["gradcheck"]
+                for row in gc["rows"]
+            ],
+        ),
+        "",
+        "Roughness of dL/dmu along a line of 41 beta values within ±0.2 % "
+        "(max |second difference| / max |dL/dmu|): "
+        + ", ".join(
+            f"{gc['contact']}: {gc['roughness_dmu']:.1e}" for gc in r["gradcheck"]
+        )
+        + ".",
     ]
-    for gc in r["gradcheck"]:
-        for row in gc["rows"]:
-            lines.append(f"| {gc['contact']} | {row['h']:.0e} | {row['rel_mu']:.1e} | {row['rel_beta']:.1e} |")
-    lines.append("")
-    lines.append("Roughness of dL/dmu along a line of 41 beta values within ±0.2 % "
-                 "(max |second difference| / max |dL/dmu|): "
-                 + ", ".join(f"{gc['contact']}: {gc['roughness_dmu']:.1e}" for gc in r["gradcheck"]) + ".")
     if "widths" in r:
-        lines += ["", "## Contact width", "", "| width m | rel. err mu | rel. err beta | stderr mu | stderr beta | corr | iterations | s |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for w in r["widths"]:
-            lines.append(f"| {w['width']:.0e} | {w['rel_err']['mu']:.1e} | {w['rel_err']['beta']:.1e} "
-                         f"| {w['stderr'][0]:.1e} | {w['stderr'][1]:.1e} | {w['corr']:+.2f} | {w['iterations']} | {w['seconds']:.1f} |")
-        lines += ["", "## Which measurements constrain what", "",
-                  "| kinds | numbers | rel. err mu | rel. err beta | rel. stderr mu | rel. stderr beta | corr |",
-                  "|---|---|---|---|---|---|---|"]
-        for k in r["kinds"]:
-            lines.append(f"| {'+'.join(k['kinds'])} | {k['n']} | {k['rel_err']['mu']:.1e} | {k['rel_err']['beta']:.1e} "
-                         f"| {k['rel_stderr'][0]:.1e} | {k['rel_stderr'][1]:.1e} | {k['corr']:+.2f} |")
+        lines += ["", "## Contact width", ""]
+        lines += _table(
+            [
+                "width m",
+                "rel. err mu",
+                "rel. err beta",
+                "stderr mu",
+                "stderr beta",
+                "corr",
+                "iterations",
+                "s",
+            ],
+            [
+                [
+                    f"{w['width']:.0e}",
+                    f"{w['rel_err']['mu']:.1e}",
+                    f"{w['rel_err']['beta']:.1e}",
+                    f"{w['stderr'][0]:.1e}",
+                    f"{w['stderr'][1]:.1e}",
+                    f"{w['corr']:+.2f}",
+                    w["iterations"],
+                    f"{w['seconds']:.1f}",
+                ]
+                for w in r["widths"]
+            ],
+        )
+        lines += ["", "## Which measurements constrain what", ""]
+        lines += _table(
+            [
+                "kinds",
+                "numbers",
+                "rel. err mu",
+                "rel. err beta",
+                "rel. stderr mu",
+                "rel. stderr beta",
+                "corr",
+                "converged",
+            ],
+            [
+                [
+                    "+".join(k["kinds"]),
+                    k["n"],
+                    f"{k['rel_err']['mu']:.1e}",
+                    f"{k['rel_err']['beta']:.1e}",
+                    f"{k['rel_stderr'][0]:.1e}",
+                    f"{k['rel_stderr'][1]:.1e}",
+                    f"{k['corr']:+.2f}",
+                    k["converged"],
+                ]
+                for k in r["kinds"]
+            ],
+        )
     return "\n".join(lines) + "\n"
 
 

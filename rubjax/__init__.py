@@ -10,9 +10,23 @@ import jax
 # of nearly equal numbers, so float64 is the default (documented in the README).
 jax.config.update("jax_enable_x64", True)
 
+from . import _plot as plot  # noqa: E402
 from ._contact import AbstractContact, Smooth, Switched  # noqa: E402
+
+# identification (issue 5)
+from ._identify import (  # noqa: E402
+    IdentifyResult,
+    Measurements,
+    identify,
+    load_measurements,
+    make_loss,
+    save_measurements,
+    synthesize,
+)
 from ._params import Coefficients, Params  # noqa: E402
-from ._rk4 import RK4  # noqa: E402
+from ._results import SweepResult  # noqa: E402
+from ._rk4 import RK4, TableauRK4  # noqa: E402
+from ._shooting import PeriodicOrbit, ShootingError, detect_period, periodic_orbit  # noqa: E402
 from ._solve import (  # noqa: E402
     Adaptive,
     FixedStep,
@@ -22,10 +36,8 @@ from ._solve import (  # noqa: E402
     simulate,
     steps_per_rev,
 )
-from ._vector_field import AbstractModel, Lateral, Torsional  # noqa: E402
-from ._results import SweepResult  # noqa: E402
 from ._sweep import sweep  # noqa: E402
-from . import _plot as plot  # noqa: E402
+from ._vector_field import AbstractModel, Lateral, Torsional  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -38,6 +50,7 @@ __all__ = [
     "Lateral",
     "Params",
     "RK4",
+    "TableauRK4",
     "Smooth",
     "Solution",
     "Status",
@@ -49,4 +62,16 @@ __all__ = [
     "steps_per_rev",
     "sweep",
     "plot",
+    # identification (issue 5)
+    "IdentifyResult",
+    "Measurements",
+    "PeriodicOrbit",
+    "ShootingError",
+    "detect_period",
+    "identify",
+    "load_measurements",
+    "make_loss",
+    "periodic_orbit",
+    "save_measurements",
+    "synthesize",
 ]

@@ -1,13 +1,17 @@
 """Chunk checkpoints for long sweeps: finished work survives a kill.
 
-A checkpoint folder holds `manifest.json` (what is being computed) and one
-`chunk_NNNNN.npz` per finished chunk, each written atomically. Resuming
-checks that the manifest describes the same computation before it trusts any
-chunk, so a folder can never silently mix two different sweeps.
+A checkpoint folder holds `manifest.json` (what is being computed, and how it
+is cut into chunks) and one `chunk_NNNNN.npz` per finished chunk, each written
+atomically (`_io.atomic_path`), so a kill at any moment leaves only complete
+chunks under their final names. Resuming checks that the manifest describes
+the same computation and the same chunking before it trusts any chunk, and
+checks each chunk's points and shapes as it loads it, so a folder can never
+silently mix two different sweeps.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 from pathlib import Path
@@ -17,6 +21,8 @@ import numpy as np
 from . import _io
 
 __all__ = ["ChunkStore"]
+
+MANIFEST = "manifest.json"
 
 
 def _fingerprint(meta: dict, grid: dict[str, np.ndarray]) -> str:
@@ -29,17 +35,36 @@ def _fingerprint(meta: dict, grid: dict[str, np.ndarray]) -> str:
 
 
 class ChunkStore:
-    """Saves and loads finished chunks of one sweep in a folder."""
+    """Saves and loads finished chunks of one sweep in a folder.
 
-    def __init__(self, folder, meta: dict, grid: dict, *, resume: bool):
+    Args:
+        folder: the checkpoint folder (created if missing).
+        meta: the sweep's metadata (what determines the numbers).
+        grid: the swept axes, name -> values.
+        resume: continue a sweep already in `folder`; without it an existing
+            manifest is an error (so one folder never silently holds two runs).
+        chunk_size: points per chunk; a resumed sweep must use the one its
+            chunks were cut with, since chunk k holds different points otherwise.
+    """
+
+    def __init__(self, folder, meta: dict, grid: dict, *, resume: bool,
+                 chunk_size: int | None = None):  # fmt: skip
         self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ValueError(
+                f"checkpoint {str(self.folder)!r} exists and is not a folder"
+            )
         self.fingerprint = _fingerprint(meta, grid)
-        manifest = self.folder / "manifest.json"
+        manifest = self.folder / MANIFEST
         if manifest.exists():
             try:
                 old = json.loads(manifest.read_text())
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, UnicodeDecodeError):
                 raise ValueError(f"checkpoint {str(manifest)!r} is damaged") from None
+            if not isinstance(old, dict) or "fingerprint" not in old:
+                raise ValueError(
+                    f"{str(manifest)!r} is not a rubjax checkpoint manifest"
+                )
             if not resume:
                 raise ValueError(
                     f"checkpoint folder {str(self.folder)!r} already holds a sweep; "
@@ -50,10 +75,35 @@ class ChunkStore:
                     f"checkpoint folder {str(self.folder)!r} holds a different sweep "
                     "(other parameters, grid or protocol); refusing to mix them"
                 )
+            if (
+                chunk_size is not None
+                and old.get("chunk_size", chunk_size) != chunk_size
+            ):
+                raise ValueError(
+                    f"checkpoint folder {str(self.folder)!r} was cut into chunks of "
+                    f"{old['chunk_size']} points; resume with chunk_size="
+                    f"{old['chunk_size']} (--chunk-size), not {chunk_size}"
+                )
+            self._remove_stale_temporaries()
         else:
+            if resume and self.folder.is_dir() and any(self.folder.glob("chunk_*.npz")):
+                raise ValueError(
+                    f"checkpoint folder {str(self.folder)!r} has chunks but no manifest"
+                )
             self.folder.mkdir(parents=True, exist_ok=True)
+            doc = {
+                "fingerprint": self.fingerprint,
+                "chunk_size": chunk_size,
+                "meta": meta,
+            }
             with _io.atomic_path(manifest) as tmp:
-                tmp.write_text(json.dumps({"fingerprint": self.fingerprint, "meta": meta}))
+                tmp.write_text(json.dumps(doc))
+
+    def _remove_stale_temporaries(self) -> None:
+        """Delete temporary files a killed writer left (never a finished chunk)."""
+        for p in self.folder.glob(f"{_io.TMP_PREFIX}chunk_*{_io.TMP_SUFFIX}"):
+            with contextlib.suppress(OSError):
+                p.unlink()
 
     def _path(self, index: int) -> Path:
         return self.folder / f"chunk_{index:05d}.npz"
@@ -68,10 +118,28 @@ class ChunkStore:
                      status=status, final=final)  # fmt: skip
 
     def load(self, index: int, points):
-        arrays, meta = _io.load_npz(self._path(index),
-                                    required=("points", "samples", "status", "final"))  # fmt: skip
-        if meta.get("fingerprint") != self.fingerprint or not np.array_equal(
-            arrays["points"], points
-        ):
-            raise ValueError(f"checkpoint chunk {str(self._path(index))!r} does not match")
-        return arrays["samples"], arrays["status"], arrays["final"]
+        """The (samples, status, final) of chunk `index`, checked against `points`."""
+        path = self._path(index)
+        try:
+            arrays, meta = _io.load_npz(
+                path, required=("points", "samples", "status", "final")
+            )
+        except ValueError as err:
+            raise ValueError(
+                f"checkpoint chunk is unusable: {err}; delete it to recompute"
+            ) from None
+        points = np.asarray(points)
+        n = len(points)
+        samples, status, final = arrays["samples"], arrays["status"], arrays["final"]
+        if meta.get("fingerprint") != self.fingerprint or meta.get("chunk") != index:
+            raise ValueError(f"checkpoint chunk {str(path)!r} belongs to another sweep")
+        if not np.array_equal(arrays["points"], points):
+            raise ValueError(f"checkpoint chunk {str(path)!r} holds other grid points")
+        if (samples.ndim != 3 or samples.shape[0] != n or status.shape != (n,)
+                or final.shape != (n, samples.shape[-1]) or status.dtype.kind not in "iu"):  # fmt: skip
+            raise ValueError(
+                f"checkpoint chunk {str(path)!r} has inconsistent shapes "
+                f"(samples {samples.shape}, status {status.shape}, final {final.shape} "
+                f"for {n} points); delete it to recompute"
+            )
+        return samples, status, final

@@ -15,12 +15,30 @@ import jax
 import numpy as np
 
 __all__ = [
+    "MAX_STEPS_PER_REV",
+    "MAX_STEPS_PER_RUN",
+    "S_MAX",
     "check_choice",
+    "check_grid",
     "check_int",
     "check_real",
-    "check_grid",
+    "check_step_budget",
     "unknown_name_error",
 ]
+
+#: The speed range the fixed-step policy handles (docs/reliability.md).
+#: Low s: the step count per revolution grows like 1/s (144/s for Table 1), so a
+#: revolution needing more than 2**20 steps (s < 1.4e-4 for Table 1) is refused
+#: rather than left to run for hours; one run is also capped at 2**31 - 1 steps
+#: (the engine's int32 counters).
+MAX_STEPS_PER_REV = 2**20
+MAX_STEPS_PER_RUN = 2**31 - 1
+#: High s: above s ~ 18 (Table 1) the policy's floor of 8 steps per revolution
+#: is what resolves the unbalance forcing, and the forced response of a linear
+#: rotor drifts from its closed form by 5e-4 (s = 10), 1.3e-3 (s = 20) and
+#: 2.5e-3 (s = 50). s is capped at 20 (five times the paper's top speed) unless
+#: the step count per revolution is given explicitly.
+S_MAX = 20.0
 
 
 def unknown_name_error(kind: str, name: str, valid: Iterable[str]) -> ValueError:
@@ -73,9 +91,7 @@ def check_real(
         raise TypeError(
             f"{name!r} must be a real number, got {type(value).__name__} {value!r}"
         ) from None
-    rng = (
-        f"{'[' if lo_inclusive else '('}{lo:g}, {hi:g}{']' if hi_inclusive else ')'}"
-    )
+    rng = f"{'[' if lo_inclusive else '('}{lo:g}, {hi:g}{']' if hi_inclusive else ')'}"
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name!r} must be finite, got {value!r}; allowed {rng}")
     ok = (arr >= lo if lo_inclusive else arr > lo) & (
@@ -107,3 +123,36 @@ def check_grid(name: str, values) -> np.ndarray:
             f"grid {name!r} contains duplicate values, e.g. {uniq[counts > 1][0]:g}"
         )
     return arr
+
+
+def check_step_budget(s, n_steps, n_rev: int, *, explicit: bool = False) -> None:
+    """Refuse speeds the fixed-step policy cannot handle (concrete values).
+
+    Args:
+        s: speed ratio(s), scalar or (P,).
+        n_steps: steps per revolution at each s (same shape, broadcastable).
+        n_rev: revolutions per run.
+        explicit: the step count was given by the caller (lifts the S_MAX cap).
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    n = np.broadcast_to(np.asarray(n_steps, dtype=np.int64), s.shape)
+    if not explicit and np.any(s > S_MAX):
+        raise ValueError(
+            f"'s' must be at most {S_MAX:g} for the fixed-step policy, got "
+            f"{float(s.max()):g}: beyond it 8 steps per revolution under-resolve "
+            "the unbalance forcing (pass steps_per_rev=N to take charge of the step)"
+        )
+    i = int(np.argmax(n))
+    if n[i] > MAX_STEPS_PER_REV:
+        s_min = float(s[i]) * float(n[i]) / MAX_STEPS_PER_REV
+        raise ValueError(
+            f"'s'={float(s[i]):g} needs {int(n[i])} steps per revolution (limit "
+            f"{MAX_STEPS_PER_REV}); the lowest s these parameters allow is about "
+            f"{s_min:.2g}"
+        )
+    if int(n[i]) * n_rev > MAX_STEPS_PER_RUN:
+        raise ValueError(
+            f"'s'={float(s[i]):g} needs {int(n[i])} steps per revolution; {n_rev} "
+            f"revolutions exceed the step budget of {MAX_STEPS_PER_RUN} steps per run: "
+            "raise the lowest s or lower 'n_rev'"
+        )

@@ -29,7 +29,9 @@ def _floats(text: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise CLIError(f"--speeds expects comma-separated numbers, got {text!r}") from None
+        raise CLIError(
+            f"--speeds expects comma-separated numbers, got {text!r}"
+        ) from None
     if not vals:
         raise CLIError("--speeds is empty")
     return vals
@@ -56,8 +58,15 @@ def _cmd_identify(args) -> int:
             truth = base.replace(mu=args.true_mu, beta=args.true_beta)
             s_vals = _floats(args.speeds)
             hz = [float(truth.omega(s)) / (2 * 3.141592653589793) for s in s_vals]
-            data = synthesize(truth, hz, kinds=kinds, noise=args.noise, seed=args.seed,
-                              model=args.model, contact=contact)  # fmt: skip
+            data = synthesize(
+                truth,
+                hz,
+                kinds=kinds,
+                noise=args.noise,
+                seed=args.seed,
+                model=args.model,
+                contact=contact,
+            )
             if args.save_data:
                 save_measurements(args.save_data, data)
         elif args.data is not None:
@@ -65,25 +74,44 @@ def _cmd_identify(args) -> int:
         else:
             raise CLIError("give --synthetic or --data FILE.npz")
         params0 = base.replace(mu=args.init_mu, beta=args.init_beta)
-        res = identify(data, params0, free=("mu", "beta"), model=args.model,
-                       contact=contact, max_iter=args.max_iter,
-                       n_warmup=args.n_warmup, verbose=not args.quiet)  # fmt: skip
+        res = identify(
+            data,
+            params0,
+            free=("mu", "beta"),
+            model=args.model,
+            contact=contact,
+            max_iter=args.max_iter,
+            n_warmup=args.n_warmup,
+            verbose=not args.quiet,
+        )
     except ShootingError as err:
         print(f"rubjax: error: {err}", file=sys.stderr)
         return 1
     out = res.to_dict()
-    out.update(model=args.model, contact=args.contact, kinds=list(data.kinds),
-               speeds_hz=data.speeds_hz.tolist(), period=data.period)  # fmt: skip
+    out.update(
+        model=args.model,
+        contact=args.contact,
+        kinds=list(data.kinds),
+        speeds_hz=data.speeds_hz.tolist(),
+        period=data.period,
+    )
     if args.synthetic:
-        out.update(true_mu=args.true_mu, true_beta=args.true_beta, noise=args.noise,
-                   speeds_s=_floats(args.speeds), seed=args.seed)  # fmt: skip
+        out.update(
+            true_mu=args.true_mu,
+            true_beta=args.true_beta,
+            noise=args.noise,
+            speeds_s=_floats(args.speeds),
+            seed=args.seed,
+        )
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"mu = {res.mu:.6g} +- {res.stderr[0]:.2g}, beta = {res.beta:.6g} "
-              f"+- {res.stderr[1]:.2g} (corr {res.correlation[0, 1]:+.2f}); "
-              f"{res.iterations} iterations, loss {res.loss:.4e}, {res.seconds:.1f} s; "
-              f"{res.message}")  # fmt: skip
+        print(
+            f"mu = {res.mu:.6g} +- {res.stderr[0]:.2g}, beta = {res.beta:.6g} "
+            f"+- {res.stderr[1]:.2g} (corr {res.correlation[0, 1]:+.2f}); "
+            f"{res.iterations} iterations, loss {res.loss:.4e}, {res.seconds:.1f} s; "
+            f"{res.message}"
+        )
     return 0 if res.converged else 1
 
 
@@ -97,34 +125,69 @@ def register(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_argument_group("data")
-    src.add_argument("--synthetic", action="store_true",
-                     help="generate noisy data from --true-mu/--true-beta")  # fmt: skip
-    src.add_argument("--data", default=None, metavar="FILE.npz", help="measurements file")
+    src.add_argument(
+        "--synthetic",
+        action="store_true",
+        help="generate noisy data from --true-mu/--true-beta",
+    )
+    src.add_argument(
+        "--data", default=None, metavar="FILE.npz", help="measurements file"
+    )
     src.add_argument("--true-mu", type=float, default=0.5)
     src.add_argument("--true-beta", type=float, default=0.04)
-    src.add_argument("--speeds", default="0.75,0.9,1.05,1.2",
-                     help="speed ratios s of the true system (synthetic data)")  # fmt: skip
-    src.add_argument("--noise", type=float, default=0.01,
-                     help="relative noise (std / RMS of each measurement)")  # fmt: skip
+    src.add_argument(
+        "--speeds",
+        default="0.75,0.9,1.05,1.2",
+        help="speed ratios s of the true system (synthetic data)",
+    )
+    src.add_argument(
+        "--noise",
+        type=float,
+        default=0.01,
+        help="relative noise (std / RMS of each measurement)",
+    )
     src.add_argument("--seed", type=int, default=0)
-    src.add_argument("--kinds", default="samples,spectra",
-                     help="synthetic measurement kinds: samples, orbits, spectra")  # fmt: skip
-    src.add_argument("--save-data", default=None, metavar="FILE.npz",
-                     help="also write the synthetic data in the --data format")  # fmt: skip
+    src.add_argument(
+        "--kinds",
+        default="samples,spectra",
+        help="synthetic measurement kinds: samples, orbits, spectra",
+    )
+    src.add_argument(
+        "--save-data",
+        default=None,
+        metavar="FILE.npz",
+        help="also write the synthetic data in the --data format",
+    )
     fit = p.add_argument_group("fit")
     fit.add_argument("--init-mu", type=float, default=0.25)
     fit.add_argument("--init-beta", type=float, default=0.08)
     fit.add_argument("--model", default="lateral", choices=("lateral", "torsional"))
     fit.add_argument("--contact", default="smooth", choices=("smooth", "switched"))
-    fit.add_argument("--width", type=float, default=None,
-                     help="smooth-contact width, m (default 5e-8)")  # fmt: skip
+    fit.add_argument(
+        "--width",
+        type=float,
+        default=None,
+        help="smooth-contact width, m (default 5e-8)",
+    )
     fit.add_argument("--max-iter", type=int, default=40)
-    fit.add_argument("--n-warmup", type=int, default=150,
-                     help="transient revolutions before the first Newton solve")  # fmt: skip
-    fit.add_argument("--rts", type=float, default=None, help="relative torsional stiffness")
+    fit.add_argument(
+        "--n-warmup",
+        type=int,
+        default=150,
+        help="transient revolutions before the first Newton solve",
+    )
+    fit.add_argument(
+        "--rts", type=float, default=None, help="relative torsional stiffness"
+    )
     fit.add_argument("--kt-length", default="shaft", choices=("shaft", "half"))
-    fit.add_argument("--set", action="append", metavar="NAME=VALUE",
-                     help="fix another physical parameter (Table 1 names)")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    fit.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="fix another physical parameter (Table 1 names)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object on stdout"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=_cmd_identify)

@@ -7,9 +7,12 @@ import time
 
 import numpy as np
 
-from .cli import CLIError, add_common, contact_from_args, params_from_args
+from .cli import CLIError, add_common, check_out, contact_from_args, params_from_args
 
 __all__ = ["register"]
+
+#: the sweep's default chunk size (kept here so that --help needs no JAX import)
+DEFAULT_CHUNK = 4096
 
 
 def _values(args) -> np.ndarray:
@@ -19,7 +22,9 @@ def _values(args) -> np.ndarray:
         try:
             return np.array([float(v) for v in args.values.split(",") if v.strip()])
         except ValueError:
-            raise CLIError(f"--values must be numbers separated by commas, got {args.values!r}") from None
+            raise CLIError(
+                f"--values must be numbers separated by commas, got {args.values!r}"
+            ) from None
     if None in (args.start, args.stop, args.num):
         raise CLIError("give --values V1,V2,... or all of --start, --stop and --num")
     if args.num < 1:
@@ -44,6 +49,7 @@ def _cmd_sweep(args) -> int:
     from ._solve import FixedStep, make_model
     from ._sweep import sweep
 
+    check_out(args.out, (".npz", ".nc"))
     values = _values(args)
     params = params_from_args(args)
     model = make_model(args.model, contact_from_args(args), args.equations)
@@ -54,7 +60,8 @@ def _cmd_sweep(args) -> int:
     r = sweep(params, {args.param: values}, s=s, model=model, mode=args.mode,
               direction=args.direction, n_rev=args.n_rev, n_keep=args.n_keep,
               method=FixedStep(steps_per_period=args.steps_per_period),
-              checkpoint=args.checkpoint, resume=args.resume, devices=args.devices)  # fmt: skip
+              checkpoint=args.checkpoint, resume=args.resume, devices=args.devices,
+              chunk_size=args.chunk_size)  # fmt: skip
     r.save(args.out)
     print(f"{model.name} sweep over {args.param}: {len(values)} points in "
           f"{time.perf_counter() - t0:.1f} s -> {args.out}")  # fmt: skip
@@ -85,7 +92,9 @@ def _cmd_figure4(args) -> int:
 
     t0 = time.perf_counter()
     r = figure4(args.out, **_figure_kwargs(args))
-    print(f"figure 4: {time.perf_counter() - t0:.1f} s -> {args.out}/figure4.npz, figure4.png")
+    print(
+        f"figure 4: {time.perf_counter() - t0:.1f} s -> {args.out}/figure4.npz, figure4.png"
+    )
     return _report_status(r.status, "figure 4", args.keep_going)
 
 
@@ -104,28 +113,42 @@ def _add_run_options(p, *, checkpoint_default=None):
 
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="a 1-D parameter sweep -> Poincaré samples (.npz)")
-    p.add_argument("--param", required=True, help="parameter to sweep: s, rts, mu, beta, ...")
+    p.add_argument(
+        "--param", required=True, help="parameter to sweep: s, rts, mu, beta, ..."
+    )
     p.add_argument("--values", help="comma-separated values")
     p.add_argument("--start", type=float)
     p.add_argument("--stop", type=float)
     p.add_argument("--num", type=int)
-    p.add_argument("--s", type=float, default=None, help="speed ratio when not swept (1.0)")
-    p.add_argument("--mode", default="independent", choices=("independent", "continuation"))
+    p.add_argument(
+        "--s", type=float, default=None, help="speed ratio when not swept (1.0)"
+    )
+    p.add_argument(
+        "--mode", default="independent", choices=("independent", "continuation")
+    )
     p.add_argument("--direction", default="up", choices=("up", "down"))
     p.add_argument("--devices", type=int, default=None, help="JAX devices to use")
+    p.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK,
+                   help=f"points per chunk, the unit of --checkpoint (default {DEFAULT_CHUNK})")  # fmt: skip
     add_common(p)
     _add_run_options(p)
     p.add_argument("--out", required=True, help="output .npz (or .nc) file")
     p.set_defaults(func=_cmd_sweep)
 
     for name, func, text in (
-        ("figure3", _cmd_figure3, "the paper's Figure 3 (both models, 407 speeds) and orbits"),
+        (
+            "figure3",
+            _cmd_figure3,
+            "the paper's Figure 3 (both models, 407 speeds) and orbits",
+        ),
         ("figure4", _cmd_figure4, "the paper's Figure 4 (s = 2.5, RTS 0.01..5.00)"),
         ("figures", _cmd_figures, "Figures 3 and 4"),
     ):
         p = sub.add_parser(name, help=text)
         add_common(p, model=False)
-        p.add_argument("--reduced", action="store_true", help="thinned grids (quick look)")
+        p.add_argument(
+            "--reduced", action="store_true", help="thinned grids (quick look)"
+        )
         _add_run_options(p)
         p.add_argument("--out", required=True, help="output folder")
         p.set_defaults(func=func)

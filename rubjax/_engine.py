@@ -5,18 +5,27 @@ like 1/s, so a point at s = 0.04 needs ~100x the steps of one at s = 4. A
 plain `vmap` over the grid makes every lane wait for the slowest point. Here
 each *lane* instead owns a queue of points, packed so that all lanes carry
 about the same number of steps (longest-processing-time first); a lane moves
-on to its next point the moment it finishes one. All lanes advance together,
-`STEP_MULTIPLE` fixed steps per loop iteration, through diffrax's
-`solver.step`.
+on to its next point as soon as it finishes one.
+
+The loop has two levels, so that the per-step work is only the RK4 stages:
+
+* a *block* of `block` iterations, each `STEP_MULTIPLE` fixed steps, touches
+  nothing but the state, the step counter and a snapshot of the state at the
+  revolution end that falls inside the block (a block is never longer than
+  the shortest revolution, so there is at most one);
+* between blocks, the bookkeeping: revolution counts, kept samples, status,
+  and moving lanes on to their next points.
+
+A lane that finishes a point mid-block runs on to the block's end on the old
+point, and the extra steps are thrown away; every point still starts at step
+0 from its own initial state, and its arithmetic (step size, step times) is
+the same as `simulate`'s, so results do not depend on the packing.
 
 Each lane touches only its own data, so the lane axis is split over JAX
 devices with `shard_map` (on a CPU, host-platform devices = cores; on a
-cluster, GPUs or hosts) with no communication inside the loop.
-
-The loop runs in segments of a bounded number of iterations, so the caller can
-report progress and save checkpoints between them. Each point's arithmetic
-(start, step size, step times) is the same as `simulate`'s, whatever lane or
-position it lands in, so results do not depend on the packing.
+cluster, GPUs or hosts) with no communication inside the loop. The loop runs
+in segments of a bounded number of blocks, so the caller can report progress
+and save checkpoints between them.
 """
 
 from __future__ import annotations
@@ -44,12 +53,14 @@ class Schedule:
     Attributes:
         queue: point index per (lane, slot), -1 for empty slots, (B, Q).
         qlen: number of points per lane, (B,).
-        n_iter: loop iterations needed (the busiest lane's steps / STEP_MULTIPLE).
+        block: iterations (of STEP_MULTIPLE steps) per block.
+        n_blocks: blocks the busiest lane needs.
     """
 
     queue: np.ndarray
     qlen: np.ndarray
-    n_iter: int
+    block: int
+    n_blocks: int
 
 
 def _bucket(n: int) -> int:
@@ -57,24 +68,36 @@ def _bucket(n: int) -> int:
     return 1 << max(0, int(n - 1).bit_length())
 
 
-def make_schedule(work: np.ndarray, n_lanes: int, *, chains: list[list[int]] | None = None):
+def make_schedule(
+    n_steps: np.ndarray,
+    n_rev: int,
+    n_lanes: int,
+    *,
+    chains: list[list[int]] | None = None,
+) -> Schedule:
     """Pack points onto lanes.
 
     Args:
-        work: loop iterations each point needs, (P,).
+        n_steps: steps per revolution of each point (multiples of STEP_MULTIPLE), (P,).
+        n_rev: revolutions per point.
         n_lanes: number of lanes (a multiple of the device count).
         chains: if given, each chain is one lane's queue in order (continuation
             sweeps, where a point starts from the previous point's final state).
     """
+    iters_per_rev = np.asarray(n_steps) // STEP_MULTIPLE
+    block = int(max(1, np.min(iters_per_rev)))
+    # Blocks per point: a point starts at a block boundary and ends in the
+    # block holding its last revolution end.
+    blocks = -(-(n_rev * iters_per_rev) // block)
     if chains is None:
         # Longest-processing-time first: the classic 4/3-optimal greedy packing.
-        order = np.argsort(-work, kind="stable")
+        order = np.argsort(-blocks, kind="stable")
         heap = [(0, lane) for lane in range(n_lanes)]
         lanes: list[list[int]] = [[] for _ in range(n_lanes)]
         for p in order:
             load, lane = heapq.heappop(heap)
             lanes[lane].append(int(p))
-            heapq.heappush(heap, (load + int(work[p]), lane))
+            heapq.heappush(heap, (load + int(blocks[p]), lane))
     else:
         lanes = [list(c) for c in chains] + [[] for _ in range(n_lanes - len(chains))]
     q = _bucket(max(len(lane) for lane in lanes))
@@ -82,8 +105,8 @@ def make_schedule(work: np.ndarray, n_lanes: int, *, chains: list[list[int]] | N
     for i, lane in enumerate(lanes):
         queue[i, : len(lane)] = lane
     qlen = np.array([len(lane) for lane in lanes], dtype=np.int32)
-    n_iter = max(int(sum(work[p] for p in lane)) for lane in lanes)
-    return Schedule(queue=queue, qlen=qlen, n_iter=n_iter)
+    n_blocks = max(int(sum(blocks[p] for p in lane)) for lane in lanes)
+    return Schedule(queue=queue, qlen=qlen, block=block, n_blocks=n_blocks)
 
 
 def _lane_inputs(schedule: Schedule, coeffs: Coefficients, n_steps: np.ndarray):
@@ -94,10 +117,10 @@ def _lane_inputs(schedule: Schedule, coeffs: Coefficients, n_steps: np.ndarray):
     return lane_c, lane_n
 
 
-def _init_carry(schedule, n_keep, n_state, y0):
+def _init_carry(schedule: Schedule, n_keep: int, n_state: int, y0):
     b, q = schedule.queue.shape
     return dict(
-        y=jnp.asarray(y0, dtype=float),  # (B, n)
+        y=jnp.asarray(y0, dtype=float).T,  # (n, B): component-major, see `_segment`
         k=jnp.zeros(b, jnp.int32),  # step within the revolution
         rev=jnp.zeros(b, jnp.int32),  # revolutions done in the current point
         q=jnp.zeros(b, jnp.int32),  # slot of the current point
@@ -105,78 +128,85 @@ def _init_carry(schedule, n_keep, n_state, y0):
         out=jnp.full((b, q, n_keep, n_state), jnp.nan),  # kept samples
         status=jnp.full((b, q), -1, jnp.int32),  # -1: not finished
         final=jnp.full((b, q, n_state), jnp.nan),  # state at the point's end
-        iters=jnp.zeros((), jnp.int32),
     )
 
 
-def _segment(model, solver, n_rev, n_keep, carry_state, lane_c, lane_n, qlen, carry, n_iter):
-    """Advance every lane by `n_iter` loop iterations (runs on one device's lanes)."""
+def _segment(model, solver, n_rev, n_keep, carry_state, block, lane_c, lane_n, qlen,
+             carry, n_blocks):  # fmt: skip
+    """Advance every lane by `n_blocks` blocks (runs on one device's lanes)."""
     term = diffrax.ODETerm(model)
-    b = qlen.shape[0]
+    b, n_slots = lane_n.shape
     lanes = jnp.arange(b)
     n_trans = n_rev - n_keep
 
     def step(t0, h, y, c):
         # Component-major state (n_state, B): the vector field broadcasts over
-        # the lanes directly, which XLA:CPU fuses into one loop per stage; a
-        # vmapped (B, n_state) layout measured ~3x slower per lane-step.
+        # the lanes directly, which XLA:CPU fuses far better than a vmapped
+        # (B, n_state) layout (benchmarks/results/designs.md).
         st = solver.init(term, t0, t0 + h, y, c)
         y1, _, _, _, _ = solver.step(term, t0, t0 + h, y, c, st, made_jump=False)
         return y1
 
-    def body(_, cr):
-        q = jnp.minimum(cr["q"], lane_n.shape[1] - 1)
-        active = cr["q"] < qlen
+    def one_block(cr):
+        q = jnp.minimum(cr["q"], n_slots - 1)
         c = jax.tree_util.tree_map(lambda a: a[lanes, q], lane_c)
         n = lane_n[lanes, q]
         h = (2.0 * jnp.pi / c.Omega) / n
-        y = cr["y"].T
-        for j in range(STEP_MULTIPLE):  # unrolled: bookkeeping once per block
-            y = step((cr["k"] + j) * h, h, y, c)
-        y = y.T
-        k = cr["k"] + STEP_MULTIPLE
-        end_rev = k >= n
-        rev = cr["rev"] + end_rev
-        k = jnp.where(end_rev, 0, k)
-        # Status is judged at revolution ends, as in `simulate`.
-        r = jnp.sqrt(y[:, 0] ** 2 + (y[:, 1] - c.delta) ** 2)
-        finite = jnp.all(jnp.isfinite(y), axis=1)
+
+        def body(_, inner):
+            y, k, snap, hit = inner
+            for j in range(STEP_MULTIPLE):  # unrolled
+                y = step((k + j) * h, h, y, c)
+            k = k + STEP_MULTIPLE
+            end = k >= n
+            return y, jnp.where(end, 0, k), jnp.where(end, y, snap), hit | end
+
+        y, k, snap, hit = jax.lax.fori_loop(
+            0, block, body, (cr["y"], cr["k"], cr["y"], jnp.zeros(b, bool))
+        )
+        # Bookkeeping, once per block.
+        active = cr["q"] < qlen
+        snap_t = snap.T  # (B, n)
+        rev = cr["rev"] + hit
+        r = jnp.sqrt(snap_t[:, 0] ** 2 + (snap_t[:, 1] - c.delta) ** 2)
+        finite = jnp.all(jnp.isfinite(snap_t), axis=1)
         code = jnp.where(~finite, Status.NONFINITE,
                          jnp.where(r > DIVERGENCE_RADII * c.R0, Status.DIVERGED, 0))  # fmt: skip
-        bad = jnp.where(end_rev & (cr["bad"] == 0), code, cr["bad"])
-        record = active & end_rev & (rev > n_trans)
-        slot = jnp.where(record, q, lane_n.shape[1])  # out of bounds -> dropped
-        out = cr["out"].at[lanes, slot, rev - n_trans - 1].set(y, mode="drop")
-        done = active & end_rev & (rev >= n_rev)
-        dslot = jnp.where(done, q, lane_n.shape[1])
+        bad = jnp.where(hit & (cr["bad"] == 0), code, cr["bad"])
+        record = active & hit & (rev > n_trans)
+        slot = jnp.where(record, q, n_slots)  # out of bounds -> dropped
+        out = cr["out"].at[lanes, slot, rev - n_trans - 1].set(snap_t, mode="drop")
+        done = active & hit & (rev >= n_rev)
+        dslot = jnp.where(done, q, n_slots)
         status = cr["status"].at[lanes, dslot].set(bad, mode="drop")
-        final = cr["final"].at[lanes, dslot].set(y, mode="drop")
-        nxt = jnp.where(done[:, None], y if carry_state else jnp.zeros_like(y), y)
+        final = cr["final"].at[lanes, dslot].set(snap_t, mode="drop")
+        # The next point starts at step 0 from rest, or from where this ended.
+        restart = snap if carry_state else jnp.zeros_like(y)
+        y = jnp.where(done | ~active, restart, y)
         return dict(
-            y=nxt,
-            k=k,
+            y=y,
+            k=jnp.where(done, 0, k),
             rev=jnp.where(done, 0, rev),
             q=cr["q"] + done,
             bad=jnp.where(done, 0, bad),
             out=out,
             status=status,
             final=final,
-            iters=cr["iters"] + 1,
         )
 
-    return jax.lax.fori_loop(0, n_iter, body, carry)
+    return jax.lax.fori_loop(0, n_blocks, lambda _, cr: one_block(cr), carry)
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled_segment(model, solver, n_rev, n_keep, carry_state, n_devices):
+def _compiled_segment(model, solver, n_rev, n_keep, carry_state, block, n_devices):
     """The jitted segment function, sharded over `n_devices` along the lanes."""
-    fn = functools.partial(_segment, model, solver, n_rev, n_keep, carry_state)
+    fn = functools.partial(_segment, model, solver, n_rev, n_keep, carry_state, block)
     if n_devices == 1:
         return jax.jit(fn)
     mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
     lane = PartitionSpec("lanes")
-    carry_spec = dict(y=lane, k=lane, rev=lane, q=lane, bad=lane, out=lane,
-                      status=lane, final=lane, iters=PartitionSpec())  # fmt: skip
+    carry_spec = dict(y=PartitionSpec(None, "lanes"), k=lane, rev=lane, q=lane, bad=lane,
+                      out=lane, status=lane, final=lane)  # fmt: skip
     sharded = jax.shard_map(
         fn,
         mesh=mesh,
@@ -199,7 +229,7 @@ def run_schedule(
     y0: np.ndarray,
     carry_state: bool,
     n_devices: int = 1,
-    segment_iters: int | None = None,
+    segment_blocks: int | None = None,
     on_segment=None,
 ):
     """Run a schedule to the end; return per-point samples, status and final states.
@@ -212,30 +242,31 @@ def run_schedule(
         y0: initial state per lane (B, n_state) (rest unless continuing).
         carry_state: start each point from the previous one's final state.
         n_devices: devices to split the lanes over.
-        segment_iters: iterations per jitted call (progress granularity).
-        on_segment: callback `f(points_done, iters_done, n_iter)` after each
+        segment_blocks: blocks per jitted call (progress granularity).
+        on_segment: callback `f(points_done, blocks_done, n_blocks)` after each
             segment; it may raise to stop.
 
     Returns:
         `(samples (P, n_keep, n), status (P,), final (P, n))` as NumPy arrays.
     """
-    fn = _compiled_segment(model, solver, n_rev, n_keep, carry_state, n_devices)
+    fn = _compiled_segment(model, solver, n_rev, n_keep, carry_state, schedule.block,
+                           n_devices)  # fmt: skip
     lane_c, lane_n = _lane_inputs(schedule, coeffs, n_steps)
     qlen = jnp.asarray(schedule.qlen)
     carry = _init_carry(schedule, n_keep, model.n_state, y0)
-    total = schedule.n_iter
-    seg = total if segment_iters is None else max(1, segment_iters)
-    done_iters = 0
-    while done_iters < total:
-        n = min(seg, total - done_iters)
+    total = schedule.n_blocks
+    seg = total if segment_blocks is None else max(1, segment_blocks)
+    done_blocks = 0
+    while done_blocks < total:
+        n = min(seg, total - done_blocks)
         carry = fn(lane_c, lane_n, qlen, carry, jnp.asarray(n, jnp.int32))
-        done_iters += n
+        done_blocks += n
         if on_segment is not None:
             points_done = int(np.sum(np.asarray(carry["status"]) >= 0))
-            on_segment(points_done, done_iters, total)
-    n_points = int(np.max(schedule.queue)) + 1
+            on_segment(points_done, done_blocks, total)
     mask = schedule.queue >= 0
     pts = schedule.queue[mask]
+    n_points = int(pts.max()) + 1
     samples = np.empty((n_points, n_keep, model.n_state))
     status = np.empty(n_points, dtype=np.int32)
     final = np.empty((n_points, model.n_state))

@@ -21,7 +21,7 @@ from ._plot import bifurcation, orbit
 from ._solve import FixedStep, make_model, simulate
 from ._sweep import sweep
 
-__all__ = ["ORBIT_SPEEDS", "figure3", "figure4", "figure3_speeds", "figure4_rts"]
+__all__ = ["ORBIT_SPEEDS", "figure3", "figure3_speeds", "figure4", "figure4_rts"]
 
 ORBIT_SPEEDS = (1.4, 2.5, 2.85, 3.85)
 
@@ -76,14 +76,18 @@ def figure3(out_dir, params: Params | None = None, *, reduced: bool = False,
 
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 7.0), sharex=True, sharey=True,
                              layout="constrained")  # fmt: skip
-    for ax, r, label in zip(axes, (lat, tor), ("(a) without torsion", "(b) with torsion")):
+    for ax, r, label in zip(
+        axes, (lat, tor), ("(a) without torsion", "(b) with torsion")
+    ):
         bifurcation(r.values, r.y, r.status, ax=ax, title=label)
     axes[0].set_xlabel("")
     _save_fig(fig, out / "figure3.png")
     plt.close(fig)
 
     orbits = {}
-    fig, axes = plt.subplots(2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained")
+    fig, axes = plt.subplots(
+        2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained"
+    )
     for j, sv in enumerate(ORBIT_SPEEDS):
         for i, name in enumerate(("lateral", "torsional")):
             sol = simulate(params, sv, model=make_model(name), n_rev=n_rev, n_keep=n_keep,

@@ -87,7 +87,9 @@ class Measurements:
     def __post_init__(self):
         sp = np.asarray(self.speeds_hz, dtype=float)
         if sp.ndim != 1 or sp.size == 0:
-            raise ValueError(f"'speeds_hz' must be a non-empty 1-D array, got shape {sp.shape}")
+            raise ValueError(
+                f"'speeds_hz' must be a non-empty 1-D array, got shape {sp.shape}"
+            )
         if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
             raise ValueError("'speeds_hz' must be finite and positive")
         object.__setattr__(self, "speeds_hz", sp)
@@ -95,7 +97,9 @@ class Measurements:
         object.__setattr__(self, "period", k)
         present = [n for n in KINDS if getattr(self, n) is not None]
         if not present:
-            raise ValueError("measurements need at least one of 'samples', 'orbits', 'spectra'")
+            raise ValueError(
+                "measurements need at least one of 'samples', 'orbits', 'spectra'"
+            )
         for name in present:
             a = np.asarray(getattr(self, name), dtype=float)
             if a.ndim != 3 or a.shape[0] != sp.size or a.shape[2] != 2:
@@ -106,7 +110,9 @@ class Measurements:
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"{name!r} contains NaN or inf")
             if name == "samples" and a.shape[1] != k:
-                raise ValueError(f"'samples' must have period={k} rows per speed, got {a.shape[1]}")
+                raise ValueError(
+                    f"'samples' must have period={k} rows per speed, got {a.shape[1]}"
+                )
             if name == "orbits" and a.shape[1] % k:
                 raise ValueError(
                     f"'orbits' length {a.shape[1]} is not a multiple of period={k}"
@@ -159,7 +165,9 @@ def load_measurements(path) -> Measurements:
     except Exception as err:
         raise ValueError(f"{str(path)!r} is not a readable .npz file ({err})") from None
     if "speeds_hz" not in arrays:
-        raise ValueError(f"{str(path)!r} lacks the array 'speeds_hz' (drive speeds, Hz)")
+        raise ValueError(
+            f"{str(path)!r} lacks the array 'speeds_hz' (drive speeds, Hz)"
+        )
     unknown = sorted(set(arrays) - {"speeds_hz", "period", *KINDS})
     if unknown:
         raise ValueError(f"{str(path)!r} has unknown arrays {unknown}")
@@ -168,9 +176,10 @@ def load_measurements(path) -> Measurements:
         raise ValueError(f"'period' must be an integer scalar, got {period!r}")
     try:
         return Measurements(
-            speeds_hz=arrays["speeds_hz"], period=int(period),
+            speeds_hz=arrays["speeds_hz"],
+            period=int(period),
             **{n: arrays[n] for n in KINDS if n in arrays},
-        )  # fmt: skip
+        )
     except (TypeError, ValueError) as err:
         raise ValueError(f"{str(path)!r}: {err}") from None
 
@@ -180,7 +189,7 @@ def load_measurements(path) -> Measurements:
 
 
 def _transform(name: str) -> str:
-    lo, _, hi, hi_inc, _, _ = PARAM_RANGES[name]
+    lo, _, hi, _, _, _ = PARAM_RANGES[name]
     if lo == 0.0 and hi == 1.0:
         return "logit"
     if lo == 0.0 and math.isinf(hi):
@@ -264,20 +273,24 @@ class _Problem(eqx.Module):
     n_steps: int = eqx.field(static=True)
     ppr: int | None = eqx.field(static=True)
     nharm: int | None = eqx.field(static=True)
+    reverse: bool = eqx.field(static=True, default=False)
 
     def params(self, theta):
-        vals = {n: _to_natural(t, theta[i]) for i, (n, t) in enumerate(
-            zip(self.free, self.transforms, strict=True))}  # fmt: skip
+        vals = {
+            n: _to_natural(t, theta[i])
+            for i, (n, t) in enumerate(zip(self.free, self.transforms, strict=True))
+        }
         return self.params0.replace(**vals)
 
     def speed_residuals(self, theta, u_guess, hz, data, weights):
         p = self.params(theta)
         c = p.coefficients(p.speed_ratio(hz))
         u, samples, orbit, res, nst, ok = periodic_core(
-            self.model, c, u_guess, self.n_steps, self.k
+            self.model, c, u_guess, self.n_steps, self.k, reverse=self.reverse
         )
-        feats = _features(samples, orbit, self.kinds, self.k, self.n_steps,
-                          self.ppr, self.nharm, data)  # fmt: skip
+        feats = _features(
+            samples, orbit, self.kinds, self.k, self.n_steps, self.ppr, self.nharm, data
+        )
         r = jnp.concatenate(
             [((feats[n] - data[n]) * weights[n]).ravel() for n in self.kinds]
         )
@@ -363,17 +376,24 @@ class IdentifyResult:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary."""
-        out: dict[str, object] = {n: float(v) for n, v in zip(self.free, self.values, strict=True)}
+        out: dict[str, object] = {
+            n: float(v) for n, v in zip(self.free, self.values, strict=True)
+        }
         out.update(
-            mu=self.mu, beta=self.beta,
+            mu=self.mu,
+            beta=self.beta,
             stderr={n: float(v) for n, v in zip(self.free, self.stderr, strict=True)},
             covariance=np.asarray(self.covariance).tolist(),
             correlation=np.asarray(self.correlation).tolist(),
-            iterations=self.iterations, evaluations=self.evaluations,
-            loss=self.loss, sigma=self.sigma, seconds=self.seconds,
-            converged=self.converged, message=self.message,
+            iterations=self.iterations,
+            evaluations=self.evaluations,
+            loss=self.loss,
+            sigma=self.sigma,
+            seconds=self.seconds,
+            converged=self.converged,
+            message=self.message,
             max_multiplier=self.max_multiplier,
-        )  # fmt: skip
+        )
         return out
 
 
@@ -381,7 +401,9 @@ class IdentifyResult:
 # setup shared by synthesize and identify
 
 
-def _fit_steps(params: Params, speeds_hz, steps_per_period: int, ppr: int | None) -> int:
+def _fit_steps(
+    params: Params, speeds_hz, steps_per_period: int, ppr: int | None
+) -> int:
     """One step count for all speeds: the slowest speed's, a multiple of ppr."""
     s = np.asarray(params.speed_ratio(np.asarray(speeds_hz)))
     n = _steps_per_rev(params, s, steps_per_period)
@@ -434,7 +456,9 @@ def synthesize(
     mdl = make_model(model, contact)
     for kd in kinds:
         if kd not in KINDS:
-            raise ValueError(f"unknown measurement kind {kd!r} (valid: {', '.join(KINDS)})")
+            raise ValueError(
+                f"unknown measurement kind {kd!r} (valid: {', '.join(KINDS)})"
+            )
     ppr = points_per_rev if "orbits" in kinds else None
     n_steps = _fit_steps(params, hz, steps_per_period, ppr)
     y, ends = _warm_states(mdl, params, hz, n_steps, n_warmup)
@@ -453,15 +477,25 @@ def synthesize(
     }
     kinds = tuple(kd for kd in KINDS if kd in kinds)
     problem = _Problem(
-        mdl, params, (), (), kinds, period, n_steps, ppr,
+        mdl,
+        params,
+        (),
+        (),
+        kinds,
+        period,
+        n_steps,
+        ppr,
         n_harmonics if "spectra" in kinds else None,
-    )  # fmt: skip
+    )
     data = {n: jnp.asarray(dummy[n]) for n in kinds}
     weights = {n: jnp.ones((hz.size, 1, 1)) for n in kinds}
-    r, _, (u, ok, _, _) = _residuals_and_jac(problem, jnp.zeros(0), y, jnp.asarray(hz),
-                                             data, weights)  # fmt: skip
+    r, _, (_, ok, _, _) = _residuals_and_jac(
+        problem, jnp.zeros(0), y, jnp.asarray(hz), data, weights
+    )
     if not np.all(np.asarray(ok)):
-        raise ShootingError(f"shooting failed at speeds {hz[~np.asarray(ok)].tolist()} Hz")
+        raise ShootingError(
+            f"shooting failed at speeds {hz[~np.asarray(ok)].tolist()} Hz"
+        )
     rng = np.random.default_rng(seed)
     out, off = {}, 0
     r = np.asarray(r)
@@ -474,17 +508,31 @@ def synthesize(
     return Measurements(hz, period, **out)
 
 
-def _setup(data, params0, free, model, contact, steps_per_period, nat=False):
+def _setup(
+    data, params0, free, model, contact, steps_per_period, nat=False, reverse=False
+):
     free = tuple(free)
     transforms = tuple("identity" if nat else _transform(n) for n in free)
     mdl = make_model(model, contact)
     hz = np.asarray(data.speeds_hz)
     n_steps = _fit_steps(params0, hz, steps_per_period, data.points_per_rev)
-    problem = _Problem(mdl, params0, free, transforms, data.kinds, data.period, n_steps,
-                       data.points_per_rev, data.n_harmonics)  # fmt: skip
+    problem = _Problem(
+        mdl,
+        params0,
+        free,
+        transforms,
+        data.kinds,
+        data.period,
+        n_steps,
+        data.points_per_rev,
+        data.n_harmonics,
+        reverse,
+    )
     dat = {n: jnp.asarray(getattr(data, n)) for n in data.kinds}
     weights = {
-        n: jnp.asarray(1.0 / np.sqrt(np.mean(getattr(data, n) ** 2, axis=(1, 2), keepdims=True)))
+        n: jnp.asarray(
+            1.0 / np.sqrt(np.mean(getattr(data, n) ** 2, axis=(1, 2), keepdims=True))
+        )
         for n in data.kinds
     }
     return problem, mdl, hz, n_steps, dat, weights
@@ -509,7 +557,7 @@ def make_loss(
     """
     params0 = Params() if params0 is None else params0
     problem, mdl, hz, n_steps, dat, weights = _setup(
-        data, params0, free, model, contact, steps_per_period, nat=True
+        data, params0, free, model, contact, steps_per_period, nat=True, reverse=True
     )
     y_warm, _ = _warm_states(mdl, params0, hz, n_steps, n_warmup)
     hz_j = jnp.asarray(hz)
@@ -573,7 +621,9 @@ def identify(
     t_start = time.perf_counter()
     params0 = Params() if params0 is None else params0
     if not isinstance(data, Measurements):
-        raise TypeError(f"'data' must be rubjax Measurements, got {type(data).__name__}")
+        raise TypeError(
+            f"'data' must be rubjax Measurements, got {type(data).__name__}"
+        )
     free = tuple(free)
     if not free:
         raise ValueError("'free' must name at least one parameter")
@@ -581,7 +631,9 @@ def identify(
         if n not in Params.NUMERIC or n == "Kt_ref":
             from ._checks import unknown_name_error
 
-            raise unknown_name_error("parameter", n, [m for m in Params.NUMERIC if m != "Kt_ref"])
+            raise unknown_name_error(
+                "parameter", n, [m for m in Params.NUMERIC if m != "Kt_ref"]
+            )
     if len(set(free)) != len(free):
         raise ValueError(f"'free' has duplicates: {free}")
     check_int("max_iter", max_iter, minimum=1)
@@ -589,11 +641,17 @@ def identify(
         data, params0, free, model, contact, steps_per_period
     )
     transforms = problem.transforms
-    theta = np.array([_to_unconstrained(t, float(getattr(params0, n)))
-                      for n, t in zip(free, transforms, strict=True)])  # fmt: skip
+    theta = np.array(
+        [
+            _to_unconstrained(t, float(getattr(params0, n)))
+            for n, t in zip(free, transforms, strict=True)
+        ]
+    )
     p_dim = theta.size
     if data.size <= p_dim:
-        raise ValueError(f"{data.size} measured numbers cannot determine {p_dim} parameters")
+        raise ValueError(
+            f"{data.size} measured numbers cannot determine {p_dim} parameters"
+        )
     k = data.period
     hz_j = jnp.asarray(hz)
 
@@ -602,8 +660,9 @@ def identify(
             print(msg, file=sys.stderr, flush=True)
 
     def evaluate(th, u0):
-        r, J, (u, ok, res, nst) = _residuals_and_jac(problem, jnp.asarray(th), u0, hz_j,
-                                                     dat, weights)  # fmt: skip
+        r, J, (u, ok, _, _) = _residuals_and_jac(
+            problem, jnp.asarray(th), u0, hz_j, dat, weights
+        )
         r = np.asarray(r).ravel()
         J = np.asarray(J).reshape(-1, p_dim)
         ok = np.asarray(ok)
@@ -634,17 +693,27 @@ def identify(
     it = 0
 
     def record(it, loss, th, lam, accepted):
-        vals = {n: float(_to_natural(t, th[i])) for i, (n, t) in
-                enumerate(zip(free, transforms, strict=True))}  # fmt: skip
-        entry = dict(iteration=it, loss=loss, values=vals, lam=lam, accepted=accepted,
-                     seconds=time.perf_counter() - t_start)  # fmt: skip
+        vals = {
+            n: float(_to_natural(t, th[i]))
+            for i, (n, t) in enumerate(zip(free, transforms, strict=True))
+        }
+        entry = dict(
+            iteration=it,
+            loss=loss,
+            values=vals,
+            lam=lam,
+            accepted=accepted,
+            seconds=time.perf_counter() - t_start,
+        )
         history.append(entry)
         if callback is not None:
             callback(entry)
-        log(f"identify: iter {it:3d} loss {loss:.6e} "
+        log(
+            f"identify: iter {it:3d} loss {loss:.6e} "
             + " ".join(f"{n}={v:.6g}" for n, v in vals.items())
             + f" lam={lam:.1e}{'' if accepted else ' (rejected)'}"
-            f" {entry['seconds']:.1f}s")  # fmt: skip
+            f" {entry['seconds']:.1f}s"
+        )
 
     record(0, loss, theta, lam, True)
     for it in range(1, max_iter + 1):
@@ -674,8 +743,11 @@ def identify(
             lam = max(lam / 3.0, 1e-12)
             record(it, loss, theta, lam, True)
             if small_step or small_gain:
-                message = "converged: " + ("step below xtol" if small_step else
-                                           "relative loss change below ftol")  # fmt: skip
+                message = "converged: " + (
+                    "step below xtol"
+                    if small_step
+                    else "relative loss change below ftol"
+                )
                 done = True
                 break
         else:
@@ -688,8 +760,12 @@ def identify(
     # Uncertainty: Gauss-Newton covariance in the natural parameters.
     p_fit = problem.params(jnp.asarray(theta))
     values = np.array([float(getattr(p_fit, n)) for n in free])
-    dnat = np.array([float(jax.grad(lambda t, tr=tr: _to_natural(tr, t))(theta[i]))
-                     for i, tr in enumerate(transforms)])  # fmt: skip
+    dnat = np.array(
+        [
+            float(jax.grad(lambda t, tr=tr: _to_natural(tr, t))(theta[i]))
+            for i, tr in enumerate(transforms)
+        ]
+    )
     J_nat = J / dnat[None, :]
     n_res = r.size
     sigma2 = float(r @ r) / max(n_res - p_dim, 1)
@@ -711,14 +787,27 @@ def identify(
         max_mult = max(max_mult, float(np.max(np.abs(np.linalg.eigvals(mono)))))
     converged = done and max_mult < 1.0
     if done and not converged:
-        message += f"; but a fitted orbit is unstable (|multiplier| {max_mult:.3f} >= 1)"
+        message += (
+            f"; but a fitted orbit is unstable (|multiplier| {max_mult:.3f} >= 1)"
+        )
     if notes:
         message += "; " + "; ".join(notes)
     seconds = time.perf_counter() - t_start
     log(f"identify: {message}; {n_eval} evaluations, {seconds:.1f} s")
     return IdentifyResult(
-        params=p_fit, free=free, values=values, stderr=stderr, covariance=cov,
-        correlation=corr, loss=loss, sigma=math.sqrt(sigma2), iterations=it,
-        evaluations=n_eval, seconds=seconds, converged=bool(converged),
-        message=message, history=tuple(history), max_multiplier=max_mult,
-    )  # fmt: skip
+        params=p_fit,
+        free=free,
+        values=values,
+        stderr=stderr,
+        covariance=cov,
+        correlation=corr,
+        loss=loss,
+        sigma=math.sqrt(sigma2),
+        iterations=it,
+        evaluations=n_eval,
+        seconds=seconds,
+        converged=bool(converged),
+        message=message,
+        history=tuple(history),
+        max_multiplier=max_mult,
+    )

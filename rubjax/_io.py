@@ -15,13 +15,21 @@ import json
 import os
 import platform
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from importlib import metadata as _md
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT_VERSION", "atomic_path", "load_npz", "metadata", "save_npz", "versions"]
+__all__ = [
+    "FORMAT_VERSION",
+    "atomic_path",
+    "load_npz",
+    "metadata",
+    "save_npz",
+    "versions",
+]
 
 #: version of the file layout; bumped when a reader could misread older files
 FORMAT_VERSION = 1
@@ -73,20 +81,41 @@ def metadata(params, *, model, method, protocol: dict, **extra) -> dict[str, obj
     return meta
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: the process's file-creation mask, read once (os.umask can only be read by setting it)
+_UMASK = _umask()
+
+#: prefix and suffix of the temporary files `atomic_path` writes (a kill can leave
+#: one behind; `ChunkStore` removes them when it resumes)
+TMP_PREFIX, TMP_SUFFIX = ".", ".tmp"
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it onto `path` on success.
 
     The rename is atomic on POSIX filesystems, so readers see either the old
-    file or the complete new one. On any error the temporary file is removed.
+    file or the complete new one. On any error (a KeyboardInterrupt included)
+    the temporary file is removed. The file is flushed to disk before the
+    rename and the folder after it, so a power cut cannot leave an empty file
+    under the final name either.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f"{TMP_PREFIX}{path.name}.", suffix=TMP_SUFFIX, dir=path.parent
+    )
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        # mkstemp creates the file 0600; give it the mode a plain open() would.
+        os.chmod(tmp_path, 0o666 & ~_UMASK)
         with open(tmp_path, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp_path, path)
@@ -94,6 +123,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+    with contextlib.suppress(OSError):  # not every filesystem lets a folder be synced
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
 
 
 def save_npz(path, meta: dict, **arrays) -> Path:
@@ -102,6 +137,11 @@ def save_npz(path, meta: dict, **arrays) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"output file must end in .npz, got {str(path)!r}")
     payload = {k: np.asarray(v) for k, v in arrays.items()}
+    for k, v in payload.items():
+        if v.dtype.kind not in "biuf":  # numbers only: an object array would pickle
+            raise TypeError(
+                f"array {k!r} has dtype {v.dtype}; results hold numbers only"
+            )
     payload["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
@@ -109,23 +149,48 @@ def save_npz(path, meta: dict, **arrays) -> Path:
     return path
 
 
-def load_npz(path, *, required: tuple[str, ...] = ()) -> tuple[dict[str, np.ndarray], dict]:
-    """Read a rubjax `.npz`: (arrays, meta). Refuses foreign or damaged files."""
+def load_npz(
+    path, *, required: tuple[str, ...] = ()
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a rubjax `.npz`: (arrays, meta). Refuses foreign or damaged files.
+
+    Never unpickles: an object array (which only pickle can hold) is refused
+    with a message, as are files without a JSON `meta` entry, files of another
+    format or format version, and files lacking the `required` arrays.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {str(path)!r}")
+    if path.is_dir():
+        raise ValueError(f"{str(path)!r} is a folder, not a .npz file")
+    if not zipfile.is_zipfile(path):  # np.load would otherwise try it as a pickle
+        raise ValueError(
+            f"{str(path)!r} is not a readable .npz file (not a zip archive)"
+        )
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+    except ValueError as err:
+        if "allow_pickle" in str(err):
+            raise ValueError(
+                f"{str(path)!r} holds an object (pickled) array; rubjax files hold "
+                "numbers only and pickles are never loaded"
+            ) from None
+        raise ValueError(f"{str(path)!r} is not a readable .npz file ({err})") from None
     except Exception as err:  # zipfile/format errors: the file is not readable npz
         raise ValueError(f"{str(path)!r} is not a readable .npz file ({err})") from None
-    if "meta" not in arrays:
-        raise ValueError(f"{str(path)!r} has no 'meta' entry: not a rubjax results file")
+    if not isinstance(arrays, dict) or "meta" not in arrays:
+        raise ValueError(
+            f"{str(path)!r} has no 'meta' entry: not a rubjax results file"
+        )
+    raw = arrays.pop("meta")
+    if raw.ndim != 0 or raw.dtype.kind != "U":
+        raise ValueError(f"{str(path)!r} has a 'meta' entry that is not a JSON string")
     try:
-        meta = json.loads(str(arrays.pop("meta")))
+        meta = json.loads(str(raw))
     except json.JSONDecodeError as err:
         raise ValueError(f"{str(path)!r} has a damaged 'meta' entry ({err})") from None
-    if meta.get("format") != "rubjax":
+    if not isinstance(meta, dict) or meta.get("format") != "rubjax":
         raise ValueError(f"{str(path)!r} is not a rubjax results file")
     if meta.get("format_version") != FORMAT_VERSION:
         raise ValueError(

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["Coefficients", "Params", "PARAM_RANGES"]
+__all__ = ["PARAM_RANGES", "Coefficients", "Params"]
 
 _PI = math.pi
 
@@ -198,7 +198,9 @@ class Params(eqx.Module):
         out: dict[str, object] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            out[f.name] = v if (v is None or isinstance(v, str)) else np.asarray(v).tolist()
+            out[f.name] = (
+                v if (v is None or isinstance(v, str)) else np.asarray(v).tolist()
+            )
         return out
 
     # -- derived quantities (SI units) -----------------------------------------

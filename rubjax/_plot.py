@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bifurcation", "orbit", "LABELS"]
+__all__ = ["LABELS", "bifurcation", "orbit"]
 
 LABELS = {
     "s": "speed ratio $s$",
@@ -43,10 +43,22 @@ def bifurcation(values, samples, status=None, *, ax=None, xlabel="s", ylabel="y"
         ax: axes to draw in (a new figure if None).
         xlabel, ylabel: keys of `LABELS` or literal labels.
     """
-    ax = _axes(ax)
-    values = np.asarray(values)
-    samples = np.asarray(samples)
+    values = np.asarray(values, dtype=float)
+    samples = np.asarray(samples, dtype=float)
+    if values.ndim != 1 or samples.ndim != 2 or samples.shape[0] != values.shape[0]:
+        raise ValueError(
+            "'samples' must have shape (len(values), n_keep) with a 1-D 'values', "
+            f"got values {values.shape} and samples {samples.shape}"
+        )
+    if status is not None and np.shape(status) != values.shape:
+        raise ValueError(
+            f"'status' must have shape {values.shape}, got {np.shape(status)}"
+        )
     good = np.ones(values.shape, bool) if status is None else np.asarray(status) == 0
+    # A run that reports OK yet holds NaN/inf would vanish silently from the
+    # scatter; mark it with the failed runs instead.
+    good &= np.all(np.isfinite(samples), axis=-1)
+    ax = _axes(ax)
     xs = np.repeat(values[good], samples.shape[-1])
     ax.scatter(xs, samples[good].ravel(), s=size, c=color, marker=".", linewidths=0,
                rasterized=True)  # fmt: skip

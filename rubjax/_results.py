@@ -99,7 +99,11 @@ class SweepResult:
         return out
 
     def _meta(self) -> dict:
-        return {**self.meta, "swept": list(self.names), "state_names": list(self.state_names)}
+        return {
+            **self.meta,
+            "swept": list(self.names),
+            "state_names": list(self.state_names),
+        }
 
     def save(self, path) -> Path:
         """Write the result to `path`: `.npz`, or `.nc` (NetCDF, needs xarray)."""
@@ -113,33 +117,65 @@ class SweepResult:
 
     @classmethod
     def load(cls, path) -> SweepResult:
-        """Read a result written by `save` (never unpickles anything)."""
+        """Read a result written by `save` (never unpickles anything).
+
+        Refuses, with a `ValueError` naming the file, anything that is not a
+        complete rubjax result of this format version: unreadable or truncated
+        files, files without `meta`, another format version, object (pickle)
+        arrays, and arrays whose shapes do not fit the grid.
+        """
         path = Path(path)
         if path.suffix == ".nc":
             return cls._from_xarray(path)
         arrays, meta = _io.load_npz(
             path, required=("values", "state", "status", "final", "n_steps")
         )
+        return cls._checked(str(path), meta, arrays, arrays["state"], arrays["final"])
+
+    @classmethod
+    def _checked(cls, where: str, meta: dict, arrays, state, final) -> SweepResult:
+        """Build a result from file contents after checking their shapes."""
         names = tuple(meta.get("swept", ()))
-        if not names or any(n not in arrays for n in names):
-            raise ValueError(f"{str(path)!r}: the swept axes in 'meta' are missing")
+        if not 1 <= len(names) <= 2 or any(n not in arrays for n in names):
+            raise ValueError(f"{where!r}: the swept axes named in 'meta' are missing")
         axes = tuple(np.asarray(arrays[n]) for n in names)
+        for n, a in zip(names, axes):
+            if a.ndim != 1 or a.size == 0 or a.dtype.kind != "f":
+                raise ValueError(
+                    f"{where!r}: axis {n!r} must be a non-empty 1-D float array, "
+                    f"got shape {a.shape} dtype {a.dtype}"
+                )
         shape = tuple(len(a) for a in axes)
-        state = arrays["state"]
         state_names = tuple(meta.get("state_names", ()))
-        if state.ndim != len(shape) + 2 or state.shape[: len(shape)] != shape or (
-            state.shape[-1] != len(state_names)
+        if not state_names:
+            raise ValueError(f"{where!r}: 'meta' does not name the state components")
+        n_state = len(state_names)
+        if (
+            state.ndim != len(shape) + 2
+            or state.shape[: len(shape)] != shape
+            or (state.shape[-1] != n_state)
+            or state.dtype.kind != "f"
         ):
             raise ValueError(
-                f"{str(path)!r}: 'state' has shape {state.shape}, which does not "
-                f"match the grid {shape} and state {state_names}"
+                f"{where!r}: 'state' has shape {state.shape} dtype {state.dtype}, which "
+                f"does not match the grid {shape} and state {state_names}"
+            )
+        if final.shape != (*shape, n_state):
+            raise ValueError(
+                f"{where!r}: 'final' has shape {final.shape}, expected {(*shape, n_state)}"
             )
         for key in ("status", "n_steps"):
-            if arrays[key].shape != shape:
-                raise ValueError(f"{str(path)!r}: {key!r} has shape {arrays[key].shape}, grid is {shape}")
+            a = np.asarray(arrays[key])
+            if a.shape != shape or a.dtype.kind not in "iu":
+                raise ValueError(
+                    f"{where!r}: {key!r} has shape {a.shape} dtype {a.dtype}; expected "
+                    f"integers of the grid's shape {shape}"
+                )
+        if "values" in arrays and not np.array_equal(arrays["values"], axes[0]):
+            raise ValueError(f"{where!r}: 'values' differs from the axis {names[0]!r}")
         return cls(
-            names=names, axes=axes, samples=state, status=arrays["status"],
-            final=arrays["final"], n_steps=arrays["n_steps"],
+            names=names, axes=axes, samples=state, status=np.asarray(arrays["status"]),
+            final=final, n_steps=np.asarray(arrays["n_steps"]),
             state_names=state_names, meta=meta,
         )  # fmt: skip
 
@@ -151,6 +187,8 @@ class SweepResult:
 
         dims = (*self.names, "revolution")
         data = {name: (dims, self.component(name)) for name in self.state_names}
+        for i, name in enumerate(self.state_names):
+            data[f"final_{name}"] = (self.names, self.final[..., i])
         data["status"] = (self.names, self.status)
         data["n_steps"] = (self.names, self.n_steps)
         coords = {n: a for n, a in zip(self.names, self.axes)}
@@ -163,22 +201,50 @@ class SweepResult:
 
         import xarray as xr
 
-        with xr.open_dataset(path, engine=_netcdf_engine()) as ds:
-            meta = json.loads(ds.attrs["meta"])
-            names = tuple(meta["swept"])
-            state_names = tuple(meta["state_names"])
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no such file: {str(path)!r}")
+        try:
+            ds = xr.open_dataset(path, engine=_netcdf_engine())
+        except Exception as err:  # any reader error: the file is not readable NetCDF
+            raise ValueError(
+                f"{str(path)!r} is not a readable NetCDF file ({err})"
+            ) from None
+        with ds:
+            try:
+                meta = json.loads(ds.attrs["meta"])
+            except (KeyError, TypeError, json.JSONDecodeError):
+                raise ValueError(
+                    f"{str(path)!r} has no readable 'meta' attribute: not a rubjax file"
+                ) from None
+            if not isinstance(meta, dict) or meta.get("format") != "rubjax":
+                raise ValueError(f"{str(path)!r} is not a rubjax results file")
+            if meta.get("format_version") != _io.FORMAT_VERSION:
+                raise ValueError(
+                    f"{str(path)!r} has format version {meta.get('format_version')!r}; "
+                    f"this rubjax reads version {_io.FORMAT_VERSION}"
+                )
+            names = tuple(meta.get("swept", ()))
+            state_names = tuple(meta.get("state_names", ()))
+            need = (*names, *state_names, "status", "n_steps")
+            missing = [n for n in need if n not in ds.variables]
+            if missing or not names or not state_names:
+                raise ValueError(f"{str(path)!r} lacks the variables {missing}")
+            arrays = {n: ds[n].values for n in (*names, "status", "n_steps")}
             samples = np.stack([ds[n].values for n in state_names], axis=-1)
-            status = ds["status"].values
-            return cls(
-                names=names, axes=tuple(ds[n].values for n in names), samples=samples,
-                status=status, final=np.full((*status.shape, len(state_names)), np.nan),
-                n_steps=ds["n_steps"].values, state_names=state_names, meta=meta,
-            )  # fmt: skip
+            final = (
+                np.stack([ds[f"final_{n}"].values for n in state_names], axis=-1)
+                if all(f"final_{n}" in ds.variables for n in state_names)
+                else np.full((*arrays["status"].shape, len(state_names)), np.nan)
+            )
+        return cls._checked(str(path), meta, arrays, samples, final)
 
 
 def _netcdf_engine() -> str:
+    """h5netcdf (NetCDF4) where it can run, else SciPy's NetCDF3 writer."""
     try:
         import h5netcdf  # noqa: F401
+        import h5py  # noqa: F401  (h5netcdf's backend; installed separately)
 
         return "h5netcdf"
     except ImportError:

@@ -80,26 +80,40 @@ class PeriodicOrbit(eqx.Module):
         return np.linalg.eigvals(np.asarray(mono))
 
 
-#: RK4 whose stages run in a plain `lax` loop: diffrax's default checkpointed
-#: stage loop is reverse-mode only, and Newton needs forward-mode Jacobians.
-#: Same arithmetic as `simulate`'s solver.
-_SOLVER = RK4(scan_kind="bounded")
+#: RK4 (same arithmetic as `simulate`'s) with its stage loop changed:
+#: diffrax's default checkpointed loop is reverse-mode only, and Newton needs
+#: forward-mode Jacobians. "lax" (forward mode only) compiles fastest and serves
+#: the Levenberg-Marquardt fit, which needs only Jacobian-vector products;
+#: "bounded" supports both modes and serves `jax.grad`.
+_SOLVER = RK4()  # straight-line stages: reverse mode needs no stage loop
+_SOLVER_FWD = RK4()
 
 
-def _k_rev_map(model, c: Coefficients, u, n_steps: int, k: int, record: bool):
+def _k_rev_map(
+    model, c: Coefficients, u, n_steps: int, k: int, record: bool, reverse: bool = True
+):
     T = 2.0 * jnp.pi / c.Omega
-    return _fixed_step_revs(model, _SOLVER, c, u, T, n_steps, k, record)
+    solver = _SOLVER if reverse else _SOLVER_FWD
+    return _fixed_step_revs(model, solver, c, u, T, n_steps, k, record)
 
 
 @eqx.filter_jit
 def _monodromy(model, c, u, n_steps: int, k: int):
-    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False)[0])(u)
+    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False, False)[0])(u)
 
 
 def periodic_core(
-    model, c: Coefficients, u_guess, n_steps: int, k: int, *,
-    rtol: float = 1e-10, atol: float = 1e-10, max_steps: int = 40,
-):  # fmt: skip
+    model,
+    c: Coefficients,
+    u_guess,
+    n_steps: int,
+    k: int,
+    *,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 40,
+    reverse: bool = True,
+):
     """Traceable shooting solve; differentiable in `c` (implicitly).
 
     Args:
@@ -111,6 +125,8 @@ def periodic_core(
         rtol, atol: Newton tolerances on the scaled state (atol in units of the
             scales: 1e-10 means 1e-16 m for displacements).
         max_steps: Newton iteration limit.
+        reverse: support reverse mode (`jax.grad`); False allows forward mode
+            (`jax.jvp`, `jax.jacfwd`) only and compiles faster.
 
     Returns:
         `(state, samples, orbit, residual, newton_steps, success)`, as in
@@ -121,22 +137,29 @@ def periodic_core(
 
     def F(z, c):
         u = z * scale
-        uk, _, _ = _k_rev_map(model, c, u, n_steps, k, False)
+        uk, _, _ = _k_rev_map(model, c, u, n_steps, k, False, reverse)
         return (uk - u) / scale
 
     z0 = jax.lax.stop_gradient(u_guess) / scale
     sol = optx.root_find(
-        F, optx.Newton(rtol=rtol, atol=atol), z0, args=c,
-        max_steps=max_steps, adjoint=optx.ImplicitAdjoint(), throw=False,
-    )  # fmt: skip
+        F,
+        optx.Newton(rtol=rtol, atol=atol),
+        z0,
+        args=c,
+        max_steps=max_steps,
+        adjoint=optx.ImplicitAdjoint(),
+        throw=False,
+    )
     u = sol.value * scale
     # Independent check of the answer, not just of Newton's own bookkeeping:
     # one more k-revolution pass from the solution.
-    _, samples, orbit = _k_rev_map(model, c, u, n_steps, k, True)
+    _, samples, orbit = _k_rev_map(model, c, u, n_steps, k, True, reverse)
     residual = jnp.max(jnp.abs((samples[-1] - u) / scale))
     # 1e-6 µm: far below any measurement, far above the Newton tolerance.
-    ok = (sol.result == optx.RESULTS.successful) & (residual < 1e-6) & jnp.all(
-        jnp.isfinite(u)
+    ok = (
+        (sol.result == optx.RESULTS.successful)
+        & (residual < 1e-6)
+        & jnp.all(jnp.isfinite(u))
     )
     return u, samples, orbit, residual, sol.stats["num_steps"], ok
 
@@ -144,15 +167,23 @@ def periodic_core(
 @eqx.filter_jit
 def _warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     T = 2.0 * jnp.pi / c.Omega
-    y, _, _ = _fixed_step_revs(model, _SOLVER, c, y0, T, n_steps, n_warm, False)
-    y, ends, _ = _fixed_step_revs(model, _SOLVER, c, y, T, n_steps, n_tail, False)
+    y, _, _ = _fixed_step_revs(model, RK4(), c, y0, T, n_steps, n_warm, False)
+    y, ends, _ = _fixed_step_revs(model, RK4(), c, y, T, n_steps, n_tail, False)
     return y, ends
 
 
 @eqx.filter_jit
 def _periodic_jit(model, c, u_guess, n_steps, k, rtol, atol, max_steps):
     return periodic_core(
-        model, c, u_guess, n_steps, k, rtol=rtol, atol=atol, max_steps=max_steps
+        model,
+        c,
+        u_guess,
+        n_steps,
+        k,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        reverse=False,
     )
 
 

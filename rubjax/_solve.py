@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._checks import check_choice, check_int, check_real
+from ._checks import check_choice, check_int, check_real, check_step_budget
 from ._contact import AbstractContact, Smooth, Switched
 from ._params import Coefficients, Params
 from ._rk4 import RK4
@@ -149,12 +149,16 @@ def make_model(model="torsional", contact="switched", equations="printed"):
             check_choice("contact", contact, ("switched", "smooth"))
         ]()
     elif not isinstance(contact, AbstractContact):
-        raise TypeError(f"'contact' must be 'switched', 'smooth' or a contact law, got {contact!r}")
+        raise TypeError(
+            f"'contact' must be 'switched', 'smooth' or a contact law, got {contact!r}"
+        )
     return MODELS[model](contact=contact, equations=equations)
 
 
 def _is_traced(*values) -> bool:
-    return any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(values))
+    return any(
+        isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(values)
+    )
 
 
 #: step counts per revolution are rounded up to a multiple of this, so that the
@@ -204,12 +208,16 @@ def _scales(c: Coefficients, n_state: int):
 
 def _status(states, c: Coefficients) -> Int[Array, ""]:
     """Status of a run from its once-per-revolution states (n_rev, n_state)."""
-    finite = jnp.all(jnp.isfinite(states))
+    # The code of the first failing revolution, as the sweep engine latches it,
+    # so that `simulate` and `sweep` report the same status for the same run.
+    finite = jnp.all(jnp.isfinite(states), axis=-1)
     r = jnp.sqrt(states[:, 0] ** 2 + (states[:, 1] - c.delta) ** 2)
-    diverged = jnp.any(r > DIVERGENCE_RADII * c.R0)
-    return jnp.where(
-        ~finite, Status.NONFINITE, jnp.where(diverged, Status.DIVERGED, Status.OK)
-    ).astype(jnp.int32)
+    codes = jnp.where(
+        ~finite,
+        Status.NONFINITE,
+        jnp.where(r > DIVERGENCE_RADII * c.R0, Status.DIVERGED, Status.OK),
+    )
+    return codes[jnp.argmax(codes != Status.OK)].astype(jnp.int32)
 
 
 # ---------------------------------------------------------------------------
@@ -255,13 +263,19 @@ def _fixed_step_revs(model, solver, c, y0, T, n_steps: int, n_revs: int, record:
 
 
 @eqx.filter_jit
-def _simulate_core(model, method, c, y0, n_steps: int, n_rev: int, n_keep: int, dense: bool):
+def _simulate_core(
+    model, method, c, y0, n_steps: int, n_rev: int, n_keep: int, dense: bool
+):
     T = 2.0 * jnp.pi / c.Omega
     m = jnp.arange(n_rev - n_keep + 1, n_rev + 1)
     if isinstance(method, FixedStep):
         n_trans = n_rev - n_keep
-        y, ends0, _ = _fixed_step_revs(model, method.solver, c, y0, T, n_steps, n_trans, False)
-        _, ends1, ys = _fixed_step_revs(model, method.solver, c, y, T, n_steps, n_keep, dense)
+        y, ends0, _ = _fixed_step_revs(
+            model, method.solver, c, y0, T, n_steps, n_trans, False
+        )
+        _, ends1, ys = _fixed_step_revs(
+            model, method.solver, c, y, T, n_steps, n_keep, dense
+        )
         ends = jnp.concatenate([ends0, ends1])
         status = _status(ends, c)
         orbit_t = None
@@ -344,23 +358,29 @@ def simulate(
     """
     params = Params() if params is None else params
     if not isinstance(params, Params):
-        raise TypeError(f"'params' must be a rubjax.Params, got {type(params).__name__}")
+        raise TypeError(
+            f"'params' must be a rubjax.Params, got {type(params).__name__}"
+        )
     check_real("s", s, lo=0.0)
     n_rev = check_int("n_rev", n_rev, minimum=1)
     n_keep = check_int("n_keep", n_keep, minimum=1, maximum=n_rev)
     mdl = make_model(model, contact, equations)
     method = FixedStep() if method is None else method
     if not isinstance(method, FixedStep | Adaptive):
-        raise TypeError(f"'method' must be FixedStep(...) or Adaptive(...), got {method!r}")
+        raise TypeError(
+            f"'method' must be FixedStep(...) or Adaptive(...), got {method!r}"
+        )
     if steps_per_rev is None:
         n_steps = _steps_for(params, s, method)
     else:
         n_steps = check_int("steps_per_rev", steps_per_rev, minimum=1)
-    if n_steps * n_rev > 2**31 - 1:
-        raise ValueError(
-            f"s={s!r} needs {n_steps} steps per revolution; {n_rev} revolutions "
-            "exceed the step budget: raise s or lower n_rev"
-        )
+    if not _is_traced(s):
+        if np.ndim(s) != 0:
+            raise ValueError(
+                f"'s' must be a scalar (one operating point), got shape {np.shape(s)}; "
+                "use rubjax.sweep or jax.vmap for many speeds"
+            )
+        check_step_budget(s, n_steps, n_rev, explicit=steps_per_rev is not None)
     if y0 is None:
         y0 = jnp.zeros(mdl.n_state)
     else:
@@ -378,4 +398,3 @@ def _steps_for(params: Params, s, method) -> int:
     """Step count per revolution for `method` at speed(s) `s` (concrete)."""
     spp = method.steps_per_period if isinstance(method, FixedStep) else 48
     return steps_per_rev(params, s, spp)
-

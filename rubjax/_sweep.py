@@ -30,7 +30,7 @@ from ._params import Params
 from ._results import SweepResult
 from ._solve import STEP_MULTIPLE, FixedStep, make_model, steps_array
 
-__all__ = ["sweep", "SWEEPABLE", "Progress"]
+__all__ = ["SWEEPABLE", "Progress", "sweep"]
 
 #: what `over` may name: the speed ratio and every numeric field of `Params`
 SWEEPABLE = ("s", *Params.NUMERIC)
@@ -94,7 +94,11 @@ def _grid(over: dict) -> tuple[tuple[str, ...], tuple[np.ndarray, ...]]:
 
 def _n_devices(requested: int | None, n_lanes_min: int) -> int:
     available = len(jax.devices())
-    n = available if requested is None else check_int("devices", requested, maximum=available)
+    n = (
+        available
+        if requested is None
+        else check_int("devices", requested, maximum=available)
+    )
     return max(1, min(n, n_lanes_min))
 
 
@@ -141,7 +145,9 @@ def sweep(
     """
     params = Params() if params is None else params
     if not isinstance(params, Params):
-        raise TypeError(f"'params' must be a rubjax.Params, got {type(params).__name__}")
+        raise TypeError(
+            f"'params' must be a rubjax.Params, got {type(params).__name__}"
+        )
     if over is None:
         raise ValueError("'over' is required, e.g. over={'s': [1.0, 2.0, 3.0]}")
     names, axes = _grid(over)
@@ -152,12 +158,20 @@ def sweep(
     chunk_size = check_int("chunk_size", chunk_size, minimum=1)
     method = FixedStep() if method is None else method
     if not isinstance(method, FixedStep):
-        raise TypeError("sweep runs the fixed-step engine: 'method' must be FixedStep(...)")
+        raise TypeError(
+            "sweep runs the fixed-step engine: 'method' must be FixedStep(...)"
+        )
     if "s" in names:
         if s is not None:
             raise ValueError("'s' is swept: do not also pass s=...")
     elif s is None:
         raise ValueError(f"sweeping {names} needs a fixed speed ratio: pass s=...")
+    if resume and checkpoint is None:
+        raise ValueError("'resume=True' needs a checkpoint folder: pass checkpoint=...")
+    if not isinstance(progress, bool | Progress):
+        raise TypeError(
+            f"'progress' must be True, False or a Progress, got {progress!r}"
+        )
     mdl = make_model(model, contact, equations)
 
     # The grid, flattened in C order (the first axis is the slowest).
@@ -165,20 +179,17 @@ def sweep(
     flat = {n: m.ravel() for n, m in zip(names, mesh)}
     shape = tuple(len(a) for a in axes)
     n_points = int(np.prod(shape))
-    s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
-    from ._checks import check_real
+    from ._checks import check_real, check_step_budget
 
+    if "s" not in flat and np.ndim(check_real("s", s, lo=0.0)) != 0:
+        raise ValueError(f"'s' must be a scalar when it is not swept, got {s!r}")
+    s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
     check_real("s", s_flat, lo=0.0)
     point_params = params.replace(**flat) if flat else params  # validates ranges
     n_steps = np.broadcast_to(steps_array(point_params, s_flat, method.steps_per_period),
                               (n_points,)).copy()  # fmt: skip
+    check_step_budget(s_flat, n_steps, n_rev)
     work = n_rev * n_steps // STEP_MULTIPLE
-    if np.any(n_steps * n_rev > 2**31 - 1):
-        bad = s_flat[np.argmax(n_steps)]
-        raise ValueError(
-            f"s={bad:g} needs {int(n_steps.max())} steps per revolution; {n_rev} "
-            "revolutions exceed the step budget: raise the lowest s or lower n_rev"
-        )
 
     # Chains (continuation) run along the first axis, one per value of the second.
     if mode == "continuation":
@@ -191,7 +202,9 @@ def sweep(
         chains = None
 
     coeffs = jax.vmap(lambda p, sv: p.coefficients(sv))(
-        jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n_points,)), point_params),
+        jax.tree_util.tree_map(
+            lambda a: jnp.broadcast_to(a, (n_points,)), point_params
+        ),
         jnp.asarray(s_flat),
     )
     meta = _io.metadata(
@@ -218,7 +231,8 @@ def sweep(
     if checkpoint is not None:
         from ._checkpoint import ChunkStore
 
-        store = ChunkStore(checkpoint, meta, grid=dict(zip(names, axes)), resume=resume)
+        store = ChunkStore(checkpoint, meta, grid=dict(zip(names, axes)), resume=resume,
+                           chunk_size=chunk_size)  # fmt: skip
 
     for ci, chunk in enumerate(chunks):
         pts = np.array([p for g in chunk for p in g])
@@ -228,14 +242,16 @@ def sweep(
             prog.base_work += float(np.sum(work[pts]))
             continue
         local = {int(p): i for i, p in enumerate(pts)}
-        lane_chains = [[local[p] for p in g] for g in chunk] if chains is not None else None
+        lane_chains = (
+            [[local[p] for p in g] for g in chunk] if chains is not None else None
+        )
         n_lanes_min = len(lane_chains) if lane_chains is not None else len(pts)
         n_dev = _n_devices(devices, n_lanes_min)
         if lane_chains is None:
             n_lanes = n_dev * min(LANES_PER_DEVICE, -(-len(pts) // n_dev))
         else:
             n_lanes = n_dev * -(-len(lane_chains) // n_dev)
-        sched = make_schedule(work[pts], n_lanes, chains=lane_chains)
+        sched = make_schedule(n_steps[pts], n_rev, n_lanes, chains=lane_chains)
         sub = jax.tree_util.tree_map(lambda a: a[pts], coeffs)
         y0 = np.zeros((n_lanes, mdl.n_state))
 
@@ -244,11 +260,12 @@ def sweep(
             prog.update(prog.base_points + points_done,
                         prog.base_work + frac * float(np.sum(work[_pts])))  # fmt: skip
 
-        seg = max(1, min(sched.n_iter, 20_000))
+        # About 40 progress updates per chunk, each a few thousand blocks at most.
+        seg = max(1, min(-(-sched.n_blocks // 40), 5_000))
         out = run_schedule(
             mdl, method.solver, sched, sub, n_steps[pts], n_rev=n_rev, n_keep=n_keep,
             y0=y0, carry_state=chains is not None, n_devices=n_dev,
-            segment_iters=seg, on_segment=on_segment,
+            segment_blocks=seg, on_segment=on_segment,
         )  # fmt: skip
         samples[pts], status[pts], final[pts] = out
         prog.base_points += len(pts)

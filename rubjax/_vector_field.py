@@ -47,7 +47,7 @@ from ._checks import check_choice
 from ._contact import AbstractContact, Switched
 from ._params import Coefficients
 
-__all__ = ["AbstractModel", "Lateral", "Torsional", "contact_forces", "EQUATIONS"]
+__all__ = ["EQUATIONS", "AbstractModel", "Lateral", "Torsional", "contact_forces"]
 
 EQUATIONS = ("printed", "consistent")
 

@@ -10,12 +10,21 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
 
 import numpy as np
 
-__all__ = ["main", "CLIError", "parse_set", "params_from_args", "add_common"]
+__all__ = [
+    "CLIError",
+    "add_common",
+    "check_out",
+    "main",
+    "params_from_args",
+    "parse_set",
+]
 
 
 class CLIError(Exception):
@@ -58,10 +67,15 @@ def add_common(p: argparse.ArgumentParser, *, model: bool = True) -> None:
         p.add_argument("--model", default="torsional", choices=("lateral", "torsional"))
     p.add_argument("--contact", default="switched", choices=("switched", "smooth"))
     p.add_argument(
-        "--width", type=float, default=None, help="smooth-contact width, m (default 5e-9)"
+        "--width",
+        type=float,
+        default=None,
+        help="smooth-contact width, m (default 5e-9)",
     )
     p.add_argument("--equations", default="printed", choices=("printed", "consistent"))
-    p.add_argument("--rts", type=float, default=None, help="relative torsional stiffness")
+    p.add_argument(
+        "--rts", type=float, default=None, help="relative torsional stiffness"
+    )
     p.add_argument("--kt-length", default="shaft", choices=("shaft", "half"))
     p.add_argument("--n-rev", type=int, default=500, help="revolutions integrated")
     p.add_argument("--n-keep", type=int, default=125, help="revolutions kept")
@@ -86,6 +100,18 @@ def contact_from_args(args):
     return Switched()
 
 
+def check_out(path: str, suffixes: tuple[str, ...] = (".npz",)) -> str:
+    """Refuse an output file name the writers would refuse, before any computing."""
+    from pathlib import Path
+
+    out = Path(path)
+    if out.suffix not in suffixes:
+        raise CLIError(f"--out must end in {' or '.join(suffixes)}, got {path!r}")
+    if out.is_dir():
+        raise CLIError(f"--out {path!r} is a folder")
+    return path
+
+
 def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:
     """Number of distinct values, merging those closer than rel * amplitude."""
     v = np.sort(np.asarray(values).ravel())
@@ -99,6 +125,7 @@ def _cmd_simulate(args) -> int:
     from . import _io
     from ._solve import FixedStep, Status, make_model, simulate
 
+    check_out(args.out)
     params = params_from_args(args)
     model = make_model(args.model, contact_from_args(args), args.equations)
     method = FixedStep(steps_per_period=args.steps_per_period)
@@ -135,7 +162,9 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("simulate", help="one operating point -> Poincaré samples (.npz)")
+    p = sub.add_parser(
+        "simulate", help="one operating point -> Poincaré samples (.npz)"
+    )
     p.add_argument("--s", type=float, required=True, help="speed ratio s")
     add_common(p)
     p.add_argument("--out", required=True, help="output .npz file")
@@ -165,7 +194,9 @@ def _use_all_cores() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_force_host_platform_device_count" not in flags:
         n = os.cpu_count() or 1
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+        os.environ["XLA_FLAGS"] = (
+            f"{flags} --xla_force_host_platform_device_count={n}".strip()
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
 
     def _error(message):  # one line, status 2, instead of argparse's usage dump
-        print(f"rubjax: error: {message}", file=sys.stderr)
+        print(f"rubjax: error: {_suggest_option(parser, message)}", file=sys.stderr)
         raise SystemExit(2)
 
     for action in parser._subparsers._group_actions:  # the subcommand parsers
@@ -182,14 +213,52 @@ def main(argv: list[str] | None = None) -> int:
             sp.error = _error
     parser.error = _error
     args = parser.parse_args(argv)
+    import signal
+
+    # SIGTERM (a batch system's kill) unwinds like Ctrl-C: temporary files are
+    # removed and finished checkpoint chunks stay.
+    def _terminate(signum, frame):
+        raise KeyboardInterrupt
+
+    with contextlib.suppress(ValueError):  # not in the main thread: leave it
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
-    except (CLIError, ValueError, TypeError, FileNotFoundError) as err:
+    except (CLIError, ValueError, TypeError, OSError) as err:
         print(f"rubjax: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("rubjax: interrupted", file=sys.stderr)
+        ck = getattr(args, "checkpoint", None)
+        kept = f"; finished chunks are in {ck} (rerun with --resume)" if ck else ""
+        # leading newline: a progress line on stderr ends without one
+        print(f"\nrubjax: interrupted{kept}", file=sys.stderr)
         return 130
+    except Exception as err:  # a bug or a JAX/XLA failure: one line, not a traceback
+        if os.environ.get("RUBJAX_DEBUG"):
+            raise
+        print(f"rubjax: internal error: {type(err).__name__}: {err} "
+              "(set RUBJAX_DEBUG=1 for the traceback)", file=sys.stderr)  # fmt: skip
+        return 1
+
+
+def _suggest_option(parser: argparse.ArgumentParser, message: str) -> str:
+    """Add a 'did you mean' to argparse's unrecognized-option message."""
+    import difflib
+
+    prefix = "unrecognized arguments: "
+    if not message.startswith(prefix):
+        return message
+    known = {o for a in parser._actions for o in a.option_strings}
+    for action in parser._subparsers._group_actions:
+        for sp in action.choices.values():
+            known |= {o for a in sp._actions for o in a.option_strings}
+    for word in message[len(prefix) :].split():
+        close = difflib.get_close_matches(
+            word.split("=")[0], sorted(known), n=1, cutoff=0.6
+        )
+        if word.startswith("-") and close:
+            return f"{message}; did you mean {close[0]!r}?"
+    return message
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -64,7 +64,12 @@ def jeffcott():
         M, K1, Cl = float(params.M), float(params.K1), float(params.Cl)
         W = float(params.omega(s))
         alpha = np.deg2rad(float(params.alpha))
-        Z = float(params.me) * W**2 * np.exp(-1j * alpha) / (K1 - M * W**2 + 1j * Cl * W)
+        Z = (
+            float(params.me)
+            * W**2
+            * np.exp(-1j * alpha)
+            / (K1 - M * W**2 + 1j * Cl * W)
+        )
         V = 1j * W * Z
         return np.array([Z.real, Z.imag, V.real, V.imag]), abs(Z)
 

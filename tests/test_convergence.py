@@ -24,8 +24,16 @@ def test_rk4_order_on_linear_rotor(linear_params, jeffcott):
     u, amp = jeffcott(linear_params, 1.0)
     errs = []
     for n in (24, 48, 96, 192):
-        st = np.asarray(simulate(linear_params, 1.0, model="lateral", n_rev=200,
-                                 n_keep=10, steps_per_rev=n).state)  # fmt: skip
+        st = np.asarray(
+            simulate(
+                linear_params,
+                1.0,
+                model="lateral",
+                n_rev=200,
+                n_keep=10,
+                steps_per_rev=n,
+            ).state
+        )
         errs.append(np.max(np.abs(st[:, :2] - u[:2])) / amp)
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 14) & (ratios < 18)), (errs, ratios)
@@ -35,7 +43,10 @@ def test_rk4_order_on_linear_rotor(linear_params, jeffcott):
 def references(table1):
     """Adaptive Dopri8 at rtol = atol = 1e-11, lateral model, 500 revolutions."""
     ref = Adaptive(rtol=1e-11, atol=1e-11)
-    return {s: np.asarray(simulate(table1, s, model="lateral", method=ref).y) for s in SPEEDS}
+    return {
+        s: np.asarray(simulate(table1, s, model="lateral", method=ref).y)
+        for s in SPEEDS
+    }
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +87,9 @@ def test_step_refinement_converges(references, fixed_runs, amplitude, s):
     """
     ref = references[s]
     amp = amplitude(ref)
-    err = {spp: np.max(np.abs(fixed_runs[s, spp] - ref)) / amp for spp in (24, 48, 96, 384)}
+    err = {
+        spp: np.max(np.abs(fixed_runs[s, spp] - ref)) / amp for spp in (24, 48, 96, 384)
+    }
     assert err[24] > err[96] > err[384], err
     assert err[384] < 1e-2 * err[24] and err[384] < 1e-5, err
     for spp in (24, 48, 96):
@@ -85,7 +98,7 @@ def test_step_refinement_converges(references, fixed_runs, amplitude, s):
 
 
 def test_default_step_accuracy_torsional(table1, amplitude):
-    """The torsional model at s = 2.85: default vs adaptive reference (measured 1.1e-4)."""
+    """Torsional model, s = 2.85: default vs adaptive reference (measured 5.0e-5)."""
     s = 2.85
     ref = np.asarray(simulate(table1, s, method=Adaptive(rtol=1e-11, atol=1e-11)).y)
     ours = np.asarray(simulate(table1, s).y)
@@ -106,10 +119,17 @@ def test_smooth_contact_tends_to_switched(table1, amplitude, s):
     kw = dict(model="lateral", n_rev=200, n_keep=20)
     sw = np.asarray(simulate(table1, s, contact="switched", **kw).y)
     widths = np.array([1e-7, 3e-8, 1e-8, 3e-9, 1e-9])
-    diffs = np.array([
-        np.max(np.abs(np.asarray(simulate(table1, s, contact=Smooth(width=w), **kw).y) - sw))
-        for w in widths
-    ]) / amplitude(sw)  # fmt: skip
+    diffs = np.array(
+        [
+            np.max(
+                np.abs(
+                    np.asarray(simulate(table1, s, contact=Smooth(width=w), **kw).y)
+                    - sw
+                )
+            )
+            for w in widths
+        ]
+    ) / amplitude(sw)
     assert np.all(np.diff(diffs) < 0), diffs
     per_width = diffs / widths
     assert per_width.max() / per_width.min() < 1.5, per_width
@@ -131,7 +151,9 @@ def test_torsional_tends_to_lateral_as_shaft_stiffens(table1, amplitude):
     amp = amplitude(lat)
     diffs = []
     for rts in (0.01, 1.0, 100.0, 1e3, 1e4):
-        tor = np.asarray(simulate(table1.replace(rts=rts), s, model="torsional", **kw).y)
+        tor = np.asarray(
+            simulate(table1.replace(rts=rts), s, model="torsional", **kw).y
+        )
         diffs.append(np.max(np.abs(tor - lat)) / amp)
     assert np.all(np.diff(diffs) < 0), diffs
     assert diffs[-1] < 1e-7, diffs

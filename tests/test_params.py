@@ -39,8 +39,12 @@ def test_speed_ratio_mapping(table1):
     assert float(table1.speed_ratio(4.0)) == pytest.approx(0.039, abs=0.5e-3)
     assert float(table1.speed_ratio(410.0)) == pytest.approx(3.997, abs=0.5e-3)
     s = 2.85
-    assert float(table1.omega(s)) == pytest.approx(s * 1933.7311703844043 / 3, rel=1e-12)
-    assert float(table1.period(s)) == pytest.approx(2 * math.pi / float(table1.omega(s)))
+    assert float(table1.omega(s)) == pytest.approx(
+        s * 1933.7311703844043 / 3, rel=1e-12
+    )
+    assert float(table1.period(s)) == pytest.approx(
+        2 * math.pi / float(table1.omega(s))
+    )
 
 
 def test_derived_agrees_with_independent_baseline():
@@ -53,7 +57,19 @@ def test_derived_agrees_with_independent_baseline():
             values["beta"] = min(values["beta"], 1.0)
         ours = Params(**values)
         ref = baseline_derived(values)
-        for key in ("M", "I", "K1", "K2", "J", "Ip", "Kt", "Cl", "Ct", "Omega2", "Omega_y"):
+        for key in (
+            "M",
+            "I",
+            "K1",
+            "K2",
+            "J",
+            "Ip",
+            "Kt",
+            "Cl",
+            "Ct",
+            "Omega2",
+            "Omega_y",
+        ):
             assert float(getattr(ours, key)) == pytest.approx(ref[key], rel=1e-14), key
 
 
@@ -98,7 +114,9 @@ def test_coefficients(table1):
 def test_batched_fields_broadcast():
     p = Params(mu=jnp.array([0.1, 0.2, 0.3]), rts=jnp.array([1.0, 2.0, 4.0]))
     assert p.Kt.shape == (3,)
-    np.testing.assert_allclose(np.asarray(p.Kt), 25007.077522574753 * np.array([1, 2, 4]))
+    np.testing.assert_allclose(
+        np.asarray(p.Kt), 25007.077522574753 * np.array([1, 2, 4])
+    )
     assert p.M.shape == ()
 
 
@@ -163,7 +181,9 @@ def test_boundary_values_are_accepted():
 
 
 def test_unknown_kt_length():
-    with pytest.raises(ValueError, match=r"'kt_length' must be one of \('shaft', 'half'\)"):
+    with pytest.raises(
+        ValueError, match=r"'kt_length' must be one of \('shaft', 'half'\)"
+    ):
         Params(kt_length="quarter")
 
 

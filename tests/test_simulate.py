@@ -62,8 +62,15 @@ def test_delta_plays_no_role_in_linear_limit(linear_params, jeffcott):
     """
     _, amp = jeffcott(linear_params, 1.0)
     runs = [
-        np.asarray(simulate(linear_params.replace(delta=d), 1.0, model="torsional",
-                            n_rev=200, n_keep=10).state)  # fmt: skip
+        np.asarray(
+            simulate(
+                linear_params.replace(delta=d),
+                1.0,
+                model="torsional",
+                n_rev=200,
+                n_keep=10,
+            ).state
+        )
         for d in (0.0, 5e-4, 1e-3, 2e-3)
     ]
     for run in runs[1:]:
@@ -86,9 +93,12 @@ def test_solution_layout(table1):
     np.testing.assert_array_equal(np.asarray(sol.theta), np.asarray(sol.state[:, 4]))
     assert sol.orbit.shape == (n_keep * n, 6) and sol.orbit_t.shape == (n_keep * n,)
     # The orbit passes through every sample: each revolution's last step is m T.
-    np.testing.assert_array_equal(np.asarray(sol.orbit[n - 1 :: n]), np.asarray(sol.state))
-    np.testing.assert_allclose(np.asarray(sol.orbit_t[n - 1 :: n]), np.asarray(sol.t),
-                               rtol=1e-13)  # fmt: skip
+    np.testing.assert_array_equal(
+        np.asarray(sol.orbit[n - 1 :: n]), np.asarray(sol.state)
+    )
+    np.testing.assert_allclose(
+        np.asarray(sol.orbit_t[n - 1 :: n]), np.asarray(sol.t), rtol=1e-13
+    )
     lat = simulate(table1, s, model="lateral", n_rev=n_rev, n_keep=n_keep)
     assert lat.state.shape == (n_keep, 4) and lat.orbit is None
     with pytest.raises(AttributeError, match="no twist"):
@@ -96,11 +106,23 @@ def test_solution_layout(table1):
 
 
 def test_status_codes(table1):
-    bad = simulate(table1, 2.0, model="lateral", n_rev=3, n_keep=1,
-                   y0=jnp.array([jnp.nan, 0.0, 0.0, 0.0]))  # fmt: skip
+    bad = simulate(
+        table1,
+        2.0,
+        model="lateral",
+        n_rev=3,
+        n_keep=1,
+        y0=jnp.array([jnp.nan, 0.0, 0.0, 0.0]),
+    )
     assert int(bad.status) == Status.NONFINITE
-    far = simulate(table1, 2.0, model="lateral", n_rev=3, n_keep=1,
-                   y0=jnp.array([1.0, 0.0, 0.0, 0.0]))  # fmt: skip
+    far = simulate(
+        table1,
+        2.0,
+        model="lateral",
+        n_rev=3,
+        n_keep=1,
+        y0=jnp.array([1.0, 0.0, 0.0, 0.0]),
+    )
     assert int(far.status) == Status.DIVERGED
 
 
@@ -117,13 +139,33 @@ def test_status_codes(table1):
         ({"s": float("inf")}, ValueError, r"'s' must be finite"),
         ({"n_rev": 0}, ValueError, r"'n_rev' must lie in \[1, inf\], got 0"),
         ({"n_rev": 10.5}, TypeError, r"'n_rev' must be an integer"),
-        ({"n_rev": 10, "n_keep": 11}, ValueError, r"'n_keep' must lie in \[1, 10\], got 11"),
+        (
+            {"n_rev": 10, "n_keep": 11},
+            ValueError,
+            r"'n_keep' must lie in \[1, 10\], got 11",
+        ),
         ({"n_keep": 0}, ValueError, r"'n_keep' must lie in"),
-        ({"y0": np.zeros(4)}, ValueError, r"'y0' must have shape \(6,\) for the torsional"),
+        (
+            {"y0": np.zeros(4)},
+            ValueError,
+            r"'y0' must have shape \(6,\) for the torsional",
+        ),
         ({"y0": np.zeros((1, 6))}, ValueError, r"'y0' must have shape \(6,\)"),
-        ({"model": "lateral", "y0": np.zeros(6)}, ValueError, r"'y0' must have shape \(4,\)"),
-        ({"model": "torsion"}, ValueError, r"unknown model 'torsion'; did you mean 'torsional'"),
-        ({"contact": "smoth"}, ValueError, r"unknown contact 'smoth'; did you mean 'smooth'"),
+        (
+            {"model": "lateral", "y0": np.zeros(6)},
+            ValueError,
+            r"'y0' must have shape \(4,\)",
+        ),
+        (
+            {"model": "torsion"},
+            ValueError,
+            r"unknown model 'torsion'; did you mean 'torsional'",
+        ),
+        (
+            {"contact": "smoth"},
+            ValueError,
+            r"unknown contact 'smoth'; did you mean 'smooth'",
+        ),
         ({"contact": 3}, TypeError, r"'contact' must be"),
         ({"equations": "consistant"}, ValueError, r"unknown equations 'consistant'"),
         ({"method": "rk4"}, TypeError, r"'method' must be FixedStep"),
@@ -180,8 +222,16 @@ def test_adaptive_matches_numba_baseline_short(table1, amplitude):
     """
     s = 2.85
     n = 32 * steps_per_rev(table1, s)
-    ours = np.asarray(simulate(table1, s, model="torsional", n_rev=50, n_keep=10,
-                               method=Adaptive(rtol=1e-10, atol=1e-10)).y)  # fmt: skip
+    ours = np.asarray(
+        simulate(
+            table1,
+            s,
+            model="torsional",
+            n_rev=50,
+            n_keep=10,
+            method=Adaptive(rtol=1e-10, atol=1e-10),
+        ).y
+    )
     ref = poincare_numba_rk4(s, "torsional", n_rev=50, n_keep=10, steps_per_rev=n)[:, 1]
     assert np.max(np.abs(ours - ref)) <= 1e-6 * amplitude(ref)
 
@@ -226,10 +276,25 @@ def test_cli_console_script(tmp_path):
     exe = Path(sys.executable).with_name("rubjax")
     out = tmp_path / "F.npz"
     proc = subprocess.run(
-        [str(exe), "simulate", "--s", "2.85", "--model", "torsional", "--out", str(out),
-         "--n-rev", "40", "--n-keep", "10"],
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
+        [
+            str(exe),
+            "simulate",
+            "--s",
+            "2.85",
+            "--model",
+            "torsional",
+            "--out",
+            str(out),
+            "--n-rev",
+            "40",
+            "--n-keep",
+            "10",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     _check_output_file(out, "torsional", 10)
     meta = json.loads(str(np.load(out, allow_pickle=False)["meta"]))
@@ -267,11 +332,29 @@ def test_cli_bad_arguments(tmp_path, capsys, argv, word):
 
 def test_cli_smooth_contact_width(tmp_path):
     out = tmp_path / "s.npz"
-    rc = main(["simulate", "--s", "1.4", "--model", "lateral", "--contact", "smooth",
-               "--width", "1e-8", "--n-rev", "40", "--n-keep", "5", "--out", str(out)])  # fmt: skip
+    rc = main(
+        [
+            "simulate",
+            "--s",
+            "1.4",
+            "--model",
+            "lateral",
+            "--contact",
+            "smooth",
+            "--width",
+            "1e-8",
+            "--n-rev",
+            "40",
+            "--n-keep",
+            "5",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     arrays, meta = rubjax._io.load_npz(out)
     assert meta["contact"] == "smooth" and meta["contact_width_m"] == 1e-8
-    sol = simulate(Params(), 1.4, model="lateral", contact=Smooth(width=1e-8), n_rev=40,
-                   n_keep=5)  # fmt: skip
+    sol = simulate(
+        Params(), 1.4, model="lateral", contact=Smooth(width=1e-8), n_rev=40, n_keep=5
+    )
     np.testing.assert_array_equal(arrays["y"], np.asarray(sol.y))

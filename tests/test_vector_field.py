@@ -1,4 +1,4 @@
-"""The vector fields and contact laws: against the independent baseline, and edge cases."""
+"""Vector fields and contact laws: against the independent baseline; edge cases."""
 
 from __future__ import annotations
 
@@ -71,7 +71,9 @@ def test_field_matches_baseline_rhs(model, case):
     in_contact = r > float(params.R0)
     assert 10 < in_contact.sum() < 54  # both regimes are exercised
 
-    ours = np.asarray(jax.vmap(mdl, in_axes=(0, 0, None))(jnp.asarray(t), jnp.asarray(u), c))
+    ours = np.asarray(
+        jax.vmap(mdl, in_axes=(0, 0, None))(jnp.asarray(t), jnp.asarray(u), c)
+    )
     ref = np.array([rhs(ti, ui, cb, model) for ti, ui in zip(t, u, strict=True)])
     _assert_close_per_component(ours, ref, 1e-12)
 
@@ -82,9 +84,15 @@ def test_small_displacements_match_baseline():
     params = Params()
     c, cb = params.coefficients(1.4), constants(1.4)
     u = np.column_stack(
-        [rng.normal(0, 2e-5, 50), rng.normal(0, 2e-5, 50), rng.normal(0, 1e-2, 50),
-         rng.normal(0, 1e-2, 50), rng.normal(0, 1e-4, 50), rng.normal(0, 4e-2, 50)]
-    )  # fmt: skip
+        [
+            rng.normal(0, 2e-5, 50),
+            rng.normal(0, 2e-5, 50),
+            rng.normal(0, 1e-2, 50),
+            rng.normal(0, 1e-2, 50),
+            rng.normal(0, 1e-4, 50),
+            rng.normal(0, 4e-2, 50),
+        ]
+    )
     t = rng.uniform(0, float(params.period(1.4)), 50)
     ours = np.asarray(jax.vmap(Torsional(), in_axes=(0, 0, None))(t, u, c))
     ref = np.array([rhs(ti, ui, cb, "torsional") for ti, ui in zip(t, u, strict=True)])
@@ -127,7 +135,9 @@ def test_smooth_law_definition():
     # Stiffness dFc/d(depth) ramps continuously from 0 to K2 - K1 over [0, w].
     dfs = jax.vmap(jax.grad(law.normal_force), in_axes=(0, None, None))(depths, K1, K2)
     dfs = np.asarray(dfs)
-    assert np.max(np.abs(np.diff(dfs))) <= 2.0 * float(depths[1] - depths[0]) / w * 1.001
+    assert (
+        np.max(np.abs(np.diff(dfs))) <= 2.0 * float(depths[1] - depths[0]) / w * 1.001
+    )
     assert dfs[0] == 0.0 and dfs[-1] == pytest.approx(2.0)
     with pytest.raises(ValueError, match="'width'"):
         Smooth(width=0.0)
@@ -144,15 +154,20 @@ def test_guarded_division_at_zero_radius(model, law):
         c = params.coefficients(1.4)
         mdl = MODELS[model](contact=law)
         u = jnp.zeros(mdl.n_state).at[1].set(delta)
-        f = mdl(jnp.asarray(0.1), u, c)
-        jac = jax.jacfwd(lambda v, mdl=mdl, c=c: mdl(jnp.asarray(0.1), v, c))(u)
-        grad = jax.grad(lambda v, mdl=mdl, c=c: jnp.sum(mdl(jnp.asarray(0.1), v, c)))(u)
+        t = jnp.asarray(0.1)
+        f = mdl(t, u, c)
+        jac = jax.jit(jax.jacfwd(mdl, argnums=1))(t, u, c)
+        grad = jax.jit(jax.grad(lambda t, v, c, mdl=mdl: jnp.sum(mdl(t, v, c)), 1))(
+            t, u, c
+        )
         for arr in (f, jac, grad):
             assert np.all(np.isfinite(np.asarray(arr)))
         # Out of contact, the field at r = 0 is the linear rotor's: shaft force only.
-        np.testing.assert_allclose(float(f[3]) * float(c.M) + float(c.K1) * delta,
-                                   float(c.me) * float(c.Omega) ** 2 * np.sin(
-                                       float(c.Omega) * 0.1), rtol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            float(f[3]) * float(c.M) + float(c.K1) * delta,
+            float(c.me) * float(c.Omega) ** 2 * np.sin(float(c.Omega) * 0.1),
+            rtol=1e-12,
+        )
 
 
 @pytest.mark.parametrize(("delta", "mu"), [(0.0, 0.5), (1e-3, 0.5), (2e-3, 0.0)])
@@ -185,7 +200,7 @@ def test_preloaded_rest_friction_pushes_rotor():
 
 
 def test_torsional_reduces_to_lateral_without_friction():
-    """mu = 0 and zero twist: the torsional field's lateral part is the lateral field."""
+    """mu = 0 and zero twist: the torsional field's lateral part is the lateral one."""
     rng = np.random.default_rng(3)
     c = Params(mu=0.0).coefficients(2.5)
     u = _random_states(rng, Params(), 20, 6)
@@ -198,7 +213,9 @@ def test_torsional_reduces_to_lateral_without_friction():
 
 
 def test_bad_model_options():
-    with pytest.raises(ValueError, match="unknown equations 'printd'; did you mean 'printed'"):
+    with pytest.raises(
+        ValueError, match="unknown equations 'printd'; did you mean 'printed'"
+    ):
         Lateral(equations="printd")
     with pytest.raises(TypeError, match="'contact' must be a rubjax contact law"):
         Torsional(contact="switched")

@@ -1,0 +1,242 @@
+"""Shared helpers for the benchmarks: machine facts, subprocess timing, results.
+
+* `machine()`, `versions()`, `now()`: what every result file records.
+* `measure_process(cmd)`: wall time and peak resident memory of one child
+  process (and the descendants it waits for), from `os.wait4`'s rusage of that
+  very child, so that earlier children do not pollute the number as they would
+  with `RUSAGE_CHILDREN`.
+* `write_results(name, data, markdown)`: `benchmarks/results/NAME.json` and
+  `NAME.md`.
+* `sample_error`, `period_of`: the accuracy measure shared by all contenders.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata as md
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "PYTHON",
+    "REPO",
+    "RESULTS",
+    "machine",
+    "measure_process",
+    "now",
+    "period_of",
+    "sample_error",
+    "table",
+    "versions",
+    "write_results",
+]
+
+#: repository root (the benchmarks run from here: `python -m benchmarks.X`)
+REPO = Path(__file__).resolve().parent.parent
+#: where every bench writes its JSON and Markdown
+RESULTS = REPO / "benchmarks" / "results"
+#: the interpreter running the benchmarks (the project's virtual environment)
+PYTHON = sys.executable
+
+_PACKAGES = ("rubjax", "jax", "jaxlib", "diffrax", "equinox", "numpy", "scipy", "numba")
+
+
+def now() -> str:
+    """Local date and time, ISO 8601 to the second."""
+    return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def _meminfo_total_gib() -> float | None:
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return int(line.split()[1]) / 2**20
+    except OSError:
+        return None
+    return None
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    """CPU, core count, memory and load: the facts that set the timings."""
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return dict(
+        cpu=_cpu_model(),
+        cpus=os.cpu_count(),
+        memory_gib=_meminfo_total_gib(),
+        platform=platform.platform(),
+        load_average_1_5_15min=load,
+    )
+
+
+def _git() -> dict:
+    def run(*args):
+        try:
+            out = subprocess.run(
+                ["git", *args], cwd=REPO, capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    status = run("status", "--porcelain", "--untracked-files=no")
+    return dict(
+        commit=run("rev-parse", "HEAD"),
+        dirty=bool(status) if status is not None else None,
+    )
+
+
+def versions() -> dict:
+    """Python, package versions and the git commit of the code measured."""
+    out = {"python": platform.python_version()}
+    for pkg in _PACKAGES:
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "not installed"
+    out["git"] = _git()
+    return out
+
+
+def measure_process(
+    cmd: list[str],
+    *,
+    env: dict | None = None,
+    timeout: float | None = None,
+    label: str | None = None,
+) -> dict:
+    """Run `cmd`, return its wall time, peak RSS, exit code and stdout.
+
+    The child's stderr goes straight to ours (progress lines stay visible); its
+    stdout is captured. The peak RSS is `ru_maxrss` of the rusage that
+    `os.wait4` returns for this child: the largest resident set of the child
+    or of any descendant it waited for (Linux reports KiB).
+
+    Args:
+        cmd: the command line (no shell).
+        env: extra environment variables.
+        timeout: seconds before the child is killed (then `returncode` is None).
+        label: printed before the command starts.
+
+    Returns:
+        dict with `command` (a shell-quoted string), `wall_s`, `peak_rss_mib`,
+        `returncode`, `stdout`.
+    """
+    full_env = {**os.environ, **(env or {})}
+    # Make `benchmarks` importable in the child as it is here.
+    full_env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (str(REPO), full_env.get("PYTHONPATH", "")) if p
+    )
+    command = shlex.join(cmd)
+    if label:
+        print(f"[{label}] $ {command}", file=sys.stderr, flush=True)
+    with tempfile.TemporaryFile(mode="w+") as out:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=REPO, env=full_env, stdout=out, stderr=None)
+        deadline = None if timeout is None else t0 + timeout
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid == proc.pid:
+                break
+            if deadline is not None and time.perf_counter() > deadline:
+                proc.kill()
+                pid, status, usage = os.wait4(proc.pid, 0)
+                status = None
+                break
+            time.sleep(0.02)
+        wall = time.perf_counter() - t0
+        proc.returncode = -1 if status is None else os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        stdout = out.read()
+    return dict(
+        command=command,
+        wall_s=wall,
+        peak_rss_mib=usage.ru_maxrss / 1024.0,
+        returncode=None if status is None else proc.returncode,
+        stdout=stdout,
+    )
+
+
+def write_results(name: str, data: dict, markdown: str | None = None) -> Path:
+    """Write `RESULTS/NAME.json` (and `NAME.md`); return the JSON path."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
+    tmp.replace(path)
+    if markdown is not None:
+        (RESULTS / f"{name}.md").write_text(markdown)
+    return path
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def sample_error(samples, reference) -> float:
+    """Largest deviation of the (x, y) Poincaré samples from a reference.
+
+    Relative to the response amplitude, the largest radius sqrt(x^2 + y^2) of
+    the reference samples (the samples lie on the orbit, so this is its size).
+
+    Args:
+        samples, reference: states at the kept revolutions, (n_keep, n_state)
+            with x, y first (SI units).
+    """
+    a = np.asarray(samples, dtype=float)[:, :2]
+    r = np.asarray(reference, dtype=float)[:, :2]
+    amp = float(np.max(np.hypot(r[:, 0], r[:, 1])))
+    return float(np.max(np.abs(a - r)) / amp)
+
+
+def period_of(samples, max_period: int = 12, rel_tol: float = 1e-5) -> int | None:
+    """Smallest p with u[k + p] = u[k] (x, y, to `rel_tol` of the amplitude), or None.
+
+    Checked over all kept samples; needs at least two full periods of them.
+    The tolerance sits two orders below the 1e-3 accuracy bar, so a "periodic"
+    point is one where the contenders' errors are not masked by a transient.
+    """
+    u = np.asarray(samples, dtype=float)[:, :2]
+    amp = float(np.max(np.hypot(u[:, 0], u[:, 1])))
+    for p in range(1, max_period + 1):
+        if len(u) < 2 * p:
+            break
+        if np.max(np.abs(u[p:] - u[:-p])) <= rel_tol * amp:
+            return p
+    return None
+
+
+def table(header, rows) -> str:
+    """A Markdown table."""
+
+    def row(cells):
+        return "| " + " | ".join(str(c) for c in cells) + " |"
+
+    return "\n".join([row(header), row(["---"] * len(header)), *(row(r) for r in rows)])

@@ -1,0 +1,195 @@
+"""Numerical faults are reported, not hidden.
+
+Faults injected (docs/reliability.md lists the outcome of each):
+
+* NaN from the model: a contact law (the `AbstractContact` extension point)
+  that returns NaN beyond 4 µm of penetration; with Table 1 that depth is
+  reached at s = 1.0 and 2.0 (8 µm) but not at s = 0.5 or 1.4 (0.6, 1.3 µm).
+* NaN from a legitimate parameter: mu = 50 with the printed equations, whose
+  lateral friction feeds the whirl until the state overflows.
+* Divergence: a linear rotor (beta = 1) with no damping driven at its
+  resonance (s = 1) with a large unbalance grows linearly past 100 clearances.
+* Step budget: the adaptive solver with max_steps = 10.
+
+Each must give the right `Status` in `simulate` and `sweep`, leave the good
+points of the same sweep bit-identical to a sweep without the bad ones, be
+written to files, be left out of plots, and make the CLI exit 1 (0 with
+--keep-going).
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rubjax import (
+    AbstractContact,
+    Adaptive,
+    Params,
+    Status,
+    SweepResult,
+    simulate,
+    sweep,
+)
+from rubjax._io import load_npz
+from rubjax.cli import main
+
+N_REV, N_KEEP = 20, 5
+
+
+class NaNBeyond(AbstractContact):
+    """The switched law, but NaN beyond `limit` metres of penetration."""
+
+    limit: float = 4e-6
+
+    def normal_force(self, depth, K1, K2):
+        f = (K2 - K1) * jnp.maximum(depth, 0.0)
+        return jnp.where(depth > self.limit, jnp.nan, f)
+
+
+GOOD_S, BAD_S = [0.5, 1.4], [1.0, 2.0]
+
+
+@pytest.fixture(scope="module")
+def nan_sweep():
+    return sweep(over={"s": sorted(GOOD_S + BAD_S)}, contact=NaNBeyond(), n_rev=N_REV,
+                 n_keep=N_KEEP, progress=False)  # fmt: skip
+
+
+def test_injected_nan_is_reported_by_simulate():
+    for s in BAD_S:
+        assert (
+            int(
+                simulate(
+                    None, s, contact=NaNBeyond(), n_rev=N_REV, n_keep=N_KEEP
+                ).status
+            )
+            == Status.NONFINITE
+        )
+    for s in GOOD_S:
+        sol = simulate(None, s, contact=NaNBeyond(), n_rev=N_REV, n_keep=N_KEEP)
+        assert int(sol.status) == Status.OK and np.all(
+            np.isfinite(np.asarray(sol.state))
+        )
+
+
+def test_injected_nan_is_reported_by_sweep_and_good_points_unaffected(nan_sweep):
+    s = nan_sweep.values
+    bad = np.isin(s, BAD_S)
+    np.testing.assert_array_equal(
+        nan_sweep.status, np.where(bad, Status.NONFINITE, Status.OK)
+    )
+    assert np.all(np.isfinite(nan_sweep.samples[~bad]))
+    # The good points are bit-for-bit what a sweep of them alone gives (with
+    # the plain switched law, which agrees with NaNBeyond below its limit):
+    # a failing neighbour in the same chunk and lanes changes nothing.
+    clean = sweep(over={"s": GOOD_S}, n_rev=N_REV, n_keep=N_KEEP, progress=False)
+    np.testing.assert_array_equal(nan_sweep.samples[~bad], clean.samples)
+    np.testing.assert_array_equal(nan_sweep.final[~bad], clean.final)
+    # ...and what simulate gives for each (same arithmetic as the engine).
+    for i, sv in enumerate(GOOD_S):
+        sol = simulate(None, sv, n_rev=N_REV, n_keep=N_KEEP)
+        np.testing.assert_allclose(clean.samples[i], np.asarray(sol.state), rtol=0,
+                                   atol=1e-12 * np.max(np.abs(clean.samples[i])))  # fmt: skip
+
+
+def test_status_survives_files(nan_sweep, tmp_path):
+    for name in ("r.npz", "r.nc"):
+        if name.endswith(".nc"):
+            pytest.importorskip("xarray")
+        back = SweepResult.load(nan_sweep.save(tmp_path / name))
+        np.testing.assert_array_equal(back.status, nan_sweep.status)
+        np.testing.assert_array_equal(back.ok, nan_sweep.ok)
+
+
+def test_plot_leaves_failed_points_out_and_marks_them(nan_sweep):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rubjax._plot import bifurcation
+
+    ax = bifurcation(nan_sweep.values, nan_sweep.y, nan_sweep.status)
+    plotted = np.asarray(ax.collections[0].get_offsets())
+    bad = ~nan_sweep.ok
+    assert set(np.unique(plotted[:, 0])) == set(nan_sweep.values[~bad])
+    crosses = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
+    assert len(crosses) == 1 and crosses[0].get_color() == "red"
+    np.testing.assert_array_equal(crosses[0].get_xdata(), nan_sweep.values[bad])
+    assert "failed runs (2)" in [t.get_text() for t in ax.get_legend().get_texts()]
+    # A point marked OK but holding NaN is not dropped silently either.
+    y = nan_sweep.y.copy()
+    y[0, 0] = np.nan
+    ax2 = bifurcation(nan_sweep.values, y, np.zeros(len(y), int))
+    assert [ln.get_xdata()[0] for ln in ax2.get_lines()] == [nan_sweep.values[0]]
+    plt.close("all")
+
+
+def test_legitimate_divergence_is_reported():
+    """Undamped linear resonance: amplitude grows ~ linearly past 100 R0."""
+    p = Params(beta=1.0, zeta_l=0.0, me=1e-2)
+    sol = simulate(p, 1.0, model="lateral", n_rev=200, n_keep=10)
+    assert int(sol.status) == Status.DIVERGED
+    r = sweep(p, {"me": [25e-6, 1e-2]}, s=1.0, model="lateral", n_rev=200, n_keep=10,
+              progress=False)  # fmt: skip
+    # me = 25 µm grows to ~1 mm in 200 revolutions: large, but not diverged.
+    np.testing.assert_array_equal(r.status, [Status.OK, Status.DIVERGED])
+
+
+def test_step_budget_exhaustion_is_reported():
+    sol = simulate(
+        None, 1.4, model="lateral", method=Adaptive(max_steps=10), n_rev=5, n_keep=2
+    )
+    assert int(sol.status) == Status.MAX_STEPS
+
+
+def test_first_failure_decides_the_status():
+    """simulate reports the first failing revolution's code, as the engine does:
+    a run that leaves 100 clearances and later overflows is DIVERGED."""
+    sol = simulate(None, 2.0, model="lateral", n_rev=3, n_keep=1,
+                   y0=jnp.array([1.0, 0.0, 0.0, 0.0]))  # fmt: skip
+    assert int(sol.status) == Status.DIVERGED
+
+
+# ---------------------------------------------------------------------------
+# the CLI reports faults with exit status 1 unless --keep-going
+
+
+@pytest.fixture
+def cli(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+
+    def run(argv):
+        code = main(argv)
+        return code, capsys.readouterr()
+
+    return run
+
+
+def test_cli_simulate_fault_exits_1_and_file_has_status(cli, tmp_path):
+    code, out = cli(["simulate", "--s", "2", "--set", "mu=50", "--n-rev", "100",
+                     "--n-keep", "5", "--out", "f.npz"])  # fmt: skip
+    assert code == 1
+    assert "status nonfinite" in out.out
+    assert out.err.strip().splitlines() == [
+        "error: the run nonfinite; results marked in the file"
+    ]
+    arrays, meta = load_npz(tmp_path / "f.npz")
+    assert int(arrays["status"]) == Status.NONFINITE and meta["status"] == "nonfinite"
+
+
+@pytest.mark.parametrize("keep_going", [False, True])
+def test_cli_sweep_fault_exit_status(cli, tmp_path, keep_going):
+    argv = ["sweep", "--param", "mu", "--values", "0.5,50", "--s", "2", "--n-rev", "100",
+            "--n-keep", "5", "--out", "f.npz"] + (["--keep-going"] if keep_going else [])  # fmt: skip
+    code, out = cli(argv)
+    assert code == (0 if keep_going else 1)
+    assert "1 grid points failed (1 nonfinite)" in out.err
+    r = SweepResult.load(tmp_path / "f.npz")
+    np.testing.assert_array_equal(r.status, [Status.OK, Status.NONFINITE])
+    assert np.all(np.isfinite(r.samples[0]))

@@ -1,0 +1,161 @@
+"""Tests of shooting, gradients and identification (rubjax._shooting, _identify).
+
+Kept quick: two period-1 speeds, the lateral model, compiled functions shared
+through module-scoped fixtures.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rubjax as rj
+from rubjax import cli
+from rubjax._identify import (
+    Measurements,
+    identify,
+    load_measurements,
+    make_loss,
+    save_measurements,
+    synthesize,
+)
+from rubjax._shooting import detect_period, periodic_orbit
+
+TRUE = rj.Params(mu=0.5, beta=0.04)
+CONTACT = rj.Smooth(width=5e-8)
+
+
+def _hz(s_values):
+    return [float(TRUE.omega(s)) / (2 * np.pi) for s in s_values]
+
+
+@pytest.fixture(scope="module")
+def data2():
+    # Two period-1 speeds with contact over ~15-20 % of the revolution.
+    return synthesize(TRUE, _hz((0.9, 1.2)), noise=0.01, seed=1, contact=CONTACT)
+
+
+def test_shooting_matches_long_simulation():
+    # The Newton fixed point is the state a 500-revolution run settles to.
+    po = periodic_orbit(TRUE, 1.4, contact=CONTACT)
+    sim = rj.simulate(TRUE, 1.4, model="lateral", contact=CONTACT, n_rev=500, n_keep=1)
+    assert po.period == 1 and bool(po.converged)
+    scale = np.max(np.abs(np.asarray(sim.state[0, :2])))
+    # Transient left after 500 revs: 0.87^500 ~ 1e-30; RK4 arithmetic is identical,
+    # so the difference is round-off plus the Newton tolerance (1e-16 m).
+    np.testing.assert_allclose(
+        po.samples[0, :2], sim.state[0, :2], rtol=0, atol=1e-9 * scale
+    )
+    assert np.max(np.abs(po.multipliers(TRUE, 1.4, contact=CONTACT))) < 1.0
+
+
+def test_detect_period():
+    y = np.tile(np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]]), (6, 1))
+    assert detect_period(y) == 3
+    assert detect_period(np.random.default_rng(0).normal(size=(20, 2))) is None
+
+
+def test_gradient_matches_central_differences(data2):
+    # Smooth contact, period-1 regime: implicit AD vs central FD with relative
+    # step 1e-4. FD truncation error is O(h^2) ~ 1e-8 relative and the shooting
+    # tolerance (1e-10 of the state scale) adds ~1e-10 / 1e-4 = 1e-6 at worst,
+    # so 1e-4 relative is a real check with margin.
+    v = jnp.array([0.4, 0.05])
+    f = make_loss(data2, rj.Params(mu=0.4, beta=0.05), contact=CONTACT)
+    g = np.asarray(jax.grad(f)(v))
+    h = 1e-4
+    for i in range(2):
+        fd = (float(f(v.at[i].mul(1 + h))) - float(f(v.at[i].mul(1 - h)))) / (
+            2 * h * float(v[i])
+        )
+        assert abs(fd - g[i]) <= 1e-4 * abs(g[i]), (i, fd, g[i])
+
+
+def test_recovery_two_speeds(data2):
+    res = identify(data2, rj.Params(mu=0.25, beta=0.08), contact=CONTACT, max_iter=20)
+    assert res.converged, res.message
+    # 1 % noise on 2 x 14 numbers: the stderr is ~0.5 % (mu), ~0.3 % (beta).
+    assert abs(res.mu - 0.5) / 0.5 < 0.02
+    assert abs(res.beta - 0.04) / 0.04 < 0.02
+    # honest uncertainties: truth within 3 standard errors
+    assert abs(res.mu - 0.5) < 3 * res.stderr[0]
+    assert abs(res.beta - 0.04) < 3 * res.stderr[1]
+    assert len(res.history) >= res.iterations and res.history[0]["values"]["mu"] == 0.25
+
+
+def _write(path, **arrays):
+    np.savez(path, **arrays)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "arrays, match",
+    [
+        (dict(samples=np.zeros((2, 1, 2))), "speeds_hz"),
+        (dict(speeds_hz=np.array([90.0, 120.0]), samples=np.zeros((2, 3))), "shape"),
+        (
+            dict(speeds_hz=np.array([90.0, 120.0]), samples=np.full((2, 1, 2), np.nan)),
+            "NaN",
+        ),
+        (dict(speeds_hz=np.array([90.0, 120.0])), "at least one"),
+        (
+            dict(speeds_hz=np.array([90.0, -1.0]), spectra=np.ones((2, 4, 2))),
+            "positive",
+        ),
+        (
+            dict(
+                speeds_hz=np.array([90.0]), spectra=np.ones((1, 4, 2)), extra=np.ones(2)
+            ),
+            "unknown",
+        ),
+    ],
+)
+def test_malformed_data_files(tmp_path, capsys, arrays, match):
+    path = _write(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match=match):
+        load_measurements(path)
+    assert cli.main(["identify", "--data", path, "--json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rubjax: error:") and "\n" not in err
+
+
+def test_cli_missing_file(capsys):
+    assert cli.main(["identify", "--data", "/nonexistent/x.npz"]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_measurements_roundtrip(tmp_path, data2):
+    save_measurements(tmp_path / "d.npz", data2)
+    back = load_measurements(tmp_path / "d.npz")
+    assert back.period == data2.period and back.kinds == data2.kinds
+    np.testing.assert_array_equal(back.spectra, data2.spectra)
+
+
+def test_cli_synthetic_json(capsys):
+    rc = cli.main(
+        [
+            "identify",
+            "--synthetic",
+            "--speeds",
+            "0.9,1.2",
+            "--seed",
+            "1",
+            "--max-iter",
+            "15",
+            "--json",
+        ]
+    )
+    out, err = capsys.readouterr()
+    obj = json.loads(out)  # stdout is exactly one JSON object
+    assert rc == 0 and obj["converged"]
+    for key in ("mu", "beta", "iterations", "loss", "seconds", "stderr", "converged"):
+        assert key in obj
+    assert abs(obj["mu"] - 0.5) < 0.02 * 0.5 and abs(obj["beta"] - 0.04) < 0.02 * 0.04
+    assert "identify: iter" in err  # progress went to stderr
+
+
+def test_measurements_validation():
+    with pytest.raises(ValueError, match="period"):
+        Measurements(np.array([90.0]), period=2, samples=np.zeros((1, 1, 2)))
