@@ -180,13 +180,13 @@ def measure_process(
 
 def write_results(name: str, data: dict, markdown: str | None = None) -> Path:
     """Write `RESULTS/NAME.json` (and `NAME.md`); return the JSON path."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
     tmp.replace(path)
     if markdown is not None:
-        (RESULTS / f"{name}.md").write_text(markdown)
+        path.with_suffix(".md").write_text(markdown)
     return path
 
 

@@ -12,8 +12,6 @@ jax.config.update("jax_enable_x64", True)
 
 from . import _plot as plot  # noqa: E402
 from ._contact import AbstractContact, Smooth, Switched  # noqa: E402
-
-# identification (issue 5)
 from ._identify import (  # noqa: E402
     IdentifyResult,
     Measurements,
@@ -42,36 +40,35 @@ from ._vector_field import AbstractModel, Lateral, Torsional  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "RK4",
     "AbstractContact",
     "AbstractModel",
     "Adaptive",
     "Coefficients",
     "FixedStep",
+    "IdentifyResult",
     "Lateral",
+    "Measurements",
     "Params",
-    "RK4",
-    "TableauRK4",
+    "PeriodicOrbit",
+    "ShootingError",
     "Smooth",
     "Solution",
     "Status",
     "SweepResult",
     "Switched",
+    "TableauRK4",
     "Torsional",
-    "make_model",
-    "simulate",
-    "steps_per_rev",
-    "sweep",
-    "plot",
-    # identification (issue 5)
-    "IdentifyResult",
-    "Measurements",
-    "PeriodicOrbit",
-    "ShootingError",
     "detect_period",
     "identify",
     "load_measurements",
     "make_loss",
+    "make_model",
     "periodic_orbit",
+    "plot",
     "save_measurements",
+    "simulate",
+    "steps_per_rev",
+    "sweep",
     "synthesize",
 ]

@@ -47,8 +47,15 @@ class ChunkStore:
             chunks were cut with, since chunk k holds different points otherwise.
     """
 
-    def __init__(self, folder, meta: dict, grid: dict, *, resume: bool,
-                 chunk_size: int | None = None):  # fmt: skip
+    def __init__(
+        self,
+        folder,
+        meta: dict,
+        grid: dict,
+        *,
+        resume: bool,
+        chunk_size: int | None = None,
+    ):
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise ValueError(
@@ -68,7 +75,8 @@ class ChunkStore:
             if not resume:
                 raise ValueError(
                     f"checkpoint folder {str(self.folder)!r} already holds a sweep; "
-                    "pass resume=True (--resume) to continue it, or choose another folder"
+                    "pass resume=True (--resume) to continue it, or choose another "
+                    "folder"
                 )
             if old.get("fingerprint") != self.fingerprint:
                 raise ValueError(
@@ -112,10 +120,20 @@ class ChunkStore:
         return self._path(index).exists()
 
     def save(self, index: int, points, samples, status, final) -> None:
-        meta = {"format": "rubjax", "format_version": _io.FORMAT_VERSION,
-                "fingerprint": self.fingerprint, "chunk": index}  # fmt: skip
-        _io.save_npz(self._path(index), meta, points=points, samples=samples,
-                     status=status, final=final)  # fmt: skip
+        meta = {
+            "format": "rubjax",
+            "format_version": _io.FORMAT_VERSION,
+            "fingerprint": self.fingerprint,
+            "chunk": index,
+        }
+        _io.save_npz(
+            self._path(index),
+            meta,
+            points=points,
+            samples=samples,
+            status=status,
+            final=final,
+        )
 
     def load(self, index: int, points):
         """The (samples, status, final) of chunk `index`, checked against `points`."""
@@ -135,8 +153,14 @@ class ChunkStore:
             raise ValueError(f"checkpoint chunk {str(path)!r} belongs to another sweep")
         if not np.array_equal(arrays["points"], points):
             raise ValueError(f"checkpoint chunk {str(path)!r} holds other grid points")
-        if (samples.ndim != 3 or samples.shape[0] != n or status.shape != (n,)
-                or final.shape != (n, samples.shape[-1]) or status.dtype.kind not in "iu"):  # fmt: skip
+        consistent = (
+            samples.ndim == 3
+            and samples.shape[0] == n
+            and status.shape == (n,)
+            and final.shape == (n, samples.shape[-1])
+            and status.dtype.kind in "iu"
+        )
+        if not consistent:
             raise ValueError(
                 f"checkpoint chunk {str(path)!r} has inconsistent shapes "
                 f"(samples {samples.shape}, status {status.shape}, final {final.shape} "

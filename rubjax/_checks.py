@@ -77,9 +77,14 @@ def check_int(name: str, value, *, minimum: int = 1, maximum: int | None = None)
 
 
 def check_real(
-    name: str, value, *, lo: float = -math.inf, hi: float = math.inf,
-    lo_inclusive: bool = False, hi_inclusive: bool = False,
-):  # fmt: skip
+    name: str,
+    value,
+    *,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    lo_inclusive: bool = False,
+    hi_inclusive: bool = False,
+):
     """Check a real scalar or array (concrete values only; tracers pass through)."""
     if isinstance(value, jax.core.Tracer):
         return value

@@ -38,10 +38,14 @@ def _report_status(status: np.ndarray, label: str, keep_going: bool) -> int:
     bad = np.asarray(status) != 0
     if not bad.any():
         return 0
-    kinds = ", ".join(f"{int((status == c).sum())} {Status.names[c]}"
-                      for c in np.unique(status[bad]))  # fmt: skip
-    print(f"rubjax: {label}: {int(bad.sum())} grid points failed ({kinds}); "
-          "they are marked in the file's 'status' array", file=sys.stderr)  # fmt: skip
+    kinds = ", ".join(
+        f"{int((status == c).sum())} {Status.names[c]}" for c in np.unique(status[bad])
+    )
+    print(
+        f"rubjax: {label}: {int(bad.sum())} grid points failed ({kinds}); "
+        "they are marked in the file's 'status' array",
+        file=sys.stderr,
+    )
     return 0 if keep_going else 1
 
 
@@ -57,23 +61,41 @@ def _cmd_sweep(args) -> int:
         raise CLIError("--s is the swept parameter here; drop --s")
     s = None if args.param == "s" else (1.0 if args.s is None else args.s)
     t0 = time.perf_counter()
-    r = sweep(params, {args.param: values}, s=s, model=model, mode=args.mode,
-              direction=args.direction, n_rev=args.n_rev, n_keep=args.n_keep,
-              method=FixedStep(steps_per_period=args.steps_per_period),
-              checkpoint=args.checkpoint, resume=args.resume, devices=args.devices,
-              chunk_size=args.chunk_size)  # fmt: skip
+    r = sweep(
+        params,
+        {args.param: values},
+        s=s,
+        model=model,
+        mode=args.mode,
+        direction=args.direction,
+        n_rev=args.n_rev,
+        n_keep=args.n_keep,
+        method=FixedStep(steps_per_period=args.steps_per_period),
+        checkpoint=args.checkpoint,
+        resume=args.resume,
+        devices=args.devices,
+        chunk_size=args.chunk_size,
+    )
     r.save(args.out)
-    print(f"{model.name} sweep over {args.param}: {len(values)} points in "
-          f"{time.perf_counter() - t0:.1f} s -> {args.out}")  # fmt: skip
+    print(
+        f"{model.name} sweep over {args.param}: {len(values)} points in "
+        f"{time.perf_counter() - t0:.1f} s -> {args.out}"
+    )
     return _report_status(r.status, "sweep", args.keep_going)
 
 
 def _figure_kwargs(args):
     from ._solve import FixedStep
 
-    return dict(params=params_from_args(args), reduced=args.reduced, n_rev=args.n_rev,
-                n_keep=args.n_keep, method=FixedStep(steps_per_period=args.steps_per_period),
-                checkpoint=args.checkpoint, resume=args.resume)  # fmt: skip
+    return dict(
+        params=params_from_args(args),
+        reduced=args.reduced,
+        n_rev=args.n_rev,
+        n_keep=args.n_keep,
+        method=FixedStep(steps_per_period=args.steps_per_period),
+        checkpoint=args.checkpoint,
+        resume=args.resume,
+    )
 
 
 def _cmd_figure3(args) -> int:
@@ -81,10 +103,14 @@ def _cmd_figure3(args) -> int:
 
     t0 = time.perf_counter()
     res = figure3(args.out, **_figure_kwargs(args))
-    print(f"figure 3: {time.perf_counter() - t0:.1f} s -> {args.out}/figure3.npz, "
-          "figure3.png, orbits.png")  # fmt: skip
-    return max(_report_status(res[m].status, f"figure 3 {m}", args.keep_going)
-               for m in ("lateral", "torsional"))  # fmt: skip
+    print(
+        f"figure 3: {time.perf_counter() - t0:.1f} s -> {args.out}/figure3.npz, "
+        "figure3.png, orbits.png"
+    )
+    return max(
+        _report_status(res[m].status, f"figure 3 {m}", args.keep_going)
+        for m in ("lateral", "torsional")
+    )
 
 
 def _cmd_figure4(args) -> int:
@@ -92,9 +118,8 @@ def _cmd_figure4(args) -> int:
 
     t0 = time.perf_counter()
     r = figure4(args.out, **_figure_kwargs(args))
-    print(
-        f"figure 4: {time.perf_counter() - t0:.1f} s -> {args.out}/figure4.npz, figure4.png"
-    )
+    elapsed = time.perf_counter() - t0
+    print(f"figure 4: {elapsed:.1f} s -> {args.out}/figure4.npz, figure4.png")
     return _report_status(r.status, "figure 4", args.keep_going)
 
 
@@ -103,12 +128,21 @@ def _cmd_figures(args) -> int:
 
 
 def _add_run_options(p, *, checkpoint_default=None):
-    p.add_argument("--checkpoint", default=checkpoint_default,
-                   help="folder for finished chunks (resumable with --resume)")  # fmt: skip
-    p.add_argument("--resume", action="store_true",
-                   help="continue from the chunks saved in --checkpoint")  # fmt: skip
-    p.add_argument("--keep-going", action="store_true",
-                   help="exit 0 even if some grid points failed")  # fmt: skip
+    p.add_argument(
+        "--checkpoint",
+        default=checkpoint_default,
+        help="folder for finished chunks (resumable with --resume)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the chunks saved in --checkpoint",
+    )
+    p.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="exit 0 even if some grid points failed",
+    )
 
 
 def register(sub) -> None:
@@ -128,8 +162,12 @@ def register(sub) -> None:
     )
     p.add_argument("--direction", default="up", choices=("up", "down"))
     p.add_argument("--devices", type=int, default=None, help="JAX devices to use")
-    p.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK,
-                   help=f"points per chunk, the unit of --checkpoint (default {DEFAULT_CHUNK})")  # fmt: skip
+    p.add_argument(
+        "--chunk-size",
+        type=int,
+        default=DEFAULT_CHUNK,
+        help=f"points per chunk, the unit of --checkpoint (default {DEFAULT_CHUNK})",
+    )
     add_common(p)
     _add_run_options(p)
     p.add_argument("--out", required=True, help="output .npz (or .nc) file")

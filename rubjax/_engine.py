@@ -131,8 +131,19 @@ def _init_carry(schedule: Schedule, n_keep: int, n_state: int, y0):
     )
 
 
-def _segment(model, solver, n_rev, n_keep, carry_state, block, lane_c, lane_n, qlen,
-             carry, n_blocks):  # fmt: skip
+def _segment(
+    model,
+    solver,
+    n_rev,
+    n_keep,
+    carry_state,
+    block,
+    lane_c,
+    lane_n,
+    qlen,
+    carry,
+    n_blocks,
+):
     """Advance every lane by `n_blocks` blocks (runs on one device's lanes)."""
     term = diffrax.ODETerm(model)
     b, n_slots = lane_n.shape
@@ -170,8 +181,11 @@ def _segment(model, solver, n_rev, n_keep, carry_state, block, lane_c, lane_n, q
         rev = cr["rev"] + hit
         r = jnp.sqrt(snap_t[:, 0] ** 2 + (snap_t[:, 1] - c.delta) ** 2)
         finite = jnp.all(jnp.isfinite(snap_t), axis=1)
-        code = jnp.where(~finite, Status.NONFINITE,
-                         jnp.where(r > DIVERGENCE_RADII * c.R0, Status.DIVERGED, 0))  # fmt: skip
+        code = jnp.where(
+            ~finite,
+            Status.NONFINITE,
+            jnp.where(r > DIVERGENCE_RADII * c.R0, Status.DIVERGED, 0),
+        )
         bad = jnp.where(hit & (cr["bad"] == 0), code, cr["bad"])
         record = active & hit & (rev > n_trans)
         slot = jnp.where(record, q, n_slots)  # out of bounds -> dropped
@@ -205,8 +219,16 @@ def _compiled_segment(model, solver, n_rev, n_keep, carry_state, block, n_device
         return jax.jit(fn)
     mesh = Mesh(np.array(jax.devices()[:n_devices]), ("lanes",))
     lane = PartitionSpec("lanes")
-    carry_spec = dict(y=PartitionSpec(None, "lanes"), k=lane, rev=lane, q=lane, bad=lane,
-                      out=lane, status=lane, final=lane)  # fmt: skip
+    carry_spec = dict(
+        y=PartitionSpec(None, "lanes"),
+        k=lane,
+        rev=lane,
+        q=lane,
+        bad=lane,
+        out=lane,
+        status=lane,
+        final=lane,
+    )
     sharded = jax.shard_map(
         fn,
         mesh=mesh,
@@ -249,8 +271,9 @@ def run_schedule(
     Returns:
         `(samples (P, n_keep, n), status (P,), final (P, n))` as NumPy arrays.
     """
-    fn = _compiled_segment(model, solver, n_rev, n_keep, carry_state, schedule.block,
-                           n_devices)  # fmt: skip
+    fn = _compiled_segment(
+        model, solver, n_rev, n_keep, carry_state, schedule.block, n_devices
+    )
     lane_c, lane_n = _lane_inputs(schedule, coeffs, n_steps)
     qlen = jnp.asarray(schedule.qlen)
     carry = _init_carry(schedule, n_keep, model.n_state, y0)

@@ -44,9 +44,18 @@ def _save_fig(fig, path: Path) -> None:
         fig.savefig(tmp, dpi=150, format=path.suffix.lstrip("."))
 
 
-def figure3(out_dir, params: Params | None = None, *, reduced: bool = False,
-            n_rev: int = 500, n_keep: int = 125, method: FixedStep | None = None,
-            progress: bool = True, checkpoint=None, resume: bool = False):  # fmt: skip
+def figure3(
+    out_dir,
+    params: Params | None = None,
+    *,
+    reduced: bool = False,
+    n_rev: int = 500,
+    n_keep: int = 125,
+    method: FixedStep | None = None,
+    progress: bool = True,
+    checkpoint=None,
+    resume: bool = False,
+):
     """Run Figure 3 and write figure3.npz, figure3.png and orbits.png to `out_dir`.
 
     Returns a dict with the two `SweepResult`s and the orbit solutions.
@@ -63,21 +72,44 @@ def figure3(out_dir, params: Params | None = None, *, reduced: bool = False,
     results = {}
     for name in ("lateral", "torsional"):
         ck = None if checkpoint is None else Path(checkpoint) / f"figure3_{name}"
-        results[name] = sweep(params, {"s": s}, model=name, n_rev=n_rev, n_keep=n_keep,
-                              method=method, progress=progress, checkpoint=ck,
-                              resume=resume)  # fmt: skip
+        results[name] = sweep(
+            params,
+            {"s": s},
+            model=name,
+            n_rev=n_rev,
+            n_keep=n_keep,
+            method=method,
+            progress=progress,
+            checkpoint=ck,
+            resume=resume,
+        )
     lat, tor = results["lateral"], results["torsional"]
-    meta = {**tor.meta, "figure": 3, "models": ["lateral", "torsional"],
-            "reduced": reduced, "hz": (np.arange(4, 411, 10 if reduced else 1)).tolist()}  # fmt: skip
+    meta = {
+        **tor.meta,
+        "figure": 3,
+        "models": ["lateral", "torsional"],
+        "reduced": reduced,
+        "hz": (np.arange(4, 411, 10 if reduced else 1)).tolist(),
+    }
     meta.pop("model", None)
-    _io.save_npz(out / "figure3.npz", meta, s=s, y_lateral=lat.y, y_torsional=tor.y,
-                 x_lateral=lat.x, x_torsional=tor.x, theta_torsional=tor.theta,
-                 status_lateral=lat.status, status_torsional=tor.status)  # fmt: skip
+    _io.save_npz(
+        out / "figure3.npz",
+        meta,
+        s=s,
+        y_lateral=lat.y,
+        y_torsional=tor.y,
+        x_lateral=lat.x,
+        x_torsional=tor.x,
+        theta_torsional=tor.theta,
+        status_lateral=lat.status,
+        status_torsional=tor.status,
+    )
 
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 7.0), sharex=True, sharey=True,
-                             layout="constrained")  # fmt: skip
+    fig, axes = plt.subplots(
+        2, 1, figsize=(7.0, 7.0), sharex=True, sharey=True, layout="constrained"
+    )
     for ax, r, label in zip(
-        axes, (lat, tor), ("(a) without torsion", "(b) with torsion")
+        axes, (lat, tor), ("(a) without torsion", "(b) with torsion"), strict=False
     ):
         bifurcation(r.values, r.y, r.status, ax=ax, title=label)
     axes[0].set_xlabel("")
@@ -90,20 +122,40 @@ def figure3(out_dir, params: Params | None = None, *, reduced: bool = False,
     )
     for j, sv in enumerate(ORBIT_SPEEDS):
         for i, name in enumerate(("lateral", "torsional")):
-            sol = simulate(params, sv, model=make_model(name), n_rev=n_rev, n_keep=n_keep,
-                           method=method, dense=True)  # fmt: skip
+            sol = simulate(
+                params,
+                sv,
+                model=make_model(name),
+                n_rev=n_rev,
+                n_keep=n_keep,
+                method=method,
+                dense=True,
+            )
             orbits[(name, sv)] = sol
-            orbit(sol.orbit[:, 0], sol.orbit[:, 1], ax=axes[i, j],
-                  title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}")  # fmt: skip
+            orbit(
+                sol.orbit[:, 0],
+                sol.orbit[:, 1],
+                ax=axes[i, j],
+                title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}",
+            )
     _save_fig(fig, out / "orbits.png")
     plt.close(fig)
     return {"lateral": lat, "torsional": tor, "orbits": orbits}
 
 
-def figure4(out_dir, params: Params | None = None, *, reduced: bool = False,
-            s: float = 2.5, n_rev: int = 500, n_keep: int = 125,
-            method: FixedStep | None = None, progress: bool = True,
-            checkpoint=None, resume: bool = False):  # fmt: skip
+def figure4(
+    out_dir,
+    params: Params | None = None,
+    *,
+    reduced: bool = False,
+    s: float = 2.5,
+    n_rev: int = 500,
+    n_keep: int = 125,
+    method: FixedStep | None = None,
+    progress: bool = True,
+    checkpoint=None,
+    resume: bool = False,
+):
     """Run Figure 4 and write figure4.npz and figure4.png to `out_dir`."""
     import matplotlib
 
@@ -114,14 +166,26 @@ def figure4(out_dir, params: Params | None = None, *, reduced: bool = False,
     params = Params() if params is None else params
     rts = figure4_rts(reduced)
     ck = None if checkpoint is None else Path(checkpoint) / "figure4"
-    r = sweep(params, {"rts": rts}, s=s, model="torsional", n_rev=n_rev, n_keep=n_keep,
-              method=method, progress=progress, checkpoint=ck, resume=resume)  # fmt: skip
+    r = sweep(
+        params,
+        {"rts": rts},
+        s=s,
+        model="torsional",
+        n_rev=n_rev,
+        n_keep=n_keep,
+        method=method,
+        progress=progress,
+        checkpoint=ck,
+        resume=resume,
+    )
     meta = {**r.meta, "figure": 4, "reduced": reduced}
-    _io.save_npz(out / "figure4.npz", meta, rts=rts, y=r.y, x=r.x, theta=r.theta,
-                 status=r.status)  # fmt: skip
+    _io.save_npz(
+        out / "figure4.npz", meta, rts=rts, y=r.y, x=r.x, theta=r.theta, status=r.status
+    )
     fig, ax = plt.subplots(figsize=(7.0, 4.5), layout="constrained")
-    bifurcation(rts, r.y, r.status, ax=ax, xlabel="rts",
-                title=f"torsional model, s = {s}")  # fmt: skip
+    bifurcation(
+        rts, r.y, r.status, ax=ax, xlabel="rts", title=f"torsional model, s = {s}"
+    )
     _save_fig(fig, out / "figure4.png")
     plt.close(fig)
     return r

@@ -211,7 +211,7 @@ class Params(eqx.Module):
         return self.rho * _PI * self.a**2 * self.h
 
     @property
-    def I(self):
+    def I(self):  # noqa: E743 - the paper's symbol for the second moment of area
         """Second moment of area of the shaft pi d^4/64, m^4."""
         return _PI * self.d**4 / 64.0
 
@@ -263,7 +263,7 @@ class Params(eqx.Module):
 
     @property
     def Omega_y(self):
-        """Ratio of the vertical natural frequency to Omega2, 2/(1+beta^-1/2) (eq. 15)."""
+        """Vertical natural frequency over Omega2: 2/(1+beta^-1/2) (eq. 15)."""
         return 2.0 / (1.0 + self.beta**-0.5)
 
     @property
@@ -290,8 +290,22 @@ class Params(eqx.Module):
 
     def derived(self) -> dict[str, float]:
         """The derived quantities as plain floats (SI units), for metadata."""
-        names = ("M", "I", "Ip", "K1", "K2", "J", "Lt", "Kt", "Cl", "Ct",
-                 "Omega2", "Omega_y", "Omega_s1", "omega_t")  # fmt: skip
+        names = (
+            "M",
+            "I",
+            "Ip",
+            "K1",
+            "K2",
+            "J",
+            "Lt",
+            "Kt",
+            "Cl",
+            "Ct",
+            "Omega2",
+            "Omega_y",
+            "Omega_s1",
+            "omega_t",
+        )
         out = {n: np.asarray(getattr(self, n)).tolist() for n in names}
         out["f_s1_Hz"] = np.asarray(self.Omega_s1 / (2 * _PI)).tolist()
         return out

@@ -31,8 +31,18 @@ def _axes(ax):
     return ax
 
 
-def bifurcation(values, samples, status=None, *, ax=None, xlabel="s", ylabel="y",
-                title=None, size=3.0, color="k"):  # fmt: skip
+def bifurcation(
+    values,
+    samples,
+    status=None,
+    *,
+    ax=None,
+    xlabel="s",
+    ylabel="y",
+    title=None,
+    size=3.0,
+    color="k",
+):
     """Poincaré samples against the swept parameter.
 
     Args:
@@ -60,12 +70,25 @@ def bifurcation(values, samples, status=None, *, ax=None, xlabel="s", ylabel="y"
     good &= np.all(np.isfinite(samples), axis=-1)
     ax = _axes(ax)
     xs = np.repeat(values[good], samples.shape[-1])
-    ax.scatter(xs, samples[good].ravel(), s=size, c=color, marker=".", linewidths=0,
-               rasterized=True)  # fmt: skip
+    ax.scatter(
+        xs,
+        samples[good].ravel(),
+        s=size,
+        c=color,
+        marker=".",
+        linewidths=0,
+        rasterized=True,
+    )
     if not np.all(good):
-        ax.plot(values[~good], np.full((~good).sum(), 0.0), "x", color="red",
-                transform=ax.get_xaxis_transform(), clip_on=False,
-                label=f"failed runs ({(~good).sum()})")  # fmt: skip
+        ax.plot(
+            values[~good],
+            np.full((~good).sum(), 0.0),
+            "x",
+            color="red",
+            transform=ax.get_xaxis_transform(),
+            clip_on=False,
+            label=f"failed runs ({(~good).sum()})",
+        )
         ax.legend(loc="upper right", fontsize="small")
     ax.set_xlabel(LABELS.get(xlabel, xlabel))
     ax.set_ylabel(LABELS.get(ylabel, ylabel))

@@ -90,10 +90,16 @@ class SweepResult:
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {"values": self.values}
-        for name, axis in zip(self.names, self.axes):
+        for name, axis in zip(self.names, self.axes, strict=False):
             out[name] = axis
-        out.update(x=self.x, y=self.y, state=self.samples, status=self.status,
-                   final=self.final, n_steps=self.n_steps)  # fmt: skip
+        out.update(
+            x=self.x,
+            y=self.y,
+            state=self.samples,
+            status=self.status,
+            final=self.final,
+            n_steps=self.n_steps,
+        )
         if "theta" in self.state_names:
             out["theta"] = self.theta
         return out
@@ -139,7 +145,7 @@ class SweepResult:
         if not 1 <= len(names) <= 2 or any(n not in arrays for n in names):
             raise ValueError(f"{where!r}: the swept axes named in 'meta' are missing")
         axes = tuple(np.asarray(arrays[n]) for n in names)
-        for n, a in zip(names, axes):
+        for n, a in zip(names, axes, strict=False):
             if a.ndim != 1 or a.size == 0 or a.dtype.kind != "f":
                 raise ValueError(
                     f"{where!r}: axis {n!r} must be a non-empty 1-D float array, "
@@ -157,12 +163,14 @@ class SweepResult:
             or state.dtype.kind != "f"
         ):
             raise ValueError(
-                f"{where!r}: 'state' has shape {state.shape} dtype {state.dtype}, which "
+                f"{where!r}: 'state' has shape {state.shape} dtype {state.dtype}, "
+                "which "
                 f"does not match the grid {shape} and state {state_names}"
             )
         if final.shape != (*shape, n_state):
             raise ValueError(
-                f"{where!r}: 'final' has shape {final.shape}, expected {(*shape, n_state)}"
+                f"{where!r}: 'final' has shape {final.shape}, "
+                f"expected {(*shape, n_state)}"
             )
         for key in ("status", "n_steps"):
             a = np.asarray(arrays[key])
@@ -174,10 +182,15 @@ class SweepResult:
         if "values" in arrays and not np.array_equal(arrays["values"], axes[0]):
             raise ValueError(f"{where!r}: 'values' differs from the axis {names[0]!r}")
         return cls(
-            names=names, axes=axes, samples=state, status=np.asarray(arrays["status"]),
-            final=final, n_steps=np.asarray(arrays["n_steps"]),
-            state_names=state_names, meta=meta,
-        )  # fmt: skip
+            names=names,
+            axes=axes,
+            samples=state,
+            status=np.asarray(arrays["status"]),
+            final=final,
+            n_steps=np.asarray(arrays["n_steps"]),
+            state_names=state_names,
+            meta=meta,
+        )
 
     def to_xarray(self):
         """The result as an `xarray.Dataset` (xarray must be installed)."""
@@ -191,7 +204,7 @@ class SweepResult:
             data[f"final_{name}"] = (self.names, self.final[..., i])
         data["status"] = (self.names, self.status)
         data["n_steps"] = (self.names, self.n_steps)
-        coords = {n: a for n, a in zip(self.names, self.axes)}
+        coords = {n: a for n, a in zip(self.names, self.axes, strict=False)}
         coords["revolution"] = np.arange(self.samples.shape[-2])
         return xr.Dataset(data, coords=coords, attrs={"meta": json.dumps(self._meta())})
 

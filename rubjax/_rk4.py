@@ -62,8 +62,12 @@ class RK4(diffrax.AbstractSolver):
         k4 = terms.vf(t1, _axpy(y0, h, k3), args)
         y1 = jtu.tree_map(
             lambda y, a, b, c, d: y + (h / 6.0) * (a + 2.0 * (b + c) + d),
-            y0, k1, k2, k3, k4,
-        )  # fmt: skip
+            y0,
+            k1,
+            k2,
+            k3,
+            k4,
+        )
         dense_info = dict(y0=y0, y1=y1)
         return y1, None, dense_info, None, diffrax.RESULTS.successful
 

@@ -17,6 +17,8 @@ Two integration methods, both built on diffrax solvers:
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import diffrax
 import equinox as eqx
 import jax
@@ -50,7 +52,12 @@ class Status:
     DIVERGED = 2  # displacement beyond DIVERGENCE_RADII clearances
     MAX_STEPS = 3  # adaptive solver ran out of steps
 
-    names = {0: "ok", 1: "nonfinite", 2: "diverged", 3: "max_steps"}
+    names: ClassVar[dict[int, str]] = {
+        0: "ok",
+        1: "nonfinite",
+        2: "diverged",
+        3: "max_steps",
+    }
 
 
 #: a displacement this many clearances from the stator centre is a blow-up:

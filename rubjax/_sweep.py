@@ -35,9 +35,21 @@ __all__ = ["SWEEPABLE", "Progress", "sweep"]
 #: what `over` may name: the speed ratio and every numeric field of `Params`
 SWEEPABLE = ("s", *Params.NUMERIC)
 
-#: lanes per device: enough to balance the queues, few enough that the
-#: longest single point (s -> 0) is not starved of a lane.
-LANES_PER_DEVICE = 16
+#: most lanes per device: past ~32, XLA:CPU's cost per lane-step stops falling
+#: while each loop iteration keeps getting longer (benchmarks/results/designs.md)
+MAX_LANES_PER_DEVICE = 32
+
+
+def _lane_count(work: np.ndarray, n_dev: int) -> int:
+    """Lanes for a chunk: enough that the packed queues are as short as its
+    longest point (which bounds the run time anyway), and no more, since every
+    extra lane makes each lockstep iteration slower."""
+    balanced = int(np.ceil(np.sum(work) / max(np.max(work), 1)))
+    per_dev = min(
+        MAX_LANES_PER_DEVICE, max(1, -(-balanced // n_dev)), -(-len(work) // n_dev)
+    )
+    return n_dev * per_dev
+
 
 #: points per chunk: bounds memory and is the unit of checkpoints
 DEFAULT_CHUNK = 4096
@@ -46,8 +58,14 @@ DEFAULT_CHUNK = 4096
 class Progress:
     """Prints `points done, elapsed, ETA` to stderr at most every `every` s."""
 
-    def __init__(self, total_points: int, label: str = "sweep", every: float = 1.0,
-                 stream=None, enabled: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        total_points: int,
+        label: str = "sweep",
+        every: float = 1.0,
+        stream=None,
+        enabled: bool = True,
+    ):
         self.total = total_points
         self.label = label
         self.every = every
@@ -176,18 +194,19 @@ def sweep(
 
     # The grid, flattened in C order (the first axis is the slowest).
     mesh = np.meshgrid(*axes, indexing="ij")
-    flat = {n: m.ravel() for n, m in zip(names, mesh)}
+    flat = {n: m.ravel() for n, m in zip(names, mesh, strict=False)}
     shape = tuple(len(a) for a in axes)
     n_points = int(np.prod(shape))
     from ._checks import check_real, check_step_budget
 
     if "s" not in flat and np.ndim(check_real("s", s, lo=0.0)) != 0:
-        raise ValueError(f"'s' must be a scalar when it is not swept, got {s!r}")
+        raise ValueError(f"'s' must be a scalar when not swept, got {s!r}")
     s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
     check_real("s", s_flat, lo=0.0)
     point_params = params.replace(**flat) if flat else params  # validates ranges
-    n_steps = np.broadcast_to(steps_array(point_params, s_flat, method.steps_per_period),
-                              (n_points,)).copy()  # fmt: skip
+    n_steps = np.broadcast_to(
+        steps_array(point_params, s_flat, method.steps_per_period), (n_points,)
+    ).copy()
     check_step_budget(s_flat, n_steps, n_rev)
     work = n_rev * n_steps // STEP_MULTIPLE
 
@@ -208,16 +227,26 @@ def sweep(
         jnp.asarray(s_flat),
     )
     meta = _io.metadata(
-        params, model=mdl, method=method,
-        protocol=dict(n_rev=n_rev, n_keep=n_keep, mode=mode, direction=direction,
-                      start="rest" if mode == "independent" else "previous point",
-                      sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
-                      s=None if s is None else float(s)),
+        params,
+        model=mdl,
+        method=method,
+        protocol=dict(
+            n_rev=n_rev,
+            n_keep=n_keep,
+            mode=mode,
+            direction=direction,
+            start="rest" if mode == "independent" else "previous point",
+            sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
+            s=None if s is None else float(s),
+        ),
         swept=list(names),
-    )  # fmt: skip
+    )
 
-    prog = progress if isinstance(progress, Progress) else Progress(
-        n_points, label=f"{mdl.name} sweep", enabled=bool(progress))  # fmt: skip
+    prog = (
+        progress
+        if isinstance(progress, Progress)
+        else Progress(n_points, label=f"{mdl.name} sweep", enabled=bool(progress))
+    )
     prog.total_work = float(np.sum(work))
 
     samples = np.empty((n_points, n_keep, mdl.n_state))
@@ -231,8 +260,13 @@ def sweep(
     if checkpoint is not None:
         from ._checkpoint import ChunkStore
 
-        store = ChunkStore(checkpoint, meta, grid=dict(zip(names, axes)), resume=resume,
-                           chunk_size=chunk_size)  # fmt: skip
+        store = ChunkStore(
+            checkpoint,
+            meta,
+            grid=dict(zip(names, axes, strict=False)),
+            resume=resume,
+            chunk_size=chunk_size,
+        )
 
     for ci, chunk in enumerate(chunks):
         pts = np.array([p for g in chunk for p in g])
@@ -248,25 +282,34 @@ def sweep(
         n_lanes_min = len(lane_chains) if lane_chains is not None else len(pts)
         n_dev = _n_devices(devices, n_lanes_min)
         if lane_chains is None:
-            n_lanes = n_dev * min(LANES_PER_DEVICE, -(-len(pts) // n_dev))
+            n_lanes = _lane_count(work[pts], n_dev)
         else:
             n_lanes = n_dev * -(-len(lane_chains) // n_dev)
         sched = make_schedule(n_steps[pts], n_rev, n_lanes, chains=lane_chains)
-        sub = jax.tree_util.tree_map(lambda a: a[pts], coeffs)
+        sub = jax.tree_util.tree_map(lambda a, _p=pts: a[_p], coeffs)
         y0 = np.zeros((n_lanes, mdl.n_state))
+        chunk_work = float(np.sum(work[pts]))
 
-        def on_segment(points_done, iters_done, total, _pts=pts, _sched=sched):
-            frac = iters_done / max(total, 1)
-            prog.update(prog.base_points + points_done,
-                        prog.base_work + frac * float(np.sum(work[_pts])))  # fmt: skip
+        def on_segment(points_done, blocks_done, total, _work=chunk_work):
+            frac = blocks_done / max(total, 1)
+            prog.update(prog.base_points + points_done, prog.base_work + frac * _work)
 
         # About 40 progress updates per chunk, each a few thousand blocks at most.
         seg = max(1, min(-(-sched.n_blocks // 40), 5_000))
         out = run_schedule(
-            mdl, method.solver, sched, sub, n_steps[pts], n_rev=n_rev, n_keep=n_keep,
-            y0=y0, carry_state=chains is not None, n_devices=n_dev,
-            segment_blocks=seg, on_segment=on_segment,
-        )  # fmt: skip
+            mdl,
+            method.solver,
+            sched,
+            sub,
+            n_steps[pts],
+            n_rev=n_rev,
+            n_keep=n_keep,
+            y0=y0,
+            carry_state=chains is not None,
+            n_devices=n_dev,
+            segment_blocks=seg,
+            on_segment=on_segment,
+        )
         samples[pts], status[pts], final[pts] = out
         prog.base_points += len(pts)
         prog.base_work += float(np.sum(work[pts]))

@@ -119,7 +119,7 @@ class AbstractModel(eqx.Module):
 
     def _lateral(self, t, u, c, theta, omega, phi_dd, Ft_sign, Fx, Fy, Fc, nx, ny):
         """Accelerations of eqs 1-2 for a given spin (theta, omega, phi_dd)."""
-        x, y, vx, vy = u[0], u[1], u[2], u[3]
+        _x, _y, vx, vy = u[0], u[1], u[2], u[3]
         psi = c.Omega * t + theta - c.alpha
         phi_d = c.Omega + omega
         cos_psi, sin_psi = jnp.cos(psi), jnp.sin(psi)

@@ -80,14 +80,18 @@ def add_common(p: argparse.ArgumentParser, *, model: bool = True) -> None:
     p.add_argument("--n-rev", type=int, default=500, help="revolutions integrated")
     p.add_argument("--n-keep", type=int, default=125, help="revolutions kept")
     p.add_argument(
-        "--steps-per-period", type=int, default=48,
+        "--steps-per-period",
+        type=int,
+        default=48,
         help="fixed steps per period of the fastest natural mode",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--set", action="append", metavar="NAME=VALUE",
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
         help="set a physical parameter (Table 1 names: E G L R0 d a h me alpha "
         "beta delta rho mu zeta_t zeta_l rts Kt_ref)",
-    )  # fmt: skip
+    )
 
 
 def contact_from_args(args):
@@ -130,15 +134,26 @@ def _cmd_simulate(args) -> int:
     model = make_model(args.model, contact_from_args(args), args.equations)
     method = FixedStep(steps_per_period=args.steps_per_period)
     t0 = time.perf_counter()
-    sol = simulate(params, args.s, model=model, n_rev=args.n_rev, n_keep=args.n_keep,
-                   method=method)  # fmt: skip
+    sol = simulate(
+        params, args.s, model=model, n_rev=args.n_rev, n_keep=args.n_keep, method=method
+    )
     x, y, t = (np.asarray(v) for v in (sol.x, sol.y, sol.t))
     elapsed = time.perf_counter() - t0
     status = int(sol.status)
-    protocol = dict(s=args.s, n_rev=args.n_rev, n_keep=args.n_keep, start="rest",
-                    sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev")  # fmt: skip
-    meta = _io.metadata(params, model=model, method=method, protocol=protocol,
-                        status=Status.names[status])  # fmt: skip
+    protocol = dict(
+        s=args.s,
+        n_rev=args.n_rev,
+        n_keep=args.n_keep,
+        start="rest",
+        sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
+    )
+    meta = _io.metadata(
+        params,
+        model=model,
+        method=method,
+        protocol=protocol,
+        status=Status.names[status],
+    )
     arrays = dict(x=x, y=y, t=t, status=np.int32(status))
     if "theta" in sol.state_names:
         arrays["theta"] = np.asarray(sol.theta)
@@ -150,8 +165,10 @@ def _cmd_simulate(args) -> int:
         f"{elapsed:.2f} s -> {args.out}"
     )
     if status != Status.OK:
-        print(f"error: the run {Status.names[status]}; results marked in the file",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"error: the run {Status.names[status]}; results marked in the file",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -199,9 +216,27 @@ def _use_all_cores() -> None:
         )
 
 
+def _use_compilation_cache() -> None:
+    """Keep compiled programs on disk, so a repeated run skips compilation.
+
+    The folder is $RUBJAX_CACHE_DIR, else ~/.cache/rubjax/xla; setting
+    RUBJAX_CACHE_DIR to an empty string turns the cache off.
+    """
+    import os
+    from pathlib import Path
+
+    import jax
+
+    folder = os.environ.get("RUBJAX_CACHE_DIR", str(Path.home() / ".cache/rubjax/xla"))
+    if folder:
+        jax.config.update("jax_compilation_cache_dir", folder)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rubjax` console script; returns the exit status."""
     _use_all_cores()
+    _use_compilation_cache()
     parser = _build_parser()
 
     def _error(message):  # one line, status 2, instead of argparse's usage dump
@@ -236,8 +271,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # a bug or a JAX/XLA failure: one line, not a traceback
         if os.environ.get("RUBJAX_DEBUG"):
             raise
-        print(f"rubjax: internal error: {type(err).__name__}: {err} "
-              "(set RUBJAX_DEBUG=1 for the traceback)", file=sys.stderr)  # fmt: skip
+        print(
+            f"rubjax: internal error: {type(err).__name__}: {err} "
+            "(set RUBJAX_DEBUG=1 for the traceback)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -76,14 +76,14 @@ CASES = [
         {"mu": np.array([0.1, -1.0])},
         ValueError,
         r"'mu'.*got -1",
-    ),  # fmt: skip
+    ),
     (
         "replace-unknown-name",
         lambda **k: Params().replace(**k),
         {"muu": 0.3},
         ValueError,
         r"unknown parameter 'muu'; did you mean 'mu'",
-    ),  # fmt: skip
+    ),
     # -- contact laws and methods -----------------------------------------------
     (
         "smooth-zero-width",
@@ -99,14 +99,14 @@ CASES = [
         {"steps_per_period": 2},
         ValueError,
         r"'steps_per_period' must lie in \[4, inf\]",
-    ),  # fmt: skip
+    ),
     (
         "fixed-step-float",
         FixedStep,
         {"steps_per_period": 48.0},
         TypeError,
         r"'steps_per_period' must be an integer",
-    ),  # fmt: skip
+    ),
     # -- simulate ---------------------------------------------------------------
     ("sim-s-zero", _sim, {"s": 0.0}, ValueError, r"'s' must lie in \(0, inf\), got 0"),
     ("sim-s-negative", _sim, {"s": -1.0}, ValueError, r"'s' must lie in"),
@@ -126,22 +126,23 @@ CASES = [
         _sim,
         {"s": 1e-5},
         ValueError,
-        r"needs 14400000 steps per revolution \(limit 1048576\); the lowest s .* is about 0.00014",
-    ),  # fmt: skip
+        r"needs 14400000 steps per revolution \(limit 1048576\); "
+        r"the lowest s .* is about 0.00014",
+    ),
     (
         "sim-step-budget",
         _sim,
         {"s": 1e-3, "n_rev": 20_000, "n_keep": 1},
         ValueError,
         r"20000 revolutions exceed the step budget",
-    ),  # fmt: skip
+    ),
     (
         "sim-explicit-steps-budget",
         _sim,
         {"s": 25.0, "steps_per_rev": 2**21},
         ValueError,
         r"limit 1048576",
-    ),  # fmt: skip
+    ),
     (
         "sim-n-rev-zero",
         _sim,
@@ -163,7 +164,7 @@ CASES = [
         {"n_rev": 10, "n_keep": 11},
         ValueError,
         r"'n_keep' must lie in \[1, 10\], got 11",
-    ),  # fmt: skip
+    ),
     ("sim-n-keep-zero", _sim, {"n_keep": 0}, ValueError, r"'n_keep' must lie in"),
     (
         "sim-y0-shape",
@@ -171,7 +172,7 @@ CASES = [
         {"y0": np.zeros(4)},
         ValueError,
         r"'y0' must have shape \(6,\) for the torsional",
-    ),  # fmt: skip
+    ),
     ("sim-y0-2d", _sim, {"y0": np.zeros((1, 6))}, ValueError, r"'y0' must have shape"),
     (
         "sim-model",
@@ -179,14 +180,14 @@ CASES = [
         {"model": "torsion"},
         ValueError,
         r"unknown model 'torsion'; did you mean 'torsional'",
-    ),  # fmt: skip
+    ),
     (
         "sim-contact",
         _sim,
         {"contact": "smoth"},
         ValueError,
         r"unknown contact 'smoth'; did you mean 'smooth'",
-    ),  # fmt: skip
+    ),
     ("sim-contact-type", _sim, {"contact": 3}, TypeError, r"'contact' must be"),
     (
         "sim-equations",
@@ -194,7 +195,7 @@ CASES = [
         {"equations": "consistant"},
         ValueError,
         r"unknown equations 'consistant'; did you mean 'consistent'",
-    ),  # fmt: skip
+    ),
     ("sim-method", _sim, {"method": "rk4"}, TypeError, r"'method' must be FixedStep"),
     ("sim-steps-per-rev", _sim, {"steps_per_rev": 0}, ValueError, r"'steps_per_rev'"),
     (
@@ -203,7 +204,7 @@ CASES = [
         {"params": {"mu": 0.5}},
         TypeError,
         r"'params' must be a rubjax.Params",
-    ),  # fmt: skip
+    ),
     # -- sweep ------------------------------------------------------------------
     ("sweep-no-over", _sweep, {"over": None}, ValueError, r"'over' is required"),
     (
@@ -226,14 +227,14 @@ CASES = [
         {"over": {"s": [1.0], "mu": [0.1], "rts": [1.0]}},
         ValueError,
         r"one or two",
-    ),  # fmt: skip
+    ),
     (
         "sweep-unknown-axis",
         _sweep,
         {"over": {"mue": [0.1]}, "s": 1.0},
         ValueError,
         r"unknown sweep parameter 'mue'; did you mean 'mu'",
-    ),  # fmt: skip
+    ),
     ("sweep-empty-grid", _sweep, {"over": {"s": []}}, ValueError, r"grid 's' is empty"),
     (
         "sweep-duplicates",
@@ -241,14 +242,14 @@ CASES = [
         {"over": {"s": [1.0, 2.0, 1.0]}},
         ValueError,
         r"grid 's' contains duplicate values, e.g. 1",
-    ),  # fmt: skip
+    ),
     (
         "sweep-nan-grid",
         _sweep,
         {"over": {"s": [1.0, NAN]}},
         ValueError,
         r"grid 's' contains NaN or inf",
-    ),  # fmt: skip
+    ),
     (
         "sweep-2d-grid",
         _sweep,
@@ -262,42 +263,42 @@ CASES = [
         {"over": {"s": ["a", "b"]}},
         TypeError,
         r"grid 's' must be a sequence of numbers",
-    ),  # fmt: skip
+    ),
     (
         "sweep-s-zero-in-grid",
         _sweep,
         {"over": {"s": [0.0, 1.0]}},
         ValueError,
         r"'s' must lie in \(0, inf\), got 0",
-    ),  # fmt: skip
+    ),
     (
         "sweep-s-too-high",
         _sweep,
         {"over": {"s": [1.0, 30.0]}},
         ValueError,
         r"'s' must be at most 20 .* got 30",
-    ),  # fmt: skip
+    ),
     (
         "sweep-s-too-low",
         _sweep,
         {"over": {"s": [1e-5, 1.0]}},
         ValueError,
         r"steps per revolution \(limit",
-    ),  # fmt: skip
+    ),
     (
         "sweep-param-out-of-range",
         _sweep,
         {"over": {"mu": [-1.0, 0.5]}, "s": 1.0},
         ValueError,
         r"'mu' .* must lie in \[0, inf\), got -1",
-    ),  # fmt: skip
+    ),
     (
         "sweep-missing-s",
         _sweep,
         {"over": {"rts": [1.0, 2.0]}},
         ValueError,
         r"needs a fixed speed ratio: pass s=",
-    ),  # fmt: skip
+    ),
     (
         "sweep-s-twice",
         _sweep,
@@ -311,28 +312,28 @@ CASES = [
         {"over": {"rts": [1.0]}, "s": "fast"},
         TypeError,
         r"'s' must be a real number",
-    ),  # fmt: skip
+    ),
     (
         "sweep-fixed-s-array",
         _sweep,
         {"over": {"rts": [1.0]}, "s": [1.0, 2.0]},
         ValueError,
         r"'s' must be a scalar",
-    ),  # fmt: skip
+    ),
     (
         "sweep-mode",
         _sweep,
         {"mode": "continuous"},
         ValueError,
         r"unknown mode 'continuous'; did you mean 'continuation'",
-    ),  # fmt: skip
+    ),
     (
         "sweep-direction",
         _sweep,
         {"direction": "upward"},
         ValueError,
         r"unknown direction 'upward'",
-    ),  # fmt: skip
+    ),
     (
         "sweep-n-keep",
         _sweep,
@@ -374,7 +375,7 @@ CASES = [
         {"resume": True},
         ValueError,
         r"'resume=True' needs a checkpoint folder",
-    ),  # fmt: skip
+    ),
     (
         "sweep-progress-type",
         _sweep,
@@ -391,19 +392,22 @@ CASES = [
         {"values": [1.0, 2.0], "samples": np.zeros((3, 5))},
         ValueError,
         r"'samples' must have shape \(len\(values\), n_keep\)",
-    ),  # fmt: skip
+    ),
     (
         "plot-status-shape",
         bifurcation,
         {"values": [1.0, 2.0], "samples": np.zeros((2, 5)), "status": [0]},
         ValueError,
         r"'status' must have shape \(2,\)",
-    ),  # fmt: skip
+    ),
 ]
 
 
-@pytest.mark.parametrize(("func", "kwargs", "exc", "match"),
-                         [c[1:] for c in CASES], ids=[c[0] for c in CASES])  # fmt: skip
+@pytest.mark.parametrize(
+    ("func", "kwargs", "exc", "match"),
+    [c[1:] for c in CASES],
+    ids=[c[0] for c in CASES],
+)
 def test_bad_input_raises_naming_it(func, kwargs, exc, match):
     with pytest.raises(exc, match=match):
         func(**kwargs)
@@ -418,11 +422,15 @@ def _good_result(tmp_path) -> tuple[SweepResult, object]:
     rng = np.random.default_rng(0)
     axes = (np.array([1.0, 2.0, 3.0]),)
     r = SweepResult(
-        names=("s",), axes=axes, samples=rng.normal(size=(3, 4, 6)),
-        status=np.array([0, 1, 0], np.int32), final=rng.normal(size=(3, 6)),
-        n_steps=np.array([144, 72, 48]), state_names=rubjax.Torsional.state_names,
+        names=("s",),
+        axes=axes,
+        samples=rng.normal(size=(3, 4, 6)),
+        status=np.array([0, 1, 0], np.int32),
+        final=rng.normal(size=(3, 6)),
+        n_steps=np.array([144, 72, 48]),
+        state_names=rubjax.Torsional.state_names,
         meta={"format": "rubjax", "format_version": _io.FORMAT_VERSION},
-    )  # fmt: skip
+    )
     return r, r.save(tmp_path / "good.npz")
 
 
@@ -655,7 +663,7 @@ CLI_SWEEP_CASES = [
     (
         ["--param", "s", "--start", "1", "--stop", "2", "--num", "0", "--out", "a.npz"],
         r"--num must be at least 1",
-    ),  # fmt: skip
+    ),
     (["--param", "s", "--values", "1,2", "--s", "1", "--out", "a.npz"], r"drop --s"),
     (
         ["--param", "rts", "--values", "1,2", "--s", "25", "--out", "a.npz"],
@@ -684,7 +692,7 @@ CLI_SWEEP_CASES = [
     (
         ["--param", "s", "--values", "1,2", "--chunksize", "1", "--out", "a.npz"],
         r"did you mean '--chunk-size'",
-    ),  # fmt: skip
+    ),
 ]
 
 
@@ -706,8 +714,11 @@ def cli(tmp_path, monkeypatch, capsys):
     return run
 
 
-@pytest.mark.parametrize(("argv", "match"), [(CLI_SIM + a, m) for a, m in CLI_CASES]
-                         + [(CLI_SWEEP + a, m) for a, m in CLI_SWEEP_CASES])  # fmt: skip
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [(CLI_SIM + a, m) for a, m in CLI_CASES]
+    + [(CLI_SWEEP + a, m) for a, m in CLI_SWEEP_CASES],
+)
 def test_cli_bad_input_is_one_line_status_2(cli, tmp_path, argv, match):
     import re
 

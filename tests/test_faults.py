@@ -55,8 +55,13 @@ GOOD_S, BAD_S = [0.5, 1.4], [1.0, 2.0]
 
 @pytest.fixture(scope="module")
 def nan_sweep():
-    return sweep(over={"s": sorted(GOOD_S + BAD_S)}, contact=NaNBeyond(), n_rev=N_REV,
-                 n_keep=N_KEEP, progress=False)  # fmt: skip
+    return sweep(
+        over={"s": sorted(GOOD_S + BAD_S)},
+        contact=NaNBeyond(),
+        n_rev=N_REV,
+        n_keep=N_KEEP,
+        progress=False,
+    )
 
 
 def test_injected_nan_is_reported_by_simulate():
@@ -92,8 +97,12 @@ def test_injected_nan_is_reported_by_sweep_and_good_points_unaffected(nan_sweep)
     # ...and what simulate gives for each (same arithmetic as the engine).
     for i, sv in enumerate(GOOD_S):
         sol = simulate(None, sv, n_rev=N_REV, n_keep=N_KEEP)
-        np.testing.assert_allclose(clean.samples[i], np.asarray(sol.state), rtol=0,
-                                   atol=1e-12 * np.max(np.abs(clean.samples[i])))  # fmt: skip
+        np.testing.assert_allclose(
+            clean.samples[i],
+            np.asarray(sol.state),
+            rtol=0,
+            atol=1e-12 * np.max(np.abs(clean.samples[i])),
+        )
 
 
 def test_status_survives_files(nan_sweep, tmp_path):
@@ -134,8 +143,15 @@ def test_legitimate_divergence_is_reported():
     p = Params(beta=1.0, zeta_l=0.0, me=1e-2)
     sol = simulate(p, 1.0, model="lateral", n_rev=200, n_keep=10)
     assert int(sol.status) == Status.DIVERGED
-    r = sweep(p, {"me": [25e-6, 1e-2]}, s=1.0, model="lateral", n_rev=200, n_keep=10,
-              progress=False)  # fmt: skip
+    r = sweep(
+        p,
+        {"me": [25e-6, 1e-2]},
+        s=1.0,
+        model="lateral",
+        n_rev=200,
+        n_keep=10,
+        progress=False,
+    )
     # me = 25 µm grows to ~1 mm in 200 revolutions: large, but not diverged.
     np.testing.assert_array_equal(r.status, [Status.OK, Status.DIVERGED])
 
@@ -150,8 +166,14 @@ def test_step_budget_exhaustion_is_reported():
 def test_first_failure_decides_the_status():
     """simulate reports the first failing revolution's code, as the engine does:
     a run that leaves 100 clearances and later overflows is DIVERGED."""
-    sol = simulate(None, 2.0, model="lateral", n_rev=3, n_keep=1,
-                   y0=jnp.array([1.0, 0.0, 0.0, 0.0]))  # fmt: skip
+    sol = simulate(
+        None,
+        2.0,
+        model="lateral",
+        n_rev=3,
+        n_keep=1,
+        y0=jnp.array([1.0, 0.0, 0.0, 0.0]),
+    )
     assert int(sol.status) == Status.DIVERGED
 
 
@@ -172,8 +194,21 @@ def cli(tmp_path, monkeypatch, capsys):
 
 
 def test_cli_simulate_fault_exits_1_and_file_has_status(cli, tmp_path):
-    code, out = cli(["simulate", "--s", "2", "--set", "mu=50", "--n-rev", "100",
-                     "--n-keep", "5", "--out", "f.npz"])  # fmt: skip
+    code, out = cli(
+        [
+            "simulate",
+            "--s",
+            "2",
+            "--set",
+            "mu=50",
+            "--n-rev",
+            "100",
+            "--n-keep",
+            "5",
+            "--out",
+            "f.npz",
+        ]
+    )
     assert code == 1
     assert "status nonfinite" in out.out
     assert out.err.strip().splitlines() == [
@@ -185,8 +220,21 @@ def test_cli_simulate_fault_exits_1_and_file_has_status(cli, tmp_path):
 
 @pytest.mark.parametrize("keep_going", [False, True])
 def test_cli_sweep_fault_exit_status(cli, tmp_path, keep_going):
-    argv = ["sweep", "--param", "mu", "--values", "0.5,50", "--s", "2", "--n-rev", "100",
-            "--n-keep", "5", "--out", "f.npz"] + (["--keep-going"] if keep_going else [])  # fmt: skip
+    argv = [
+        "sweep",
+        "--param",
+        "mu",
+        "--values",
+        "0.5,50",
+        "--s",
+        "2",
+        "--n-rev",
+        "100",
+        "--n-keep",
+        "5",
+        "--out",
+        "f.npz",
+    ] + (["--keep-going"] if keep_going else [])
     code, out = cli(argv)
     assert code == (0 if keep_going else 1)
     assert "1 grid points failed (1 nonfinite)" in out.err

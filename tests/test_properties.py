@@ -32,8 +32,12 @@ from hypothesis import strategies as st
 
 from rubjax import Lateral, Params, Smooth, Switched, Torsional, simulate
 
-SETTINGS = settings(max_examples=25, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+SETTINGS = settings(
+    max_examples=25,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 
 # Physical ranges the examples are drawn from: wide, but physical.
 betas = st.floats(0.005, 1.0)
@@ -47,8 +51,9 @@ widths = st.floats(1e-10, 1e-6)
 
 
 def _params(beta=0.04, mu=0.5, zeta_l=0.01, zeta_t=0.01, rts=1.0, me=25e-6, delta=1e-3):
-    return Params(beta=beta, mu=mu, zeta_l=zeta_l, zeta_t=zeta_t, rts=rts, me=me,
-                  delta=delta)  # fmt: skip
+    return Params(
+        beta=beta, mu=mu, zeta_l=zeta_l, zeta_t=zeta_t, rts=rts, me=me, delta=delta
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -114,8 +119,15 @@ vel = st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
 
 @pytest.mark.parametrize("equations", ["printed", "consistent"])
 @SETTINGS
-@given(beta=betas, s=speeds, d=depth_frac, angle=angles, v=vel,
-       omega=st.floats(-50.0, 50.0), theta=st.floats(-0.01, 0.01))  # fmt: skip
+@given(
+    beta=betas,
+    s=speeds,
+    d=depth_frac,
+    angle=angles,
+    v=vel,
+    omega=st.floats(-50.0, 50.0),
+    theta=st.floats(-0.01, 0.01),
+)
 def test_zero_friction_gives_zero_torque_and_force(
     equations, beta, s, d, angle, v, omega, theta
 ):
@@ -137,13 +149,23 @@ def test_zero_friction_gives_zero_torque_and_force(
 @pytest.mark.parametrize("model_cls", [Lateral, Torsional])
 @pytest.mark.parametrize("equations", ["printed", "consistent"])
 @SETTINGS
-@given(beta=betas, mu=mus, s=speeds, rts=rts_values, zl=zetas, zt=zetas,
-       delta_frac=st.floats(0.0, 1.0), t_frac=st.floats(0.0, 1.0))  # fmt: skip
-def test_rest_is_equilibrium_without_unbalance(model_cls, equations, beta, mu, s, rts, zl,
-                                                zt, delta_frac, t_frac):  # fmt: skip
+@given(
+    beta=betas,
+    mu=mus,
+    s=speeds,
+    rts=rts_values,
+    zl=zetas,
+    zt=zetas,
+    delta_frac=st.floats(0.0, 1.0),
+    t_frac=st.floats(0.0, 1.0),
+)
+def test_rest_is_equilibrium_without_unbalance(
+    model_cls, equations, beta, mu, s, rts, zl, zt, delta_frac, t_frac
+):
     # delta <= R0: at rest the disk at most touches the stator, Fc = 0.
-    p = _params(beta=beta, mu=mu, zeta_l=zl, zeta_t=zt, rts=rts, me=0.0,
-                delta=delta_frac * 1e-3)  # fmt: skip
+    p = _params(
+        beta=beta, mu=mu, zeta_l=zl, zeta_t=zt, rts=rts, me=0.0, delta=delta_frac * 1e-3
+    )
     c = p.coefficients(s)
     n = 6 if model_cls is Torsional else 4
     du = np.asarray(
@@ -167,8 +189,13 @@ SIM = dict(n_rev=4, n_keep=4, steps_per_rev=160)
 
 
 @SETTINGS
-@given(beta=betas, mu=mus, s=st.floats(1.0, 4.0), rts=rts_values,
-       delta_frac=st.floats(0.0, 1.0))  # fmt: skip
+@given(
+    beta=betas,
+    mu=mus,
+    s=st.floats(1.0, 4.0),
+    rts=rts_values,
+    delta_frac=st.floats(0.0, 1.0),
+)
 def test_nothing_moves_from_rest_without_unbalance(beta, mu, s, rts, delta_frac):
     p = _params(beta=beta, mu=mu, rts=rts, me=0.0, delta=delta_frac * 1e-3)
     sol = simulate(p, s, **SIM)
@@ -215,17 +242,27 @@ def _kink_tolerance(p, s, n_steps):
 
 @pytest.mark.parametrize("equations", ["printed", "consistent"])
 @SETTINGS
-@given(beta=st.floats(0.04, 1.0), s=st.floats(1.0, 4.0), zl=st.floats(0.0, 0.1),
-       zt=st.floats(0.0, 0.1),
-       rts=rts_values, r_frac=st.floats(0.5, 1.5), angle=angles, v=vel,
-       omega=st.floats(-20.0, 20.0), theta=st.floats(-1e-3, 1e-3))  # fmt: skip
-def test_energy_never_increases_without_friction(equations, beta, s, zl, zt, rts, r_frac,
-                                                 angle, v, omega, theta):  # fmt: skip
+@given(
+    beta=st.floats(0.04, 1.0),
+    s=st.floats(1.0, 4.0),
+    zl=st.floats(0.0, 0.1),
+    zt=st.floats(0.0, 0.1),
+    rts=rts_values,
+    r_frac=st.floats(0.5, 1.5),
+    angle=angles,
+    v=vel,
+    omega=st.floats(-20.0, 20.0),
+    theta=st.floats(-1e-3, 1e-3),
+)
+def test_energy_never_increases_without_friction(
+    equations, beta, s, zl, zt, rts, r_frac, angle, v, omega, theta
+):
     p = _params(beta=beta, mu=0.0, me=0.0, zeta_l=zl, zeta_t=zt, rts=rts)
     # Start at r_frac * R0 from the stator centre, so about half the examples
     # begin in contact; velocities up to 0.1 m/s.
-    u0 = _contact_state(p, (r_frac - 1.0) * float(p.R0), angle,
-                        (0.1 * v[0], 0.1 * v[1]), omega, theta)  # fmt: skip
+    u0 = _contact_state(
+        p, (r_frac - 1.0) * float(p.R0), angle, (0.1 * v[0], 0.1 * v[1]), omega, theta
+    )
     sol = simulate(p, s, equations=equations, y0=u0, dense=True, **SIM)
     assert int(sol.status) == 0
     orbit = np.concatenate([np.asarray(u0)[None], np.asarray(sol.orbit)])
@@ -256,8 +293,10 @@ def _friction_power_fn(equations):
         torsion = c.J * d[5] * (c.Omega + u[5])
         # Rounding bound of the difference: a few ulps of the full terms.
         ulp = 64 * jnp.finfo(float).eps
-        bound = ulp * (c.M * (jnp.abs(f[2] * u[2]) + jnp.abs(f[3] * u[3]))
-                       + c.J * jnp.abs(f[5] * (c.Omega + u[5])))  # fmt: skip
+        bound = ulp * (
+            c.M * (jnp.abs(f[2] * u[2]) + jnp.abs(f[3] * u[3]))
+            + c.J * jnp.abs(f[5] * (c.Omega + u[5]))
+        )
         return lateral, torsion, bound
 
     return jax.jit(power)
@@ -272,9 +311,15 @@ def _power(equations, p, s, u):
 
 
 @SETTINGS
-@given(beta=betas, mu=st.floats(0.01, 2.0), s=speeds, d=depth_frac, angle=angles,
-       v=st.tuples(st.floats(-300.0, 300.0), st.floats(-300.0, 300.0)),
-       spin_frac=st.floats(-1.5, 0.5))  # fmt: skip
+@given(
+    beta=betas,
+    mu=st.floats(0.01, 2.0),
+    s=speeds,
+    d=depth_frac,
+    angle=angles,
+    v=st.tuples(st.floats(-300.0, 300.0), st.floats(-300.0, 300.0)),
+    spin_frac=st.floats(-1.5, 0.5),
+)
 def test_consistent_friction_never_adds_energy(beta, mu, s, d, angle, v, spin_frac):
     """Whatever the whirl (velocities up to 300 m/s, faster than the disk
     surface) and spin (omega from -1.5 Omega to +0.5 Omega, so the disk may
