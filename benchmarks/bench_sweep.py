@@ -823,13 +823,14 @@ def analyse(cfg: dict, spec: dict, parts: dict) -> dict:
             "GiB",
         ),
         target(
-            f"2-D map {mem['result']['shape'][0]} x {mem['result']['shape'][1]} peak RSS",
+            "2-D map {} x {} peak RSS".format(*mem["result"]["shape"]),
             mem["peak_rss_mib"] / 1024,
             "<=",
             1.0,
             True,
             "GiB",
-            f"at n_rev = {mem['result']['n_rev']}; {mem['result']['n_failed']} failed points",
+            f"at n_rev = {mem['result']['n_rev']}; "
+            f"{mem['result']['n_failed']} failed points",
         ),
     ]
     return dict(accuracy=acc, headline=headline, targets=targets)
@@ -880,7 +881,7 @@ def estimate_full(quick: dict) -> dict:
     per_pt = np.mean([v for m in MODELS for v in ivp[m].values()])
     n_ivp = 2 * (FULL["ivp_subset"] + len(full["acc_idx"]) * 2)  # ~2 ladder rungs
     est["solve_ivp"] = per_pt * n_ivp * FULL["n_rev"] / qs["n_rev"]
-    n_rev_map, map_run = choose_map_n_rev(FULL, quick["spec"], sw)
+    _, map_run = choose_map_n_rev(FULL, quick["spec"], sw)
     est["2-D map"] = map_run + compile_s / 2
     return dict(
         seconds={k: float(v) for k, v in est.items()},
@@ -903,7 +904,8 @@ def markdown(r: dict) -> str:
     lines = [
         "## Figure 3 sweep: rubjax against numba, diffrax and solve_ivp",
         "",
-        f"Workload: both models x {n} speeds (s = {spec['s'][0]:.4f} .. {spec['s'][-1]:.4f}, "
+        f"Workload: both models x {n} speeds "
+        f"(s = {spec['s'][0]:.4f} .. {spec['s'][-1]:.4f}, "
         f"{spec['hz'][0]:.0f}..{spec['hz'][-1]:.0f} Hz in {cfg['hz_step']} Hz steps) x "
         f"{spec['n_rev']} revolutions from rest, last {spec['n_keep']} kept; "
         f"{total_steps(spec):,} RK4 steps per model at rubjax's step counts. "
@@ -1066,20 +1068,15 @@ def markdown(r: dict) -> str:
     lines += ["", "### Targets (ratios from this one run)", ""]
     rows = []
     for t in an["targets"]:
-        verdict = (
-            "met"
-            if t["met"]
-            else (
-                "**not met**"
-                if t["valid"]
-                else "**does not count** (accuracy bar failed)"
-            )
-        )
-        how = (
-            f"{t['margin']:.2f}x the bar"
-            if t["op"] == "<="
-            else f"{t['margin']:.2f}x the bar"
-        )
+        if t["met"]:
+            verdict = "met"
+        elif t["valid"] is False:
+            verdict = "**does not count** (accuracy bar failed)"
+        else:
+            verdict = "**not met**"
+        if t["valid"] is None:
+            verdict += " (accuracy not judged)"
+        how = f"{t['margin']:.2f}x the bar"
         rows.append(
             [
                 t["name"],
@@ -1100,7 +1097,8 @@ def markdown(r: dict) -> str:
         f"{h['rubjax_sweep_first_calls_s'] / h['numba_compile_plus_run_s']:.2f}x",
         f"rubjax.sweep run only / numba run only: "
         f"{h['rubjax_sweep_second_calls_s'] / h['numba_run_s']:.2f}x "
-        f"(rubjax on {len(parts['rubjax_sweep']['result']['devices'])} XLA host devices, "
+        f"(rubjax on {len(parts['rubjax_sweep']['result']['devices'])} XLA host "
+        "devices, "
         "numba on one thread)",
         f"rubjax figure3 process / numba process: "
         f"{h['rubjax_figure3_wall_s'] / h['numba_process_wall_s']:.2f}x",
@@ -1153,18 +1151,21 @@ def markdown(r: dict) -> str:
         "",
         "### 2-D map: speeds x RTS (torsional)",
         "",
-        f"{mr['shape'][0]} speeds (s = {mr['s_range'][0]:.3f}..{mr['s_range'][1]:.3f}) x "
-        f"{mr['shape'][1]} RTS values ({mr['rts_range'][0]}..{mr['rts_range'][1]}) = {pts:,} "
-        f"points, **run at a reduced {mr['n_rev']} revolutions** (last {mr['n_keep']} kept), "
-        f"not the 500 of the paper's protocol. Command: `{mp['command']}`.",
+        f"{mr['shape'][0]} speeds (s = {mr['s_range'][0]:.3f}.."
+        f"{mr['s_range'][1]:.3f}) x {mr['shape'][1]} RTS values "
+        f"({mr['rts_range'][0]}..{mr['rts_range'][1]}) = {pts:,} points, "
+        f"**run at a reduced {mr['n_rev']} revolutions** (last {mr['n_keep']} "
+        f"kept), not the 500 of the paper's protocol. Command: `{mp['command']}` "
+        "(progress printed while it runs).",
         "",
-        f"Wall {mr['wall_s']:.1f} s (compile {mr['compile_s']:.1f} s, run {mr['run_s']:.1f} s); "
-        f"{pts / mr['wall_s']:.0f} points/s at {mr['n_rev']} revolutions; "
-        f"{1e9 * mr['run_s'] / mr['steps']:.0f} ns per point-step; peak RSS "
-        f"{mp['peak_rss_mib']:.0f} MiB (samples array {mr['samples_mib']:.0f} MiB); "
-        f"{mr['n_failed']} failed points. Full protocol (500 revolutions) estimated from the "
-        f"measured cost per revolution: {full_est:.0f} s ({full_est / 60:.1f} min); the samples "
-        f"array would then be {mr['samples_mib'] * 125 / mr['n_keep']:.0f} MiB.",
+        f"Wall {mr['wall_s']:.1f} s (compile {mr['compile_s']:.1f} s, run "
+        f"{mr['run_s']:.1f} s); {pts / mr['wall_s']:.0f} points/s at {mr['n_rev']} "
+        f"revolutions; {1e9 * mr['run_s'] / mr['steps']:.0f} ns per point-step; "
+        f"peak RSS {mp['peak_rss_mib']:.0f} MiB (samples array "
+        f"{mr['samples_mib']:.0f} MiB); {mr['n_failed']} failed points. Full protocol "
+        "(500 revolutions, 125 kept) estimated from the measured cost per revolution: "
+        f"{full_est:.0f} s ({full_est / 60:.1f} min); its samples array would be "
+        f"{mr['samples_mib'] * 125 / mr['n_keep']:.0f} MiB.",
     ]
     return "\n".join(lines) + "\n"
 

@@ -45,10 +45,10 @@ def _bench(module: str, args: list[str]) -> dict:
 
 
 def _demote(md: str) -> str:
-    """Push every Markdown heading one level down (bench files start at # or ##)."""
+    """Push every Markdown heading two levels down, under this file's sections."""
     out = []
     for line in md.splitlines():
-        out.append("#" + line if line.startswith("#") else line)
+        out.append("##" + line if line.startswith("#") else line)
     return "\n".join(out)
 
 
@@ -98,17 +98,19 @@ def main(argv=None) -> int:
     ]
     if quick:
         lines += [
-            "**This is a quick run (`python -m benchmarks.run_all --quick`): tiny grids "
-            "and few revolutions, to check the scripts. Its numbers are dominated by "
+            "**This is a quick run (`python -m benchmarks.run_all --quick`): tiny "
+            "grids and few revolutions, to check the scripts. Its numbers are "
+            "dominated by "
             "compile time and do not measure the targets; run "
             "`python -m benchmarks.run_all` on a quiet machine for those.**",
             "",
         ]
         est = sweep.get("full_run_estimate")
         if est:
+            minutes = est["total_s"] / 60 + FULL_ESTIMATE_MIN["bench_identify"]
             lines += [
                 f"Estimated duration of the full run on this machine: "
-                f"{(est['total_s'] / 60 + FULL_ESTIMATE_MIN['bench_identify']):.0f} min "
+                f"{minutes:.0f} min "
                 f"({est['note']}).",
                 "",
             ]
@@ -166,7 +168,8 @@ def main(argv=None) -> int:
     else:
         lines += ["(benchmarks/results/designs.md did not exist at run time.)", ""]
     text = "\n".join(lines)
-    (results / "RESULTS.md").write_text(text)
+    if quick:
+        (results / "RESULTS.md").write_text(text)
     target = common.REPO / "benchmarks" / "RESULTS.md"
     if quick and target.exists() and not target.read_text().startswith(QUICK_MARK):
         print(

@@ -68,12 +68,15 @@ DIVERGENCE_RADII = 100.0
 class FixedStep(eqx.Module):
     """A diffrax solver with a fixed whole number of steps per revolution.
 
-    The step count per revolution is `ceil(steps_per_period * T / T_fast)`, with
-    T the revolution period and T_fast = 2 pi / max(Omega2, sqrt(Kt/J)) the
-    period of the fastest natural mode (contact, or torsion for very stiff
-    shafts). The default, classic RK4 at 48 steps per fast period, keeps the
-    Poincaré samples within 1e-4 of the response amplitude of a converged
-    reference in periodic regimes (docs/model.md, tests/test_convergence.py).
+    The step count per revolution is `ceil(steps_per_period * T / T_fast)`,
+    rounded up to a multiple of `STEP_MULTIPLE`, with T the revolution period
+    and T_fast = 2 pi / max(Omega2, sqrt(Kt/J)) the period of the fastest
+    natural mode (contact, or torsion for very stiff shafts). The default,
+    classic RK4 at 48 steps per fast period, keeps the Poincaré samples within
+    1e-3 of the response amplitude of a converged reference in periodic
+    regimes (measured at most 3e-4 at s = 1.4, 2.85, 3.85; docs/model.md,
+    tests/test_convergence.py). The stiffness jump of the switched law limits
+    the convergence order, so finer steps help irregularly.
     """
 
     solver: diffrax.AbstractSolver = RK4()

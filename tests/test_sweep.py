@@ -1,0 +1,140 @@
+"""Sweeps: agreement with single runs, modes, 2-D maps, results files, solvers.
+
+The sweep engine packs points onto lanes and steps them in lockstep, which is
+a different code path from `simulate`'s nested scans; these tests hold the two
+together. Periodic speeds are used where values are compared, because at
+chaotic points rounding differences (different XLA fusion of the same
+formulas) grow over hundreds of revolutions.
+"""
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rubjax as rj
+from rubjax._engine import make_schedule
+
+P = rj.Params()
+# Periodic at 200 revolutions for both models (period 1, 1, 3, 4).
+SPEEDS = np.array([0.5, 1.4, 2.85, 3.85])
+N_REV, N_KEEP = 200, 20
+
+
+@pytest.fixture(scope="module")
+def lateral_sweep():
+    return rj.sweep(P, {"s": SPEEDS}, model="lateral", n_rev=N_REV, n_keep=N_KEEP,
+                    progress=False)  # fmt: skip
+
+
+@pytest.mark.parametrize("i", range(len(SPEEDS)))
+def test_sweep_matches_simulate_point_by_point(lateral_sweep, i):
+    """Each grid point equals a single `simulate` run with the same step count.
+
+    Same formulas and step times, different fusion of the arithmetic: the
+    samples agree to rounding (1e-12 of the amplitude allows ~1e4 ulps of
+    accumulated difference over 200 revolutions of a periodic orbit).
+    """
+    sol = rj.simulate(P, float(SPEEDS[i]), model="lateral", n_rev=N_REV, n_keep=N_KEEP)
+    ref = np.asarray(sol.state)
+    amp = np.abs(ref[:, :2]).max()
+    assert lateral_sweep.status[i] == 0
+    assert lateral_sweep.n_steps[i] == rj.steps_per_rev(P, SPEEDS[i])
+    got = lateral_sweep.samples[i]
+    np.testing.assert_allclose(got[:, :2], ref[:, :2], rtol=0, atol=1e-12 * amp)
+    # Velocities scale with the contact frequency Omega2 ~ 1.9e3 rad/s.
+    vel = 1e-12 * amp * float(P.Omega2)
+    np.testing.assert_allclose(got[:, 2:], ref[:, 2:], rtol=0, atol=vel)
+
+
+def test_torsional_sweep_over_rts_matches_simulate():
+    rts = np.array([0.5, 2.0])
+    res = rj.sweep(P, {"rts": rts}, s=2.85, n_rev=N_REV, n_keep=N_KEEP, progress=False)
+    assert res.state_names == ("x", "y", "vx", "vy", "theta", "omega")
+    for i, r in enumerate(rts):
+        sol = rj.simulate(P.replace(rts=r), 2.85, n_rev=N_REV, n_keep=N_KEEP)
+        amp = np.abs(np.asarray(sol.y)).max()
+        np.testing.assert_allclose(res.y[i], np.asarray(sol.y), rtol=0, atol=1e-12 * amp)
+        np.testing.assert_allclose(res.theta[i], np.asarray(sol.theta), rtol=1e-8,
+                                   atol=1e-12 * np.abs(np.asarray(sol.theta)).max())  # fmt: skip
+
+
+def test_two_d_map_shape_and_order():
+    """A 2-D map is laid out (n_s, n_mu, n_keep); each point is its own run."""
+    s = np.array([1.4, 2.85])
+    mu = np.array([0.2, 0.5, 0.8])
+    res = rj.sweep(P, {"s": s, "mu": mu}, model="lateral", n_rev=60, n_keep=5,
+                   progress=False)  # fmt: skip
+    assert res.y.shape == (2, 3, 5) and res.status.shape == (2, 3)
+    sol = rj.simulate(P.replace(mu=0.8), 1.4, model="lateral", n_rev=60, n_keep=5)
+    amp = np.abs(np.asarray(sol.y)).max()
+    np.testing.assert_allclose(res.y[0, 2], np.asarray(sol.y), rtol=0, atol=1e-12 * amp)
+
+
+def test_continuation_starts_from_the_previous_point():
+    """In continuation mode point k starts from point k-1's final state.
+
+    Checked against `simulate` with `y0` set to the previous final state;
+    and the first point of the chain starts from rest like `simulate`.
+    """
+    s = np.array([2.8, 2.85, 2.9])
+    up = rj.sweep(P, {"s": s}, model="lateral", mode="continuation", n_rev=40,
+                  n_keep=5, progress=False)  # fmt: skip
+    first = rj.simulate(P, 2.8, model="lateral", n_rev=40, n_keep=5)
+    np.testing.assert_allclose(up.y[0], np.asarray(first.y), rtol=0, atol=1e-18)
+    second = rj.simulate(P, 2.85, model="lateral", n_rev=40, n_keep=5, y0=up.final[0])
+    amp = np.abs(np.asarray(second.y)).max()
+    np.testing.assert_allclose(up.y[1], np.asarray(second.y), rtol=0, atol=1e-12 * amp)
+    # Down: the chain runs the other way and starts from rest at the top.
+    down = rj.sweep(P, {"s": s}, model="lateral", mode="continuation", direction="down",
+                    n_rev=40, n_keep=5, progress=False)  # fmt: skip
+    top = rj.simulate(P, 2.9, model="lateral", n_rev=40, n_keep=5)
+    np.testing.assert_allclose(down.y[2], np.asarray(top.y), rtol=0, atol=1e-18)
+    assert down.meta["protocol"]["mode"] == "continuation"
+
+
+def test_schedule_balances_work_and_keeps_every_point():
+    n_steps = np.array([3696, 40, 40, 40, 80, 80, 160, 1000])
+    sched = make_schedule(n_steps, 10, 3)
+    pts = sched.queue[sched.queue >= 0]
+    assert sorted(pts.tolist()) == list(range(len(n_steps)))
+    assert sched.block == 5  # shortest revolution: 40 steps = 5 blocks of 8
+    blocks = -(-(10 * n_steps // 8) // sched.block)
+    # The costliest point is alone on its lane and sets the length.
+    assert sched.n_blocks == blocks.max()
+
+
+def test_results_round_trip(lateral_sweep, tmp_path):
+    path = lateral_sweep.save(tmp_path / "r.npz")
+    back = rj.SweepResult.load(path)
+    assert back.names == ("s",)
+    np.testing.assert_array_equal(back.samples, lateral_sweep.samples)
+    np.testing.assert_array_equal(back.status, lateral_sweep.status)
+    assert back.meta["derived"]["K1"] == pytest.approx(2.4740e6, rel=1e-4)
+    assert back.meta["protocol"]["n_rev"] == N_REV
+    z = np.load(path, allow_pickle=False)
+    assert z["x"].shape == (len(SPEEDS), N_KEEP) and z["values"].shape == (len(SPEEDS),)
+
+
+def test_netcdf_round_trip(lateral_sweep, tmp_path):
+    pytest.importorskip("xarray")
+    path = lateral_sweep.save(tmp_path / "r.nc")
+    back = rj.SweepResult.load(path)
+    np.testing.assert_array_equal(back.samples, lateral_sweep.samples)
+    assert back.meta["swept"] == ["s"]
+
+
+def test_straight_line_rk4_equals_the_butcher_tableau_version():
+    """`RK4` (straight-line stages) vs diffrax's generic ERK with the same
+    tableau: one step agrees to rounding, in and out of contact."""
+    model = rj.Torsional()
+    term = diffrax.ODETerm(model)
+    c = P.coefficients(2.85)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        y0 = jnp.asarray(rng.normal(size=6) * np.array([3e-6, 3e-6, 5e-3, 5e-3, 1e-4, 1e-2]))
+        h = 2 * np.pi / float(c.Omega) / 56
+        a = rj.RK4().step(term, 0.1 * h, 1.1 * h, y0, c, None, False)[0]
+        st = rj.TableauRK4().init(term, 0.1 * h, 1.1 * h, y0, c)
+        b = rj.TableauRK4().step(term, 0.1 * h, 1.1 * h, y0, c, st, False)[0]
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-25)
