@@ -1076,7 +1076,7 @@ def markdown(r: dict) -> str:
             verdict = "**not met**"
         if t["valid"] is None:
             verdict += " (accuracy not judged)"
-        how = f"{t['margin']:.2f}x the bar"
+        how = f"{t['margin']:.3g}x the bar"
         rows.append(
             [
                 t["name"],
@@ -1162,7 +1162,7 @@ def markdown(r: dict) -> str:
         f"{mr['run_s']:.1f} s); {pts / mr['wall_s']:.0f} points/s at {mr['n_rev']} "
         f"revolutions; {1e9 * mr['run_s'] / mr['steps']:.0f} ns per point-step; "
         f"peak RSS {mp['peak_rss_mib']:.0f} MiB (samples array "
-        f"{mr['samples_mib']:.0f} MiB); {mr['n_failed']} failed points. Full protocol "
+        f"{mr['samples_mib']:.1f} MiB); {mr['n_failed']} failed points. Full protocol "
         "(500 revolutions, 125 kept) estimated from the measured cost per revolution: "
         f"{full_est:.0f} s ({full_est / 60:.1f} min); its samples array would be "
         f"{mr['samples_mib'] * 125 / mr['n_keep']:.0f} MiB.",

@@ -32,7 +32,7 @@ QUICK_MARK = "<!-- quick run -->"
 
 #: rough full-run duration (minutes) per bench, on the 2-core development
 #: machine; a quick run replaces the sweep's share by its own estimate.
-FULL_ESTIMATE_MIN = {"bench_sweep": 30.0, "bench_identify": 3.0}
+FULL_ESTIMATE_MIN = {"bench_sweep": 25.0, "bench_identify": 4.0}
 
 
 def _bench(module: str, args: list[str]) -> dict:

@@ -9,7 +9,7 @@ on to its next point as soon as it finishes one.
 
 The loop has two levels, so that the per-step work is only the RK4 stages:
 
-* a *block* of `block` iterations, each `STEP_MULTIPLE` fixed steps, touches
+* a *block* of `block` iterations, each `UNROLL` fixed steps, touches
   nothing but the state, the step counter and a snapshot of the state at the
   revolution end that falls inside the block (a block is never longer than
   the shortest revolution, so there is at most one);
@@ -43,6 +43,13 @@ from jax.sharding import Mesh, PartitionSpec
 from ._params import Coefficients
 from ._solve import DIVERGENCE_RADII, STEP_MULTIPLE, Status
 
+#: fixed steps per loop iteration, written out (unrolled) in the loop body.
+#: More amortises the loop's overhead, but compile time grows with it: 8 took
+#: twice as long to compile as 4 for a few per cent of run time
+#: (benchmarks/results/designs.md). Step counts are multiples of STEP_MULTIPLE.
+UNROLL = 4
+assert STEP_MULTIPLE % UNROLL == 0
+
 __all__ = ["Schedule", "make_schedule", "run_schedule"]
 
 
@@ -53,7 +60,7 @@ class Schedule:
     Attributes:
         queue: point index per (lane, slot), -1 for empty slots, (B, Q).
         qlen: number of points per lane, (B,).
-        block: iterations (of STEP_MULTIPLE steps) per block.
+        block: iterations (of UNROLL steps) per block.
         n_blocks: blocks the busiest lane needs.
     """
 
@@ -84,7 +91,7 @@ def make_schedule(
         chains: if given, each chain is one lane's queue in order (continuation
             sweeps, where a point starts from the previous point's final state).
     """
-    iters_per_rev = np.asarray(n_steps) // STEP_MULTIPLE
+    iters_per_rev = np.asarray(n_steps) // UNROLL
     block = int(max(1, np.min(iters_per_rev)))
     # Blocks per point: a point starts at a block boundary and ends in the
     # block holding its last revolution end.
@@ -166,9 +173,9 @@ def _segment(
 
         def body(_, inner):
             y, k, snap, hit = inner
-            for j in range(STEP_MULTIPLE):  # unrolled
+            for j in range(UNROLL):
                 y = step((k + j) * h, h, y, c)
-            k = k + STEP_MULTIPLE
+            k = k + UNROLL
             end = k >= n
             return y, jnp.where(end, 0, k), jnp.where(end, y, snap), hit | end
 
@@ -194,8 +201,13 @@ def _segment(
         dslot = jnp.where(done, q, n_slots)
         status = cr["status"].at[lanes, dslot].set(bad, mode="drop")
         final = cr["final"].at[lanes, dslot].set(snap_t, mode="drop")
-        # The next point starts at step 0 from rest, or from where this ended.
-        restart = snap if carry_state else jnp.zeros_like(y)
+        # The next point starts at step 0 from rest, or from where this one
+        # ended; a chain restarts from rest after a failed point rather than
+        # carry its NaN (or blow-up) down the rest of the chain.
+        if carry_state:
+            restart = jnp.where((bad == 0)[None, :], snap, 0.0)
+        else:
+            restart = jnp.zeros_like(y)
         y = jnp.where(done | ~active, restart, y)
         return dict(
             y=y,

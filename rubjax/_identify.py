@@ -40,6 +40,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from ._checks import check_int, check_real
 from ._contact import Smooth
@@ -574,6 +575,73 @@ def make_loss(
 
 
 # ---------------------------------------------------------------------------
+# the library solver, driven one step at a time
+
+
+class _FirstRadius(optx.ClassicalTrustRegion):
+    """optimistix's classical trust-region update, with a chosen first step size.
+
+    optimistix's Levenberg-Marquardt damps with lambda = 1 / step_size and starts
+    at step_size = 1; `step_size0 = 1 / lam0` sets the first damping instead.
+    """
+
+    step_size0: float = 1.0
+
+    def init(self, y, f_info_struct):
+        state = super().init(y, f_info_struct)
+        return eqx.tree_at(lambda s: s.step_size, state, jnp.asarray(self.step_size0))
+
+
+def _solver(xtol: float, lam0: float) -> optx.AbstractGaussNewton:
+    """`optimistix.LevenbergMarquardt` (QR, max-norm) with its first damping lam0."""
+    solver = optx.LevenbergMarquardt(rtol=xtol, atol=xtol)
+    return eqx.tree_at(lambda s: s.search, solver, _FirstRadius(step_size0=1 / lam0))
+
+
+class _AtPoint(eqx.Module):
+    """The residual function handed to the solver: r(theta) = r0 + J0 (theta - theta0).
+
+    Each `step` of an optimistix Gauss-Newton solver evaluates its residual
+    function, with its Jacobian, at exactly one point: the trial point
+    `state.y_eval` that the previous step proposed. The host loop evaluates the
+    real residuals and Jacobian there (`_residuals_and_jac`, with that loop's
+    warm starts and failure checks) and passes them in `args = (theta0, r0,
+    J0)`; this affine function has that value and Jacobian at theta0, so the
+    solver's step, acceptance test, damping update and termination test are
+    exactly those it would compute on the real residuals. Being one fixed
+    function of its arguments, it compiles once for all steps.
+    """
+
+    def __call__(self, theta, args):
+        theta0, r0, J0 = args
+        return r0 + J0 @ (theta - theta0), None
+
+
+@eqx.filter_jit
+def _lm_init(solver, y, args):
+    fn = _AtPoint()
+    f_struct = jax.ShapeDtypeStruct(args[1].shape, args[1].dtype)
+    return solver.init(fn, y, args, {}, f_struct, None, frozenset())
+
+
+@eqx.filter_jit
+def _lm_step(solver, y, args, state):
+    fn = _AtPoint()
+    y, state, _ = solver.step(fn, y, args, {}, state, frozenset())
+    terminate, result = solver.terminate(fn, y, args, {}, state, frozenset())
+    # The solver's state fields read by the host loop: the next trial point,
+    # the count of accepted steps, and the trust-region step size (1 / lambda).
+    info = (
+        state.y_eval,
+        state.num_accepted_steps,
+        state.search_state.step_size,
+        terminate,
+        result == optx.RESULTS.successful,
+    )
+    return y, state, info
+
+
+# ---------------------------------------------------------------------------
 # the fit
 
 
@@ -595,6 +663,10 @@ def identify(
 ) -> IdentifyResult:
     """Fit parameters to steady-state measurements by Levenberg-Marquardt.
 
+    The solver is `optimistix.LevenbergMarquardt`, driven one `step` at a time
+    from a host loop that evaluates the residuals and Jacobian by Newton
+    shooting at each trial point (see the module docstring).
+
     Args:
         data: the `Measurements`.
         params0: initial parameters; the `free` ones are fitted, the rest fixed.
@@ -606,12 +678,15 @@ def identify(
             the slowest speed, one count for all speeds; 96 keeps >= 48 for any
             beta down to beta0 / 4.
         n_warmup: transient revolutions before the first Newton solve.
-        max_iter: iteration limit.
+        max_iter: iteration limit (trial points after the initial one).
         ftol: stop when an accepted step lowers the loss by less than ftol * loss.
-        xtol: ... and moves no unconstrained coordinate by more than xtol.
-        lam0: initial Levenberg-Marquardt damping (relative to diag(J^T J)).
+        xtol: the solver's rtol and atol: it stops when an accepted step changes
+            every unconstrained coordinate theta by less than xtol (1 + |theta|)
+            and every weighted residual r by less than xtol (1 + |r|).
+        lam0: initial damping lambda of the Levenberg-Marquardt step
+            (J^T J + lambda I) d = -J^T r, in the unconstrained coordinates.
         callback: called after every iteration with a dict (iteration, loss,
-            values, lam, accepted, seconds).
+            values, lam, accepted, shooting_ok, seconds).
         verbose: print one progress line per iteration to stderr.
 
     Returns:
@@ -637,6 +712,9 @@ def identify(
     if len(set(free)) != len(free):
         raise ValueError(f"'free' has duplicates: {free}")
     check_int("max_iter", max_iter, minimum=1)
+    check_real("ftol", ftol, lo=0.0, lo_inclusive=True)
+    check_real("xtol", xtol, lo=0.0)
+    check_real("lam0", lam0, lo=0.0)
     problem, mdl, hz, n_steps, dat, weights = _setup(
         data, params0, free, model, contact, steps_per_period
     )
@@ -678,21 +756,10 @@ def identify(
             "Newton looks for a period-k orbit regardless; check the stability report"
         )
         log("identify: warning: " + notes[-1])
-    r, J, u, ok = evaluate(theta, y_warm)
-    n_eval = 1
-    if not np.all(ok):
-        raise ShootingError(
-            f"no period-{k} steady state found at the initial parameters at speeds "
-            f"{hz[~ok].tolist()} Hz (after {n_warmup} warm-up revolutions)"
-        )
-    loss = 0.5 * float(r @ r)
-    lam = lam0
-    history = []
-    message = f"reached max_iter={max_iter}"
-    done = False
-    it = 0
 
-    def record(it, loss, th, lam, accepted):
+    history = []
+
+    def record(it, loss, th, lam, accepted, shooting_ok):
         vals = {
             n: float(_to_natural(t, th[i]))
             for i, (n, t) in enumerate(zip(free, transforms, strict=True))
@@ -703,59 +770,93 @@ def identify(
             values=vals,
             lam=lam,
             accepted=accepted,
+            shooting_ok=shooting_ok,
             seconds=time.perf_counter() - t_start,
         )
         history.append(entry)
         if callback is not None:
             callback(entry)
+        note = (
+            "" if accepted else (" (rejected)" if shooting_ok else " (shooting failed)")
+        )
         log(
             f"identify: iter {it:3d} loss {loss:.6e} "
             + " ".join(f"{n}={v:.6g}" for n, v in vals.items())
-            + f" lam={lam:.1e}{'' if accepted else ' (rejected)'}"
-            f" {entry['seconds']:.1f}s"
+            + f" lam={lam:.1e}{note} {entry['seconds']:.1f}s"
         )
 
-    record(0, loss, theta, lam, True)
-    for it in range(1, max_iter + 1):
-        g = J.T @ r
-        A = J.T @ J
-        D = np.diag(np.maximum(np.diag(A), 1e-30))
-        try:
-            step = -np.linalg.solve(A + lam * D, g)
-        except np.linalg.LinAlgError:
-            lam *= 10.0
-            record(it, loss, theta, lam, False)
-            continue
-        trial = theta + step
-        r_t, J_t, u_t, ok_t = evaluate(trial, u)
-        n_eval += 1
-        if not np.all(ok_t):
-            # A failed shooting solve is treated as an infinite loss: shrink the
-            # step, keep the last good orbit.
-            lam *= 10.0
-            record(it, loss, theta, lam, False)
-            continue
-        loss_t = 0.5 * float(r_t @ r_t)
-        if loss_t < loss:
-            small_step = np.max(np.abs(step)) < xtol
-            small_gain = (loss - loss_t) < ftol * loss
-            theta, r, J, u, loss = trial, r_t, J_t, u_t, loss_t
-            lam = max(lam / 3.0, 1e-12)
-            record(it, loss, theta, lam, True)
-            if small_step or small_gain:
+    solver = _solver(xtol, lam0)
+    y = jnp.asarray(theta)
+    # Iteration 0 evaluates theta0, which the solver always accepts.
+    r, J, u, ok = evaluate(theta, y_warm)
+    if not np.all(ok):
+        raise ShootingError(
+            f"no period-{k} steady state found at the initial parameters at speeds "
+            f"{hz[~ok].tolist()} Hz (after {n_warmup} warm-up revolutions)"
+        )
+    args = (y, jnp.asarray(r), jnp.asarray(J))
+    state = _lm_init(solver, y, args)
+    pending = (r, J, u)  # residuals, Jacobian, orbits at the point in `args`
+    n_eval, n_acc, failed_in_row, trial_ok = 1, 1, 0, True
+    loss = 0.5 * float(r @ r)
+    message = f"reached max_iter={max_iter}"
+    done = False
+    it = 0
+    for it in range(max_iter + 1):
+        y, state, (y_eval, n_acc_new, step_size, term, lib_ok) = _lm_step(
+            solver, y, args, state
+        )
+        lam = 1.0 / float(step_size)
+        accepted = it == 0 or int(n_acc_new) > n_acc
+        n_acc = int(n_acc_new)
+        if accepted:
+            r, J, u = pending
+            loss_new = 0.5 * float(r @ r)
+            small_gain = it > 0 and (loss - loss_new) < ftol * loss
+            loss = loss_new
+            record(it, loss, np.asarray(y), lam, True, True)
+            if it > 0 and (bool(term) or small_gain):
                 message = "converged: " + (
-                    "step below xtol"
-                    if small_step
+                    "steps and residual changes below xtol"
+                    if bool(term)
                     else "relative loss change below ftol"
                 )
                 done = True
                 break
         else:
-            lam *= 4.0
-            record(it, loss, theta, lam, False)
-            if lam > 1e12:
-                message = "stopped: no descent step found (lambda > 1e12)"
+            record(it, loss, np.asarray(y), lam, False, trial_ok)
+        if not bool(lib_ok):
+            message = "stopped: the Levenberg-Marquardt step failed (linear solve)"
+            break
+        if lam > 1e12:
+            message = "stopped: no descent step found (lambda > 1e12)"
+            break
+        if it == max_iter:
+            break
+        # The solver's next trial point, Newton warm-started from the orbits of
+        # the last accepted point.
+        th_t = np.asarray(y_eval)
+        r_t, J_t, u_t, ok_t = evaluate(th_t, u)
+        n_eval += 1
+        trial_ok = bool(np.all(ok_t))
+        if trial_ok:
+            failed_in_row = 0
+        else:
+            # A failed shooting solve: infinite residuals make the solver reject
+            # the point and shrink its step, and the last good orbit is kept, so
+            # no step is ever taken on a wrong orbit.
+            failed_in_row += 1
+            if failed_in_row >= 8:
+                message = (
+                    f"stopped: shooting failed at speeds {hz[~ok_t].tolist()} Hz "
+                    f"on {failed_in_row} trial points in a row"
+                )
                 break
+            r_t = np.full_like(r_t, np.inf)
+            J_t = np.zeros_like(J_t)
+        args = (jnp.asarray(th_t), jnp.asarray(r_t), jnp.asarray(J_t))
+        pending = (r_t, J_t, u_t)
+    theta = np.asarray(y)
 
     # Uncertainty: Gauss-Newton covariance in the natural parameters.
     p_fit = problem.params(jnp.asarray(theta))

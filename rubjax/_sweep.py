@@ -28,7 +28,7 @@ from ._checks import check_choice, check_grid, check_int, unknown_name_error
 from ._engine import make_schedule, run_schedule
 from ._params import Params
 from ._results import SweepResult
-from ._solve import STEP_MULTIPLE, FixedStep, make_model, steps_array
+from ._solve import FixedStep, make_model, steps_array
 
 __all__ = ["SWEEPABLE", "Progress", "sweep"]
 
@@ -208,7 +208,7 @@ def sweep(
         steps_array(point_params, s_flat, method.steps_per_period), (n_points,)
     ).copy()
     check_step_budget(s_flat, n_steps, n_rev)
-    work = n_rev * n_steps // STEP_MULTIPLE
+    work = n_rev * n_steps  # fixed steps per point
 
     # Chains (continuation) run along the first axis, one per value of the second.
     if mode == "continuation":

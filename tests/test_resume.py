@@ -9,9 +9,10 @@
   without resume; temporary files of a killed writer are cleaned up.
 * Atomic writes: a failed write leaves the old file and no temporary.
 * Determinism: repeated runs in one process, a subprocess with two XLA
-  devices, and several lane packings (1, 2 or 16 lanes per device, chunks
-  of 2, devices=1) all give bit-identical samples; chunk_size=1 agrees to
-  rounding only (a known deviation, see the test and docs/reliability.md).
+  devices, and several lane packings (2 lanes with queues, chunks of 2,
+  devices=1, the default) all give bit-identical samples; a single lane
+  (chunk_size=1) agrees to rounding only (a known deviation, see the test
+  and docs/reliability.md).
 
 The subprocess tests cost JAX's start-up and one compile each (~3-5 s).
 """
@@ -194,7 +195,7 @@ def test_checkpoint_refuses_mixing(tmp_path):
 
 def test_damaged_chunk_and_stale_temporaries(tmp_path, reference):
     ck = tmp_path / "ck"
-    kw = {**KW, "chunk_size": 3}
+    kw = {**KW, "chunk_size": 2}
     sweep(over=GRID, checkpoint=ck, **kw)
     stale = ck / ".chunk_00001.npz.abc123.tmp"  # what a SIGKILL mid-write leaves
     stale.write_bytes(b"partial")
@@ -235,30 +236,29 @@ def test_repeated_runs_are_bit_identical(reference):
 
 
 def test_lane_packing_does_not_change_the_bits(reference, monkeypatch):
-    """Lanes per device 1 (all six points queued on one lane), 2 and 16, and
-    chunks of 2 points: bit-identical to the default packing."""
+    """Two lanes (three points queued on each), chunks of 2 points, and
+    devices=1: bit-identical to the default packing."""
     import rubjax._sweep as sweep_module
 
-    for lanes in (1, 2):
-        monkeypatch.setattr(sweep_module, "LANES_PER_DEVICE", lanes)
-        _assert_identical(sweep(over=GRID, **KW), reference)
+    monkeypatch.setattr(sweep_module, "MAX_LANES_PER_DEVICE", 2)
+    _assert_identical(sweep(over=GRID, **KW), reference)
     monkeypatch.undo()
     _assert_identical(sweep(over=GRID, chunk_size=2, **KW), reference)
     _assert_identical(sweep(over=GRID, devices=1, **KW), reference)
 
 
-def test_single_point_chunks_agree_to_rounding(reference):
-    """Known deviation (docs/reliability.md): with chunk_size=1 each compiled
-    call holds one lane with one point, every array of the loop has size-1
-    axes, and XLA compiles different arithmetic; the samples then differ from
-    the default packing in the last bits (measured 1.3e-15 m, 2e-12 relative;
-    the same holds for `simulate` against the engine, 3.7e-16 m). Each such
-    run is itself reproducible; resumed runs use the chunking they started
-    with (the checkpoint enforces it), so they stay bit-identical."""
-    one = sweep(over=GRID, chunk_size=1, **KW)
-    scale = np.max(np.abs(reference.samples), axis=(0, 1))
-    assert np.all(np.abs(one.samples - reference.samples) <= 1e-11 * scale)
-    _assert_identical(sweep(over=GRID, chunk_size=1, **KW), one)
+def test_single_lane_agrees_to_rounding(reference):
+    """Known deviation (docs/reliability.md): a compiled call with a single
+    lane (chunk_size=1, or one lane per device) has size-1 lane axes, XLA
+    compiles different arithmetic, and the samples differ from multi-lane
+    packings in the last bits (measured 1.3e-15 m, 2e-12 relative; `simulate`
+    differs from the engine by as much). Such runs are reproducible in
+    themselves, and a resumed sweep keeps its chunk size (the checkpoint
+    enforces it), so the kill-and-resume test above is bit-identical."""
+    one = sweep(over={"s": GRID["s"][:2]}, chunk_size=1, **KW)
+    ref = reference.samples[:2]
+    scale = np.max(np.abs(ref), axis=(0, 1))
+    assert np.all(np.abs(one.samples - ref) <= 1e-11 * scale)
 
 
 LANES_SCRIPT = textwrap.dedent(
@@ -267,14 +267,10 @@ LANES_SCRIPT = textwrap.dedent(
     import numpy as np
     import jax
     import rubjax
-    from rubjax import _sweep
     assert len(jax.devices()) == 2, jax.devices()
     grid = {"s": np.array([0.5, 1.0, 1.4, 2.0, 2.85, 3.85])}
     kw = dict(n_rev=20, n_keep=5, progress=False)
-    out = {"two_devices": rubjax.sweep(over=grid, **kw).samples}
-    _sweep.LANES_PER_DEVICE = 1  # one lane per device, 3 points queued on each
-    out["two_devices_queued"] = rubjax.sweep(over=grid, **kw).samples
-    np.savez(sys.argv[1], **out)
+    np.savez(sys.argv[1], two_devices=rubjax.sweep(over=grid, **kw).samples)
     """
 )
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._engine import make_schedule
+from rubjax._engine import UNROLL, make_schedule
 
 P = rj.Params()
 # Periodic at 200 revolutions for both models (period 1, 1, 3, 4).
@@ -98,8 +98,9 @@ def test_schedule_balances_work_and_keeps_every_point():
     sched = make_schedule(n_steps, 10, 3)
     pts = sched.queue[sched.queue >= 0]
     assert sorted(pts.tolist()) == list(range(len(n_steps)))
-    assert sched.block == 5  # shortest revolution: 40 steps = 5 blocks of 8
-    blocks = -(-(10 * n_steps // 8) // sched.block)
+    # A block is the shortest revolution: 40 steps, in iterations of UNROLL steps.
+    assert sched.block == 40 // UNROLL
+    blocks = -(-(10 * n_steps // UNROLL) // sched.block)
     # The costliest point is alone on its lane and sets the length.
     assert sched.n_blocks == blocks.max()
 
@@ -138,3 +139,27 @@ def test_straight_line_rk4_equals_the_butcher_tableau_version():
         st = rj.TableauRK4().init(term, 0.1 * h, 1.1 * h, y0, c)
         b = rj.TableauRK4().step(term, 0.1 * h, 1.1 * h, y0, c, st, False)[0]
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-25)
+
+
+class _NaNBeyond(rj.AbstractContact):
+    """The switched law, but NaN beyond 4 µm of penetration (a fault injection:
+    with Table 1 that depth is reached at s = 2 but not at s = 0.5)."""
+
+    def normal_force(self, depth, K1, K2):
+        f = (K2 - K1) * jnp.maximum(depth, 0.0)
+        return jnp.where(depth > 4e-6, jnp.nan, f)
+
+
+def test_continuation_restarts_from_rest_after_a_failure():
+    """A failed point does not poison the rest of a continuation chain: sweeping
+    down from s = 2 (fails) to 0.5, the point after the failure restarts from
+    rest, so it equals a fresh run at its speed."""
+    s = np.array([0.5, 2.0])
+    kw = dict(model="lateral", contact=_NaNBeyond(), n_rev=20, n_keep=5)
+    res = rj.sweep(P, {"s": s}, mode="continuation", direction="down", progress=False,
+                   **kw)  # fmt: skip
+    assert res.status[1] == rj.Status.NONFINITE
+    assert res.status[0] == rj.Status.OK
+    fresh = rj.simulate(P, 0.5, **kw)
+    amp = np.abs(np.asarray(fresh.y)).max()
+    np.testing.assert_allclose(res.y[0], np.asarray(fresh.y), rtol=0, atol=1e-12 * amp)
