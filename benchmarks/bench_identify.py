@@ -7,14 +7,16 @@ is fitted twice:
 
 * rubjax: `rubjax.identify` (Newton shooting for the steady state, residual
   Jacobian by forward-mode AD through the implicit function theorem,
-  Levenberg-Marquardt);
+  `optimistix.LevenbergMarquardt` stepped from a host loop);
 * baseline: `scipy.optimize.least_squares` with a 2-point finite-difference
   Jacobian on the same simulator run forward only: each residual evaluation
   integrates `--baseline-revs` revolutions from rest at every speed (jitted,
   vmapped over speeds; the same RK4, step count and features), as one would
   without gradients.
 
-It also records the gradient check (AD vs central FD, smooth vs switched
+It also times `rubjax identify --synthetic --json` in fresh processes with an
+empty and then a filled persistent compilation cache (what a user of the
+command line sees), and records the gradient check (AD vs central FD, smooth vs switched
 contact), the effect of the contact width, and what each kind of measurement
 constrains. Writes benchmarks/results/identify.md and identify.json.
 
@@ -28,7 +30,9 @@ import datetime
 import json
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -160,6 +164,40 @@ def gradient_check(contact, label):
     return dict(contact=label, ad=g.tolist(), rows=rows, roughness_dmu=rough)
 
 
+def cli_runs(n_cached: int = 2):
+    """`rubjax identify --synthetic --json` in fresh processes, sharing one new cache.
+
+    The first run fills an empty persistent compilation cache, the others read
+    it; returns the fit's own `seconds` and the process wall time of each.
+    """
+    runs = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, RUBJAX_CACHE_DIR=cache)
+        cmd = [sys.executable, "-m", "rubjax.cli", "identify", "--synthetic"]
+        for i in range(1 + n_cached):
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                [*cmd, "--json", "--quiet"],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            wall = time.perf_counter() - t0
+            obj = json.loads(proc.stdout)
+            runs.append(
+                dict(
+                    cache="empty" if i == 0 else "filled",
+                    fit_s=obj["seconds"],
+                    process_s=wall,
+                    iterations=obj["iterations"],
+                    converged=obj["converged"],
+                    rc=proc.returncode,
+                )
+            )
+    return runs
+
+
 def machine():
     return dict(
         platform=platform.platform(),
@@ -234,6 +272,9 @@ def main(argv=None):
     result["baseline_revs"] = args.baseline_revs
     result["ratio_total"] = base["total_s"] / res.seconds
     result["ratio_warm"] = base["run_s"] / res2.seconds
+
+    print("command line, persistent compilation cache ...", file=sys.stderr)
+    result["cli"] = cli_runs()
 
     print("gradient checks ...", file=sys.stderr)
     result["gradcheck"] = [
@@ -326,7 +367,7 @@ def _markdown(r) -> str:
             ],
             [
                 [
-                    "rubjax identify (LM, implicit AD)",
+                    "rubjax identify (optimistix LM, implicit AD)",
                     f"{gv['mu']:.5f}",
                     f"{gv['beta']:.6f}",
                     f"{g['rel_err']['mu']:.2e}",
@@ -358,6 +399,16 @@ def _markdown(r) -> str:
         f"{g['z']['beta']:+.2f}; correlation {g['correlation']:+.2f}; sigma "
         f"{g['sigma']:.4f}; converged {g['converged']}, largest Floquet multiplier "
         f"{g['max_multiplier']:.3f}.",
+        "",
+        "## Command line: `rubjax identify --synthetic --json` in fresh processes",
+        "",
+        *_table(
+            ["compilation cache", "fit s (compile included)", "process s", "rc"],
+            [
+                [c["cache"], f"{c['fit_s']:.2f}", f"{c['process_s']:.2f}", c["rc"]]
+                for c in r.get("cli", [])
+            ],
+        ),
         "",
         "## Gradient check: AD (implicit) vs central FD, relative error per component",
         "",

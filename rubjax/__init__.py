@@ -10,7 +10,7 @@ import jax
 # of nearly equal numbers, so float64 is the default (documented in the README).
 jax.config.update("jax_enable_x64", True)
 
-from . import _plot as plot  # noqa: E402
+from . import figures, plot  # noqa: E402
 from ._contact import AbstractContact, Smooth, Switched  # noqa: E402
 from ._identify import (  # noqa: E402
     IdentifyResult,
@@ -60,6 +60,7 @@ __all__ = [
     "TableauRK4",
     "Torsional",
     "detect_period",
+    "figures",
     "identify",
     "load_measurements",
     "make_loss",

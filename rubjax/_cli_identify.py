@@ -120,7 +120,9 @@ def register(sub) -> None:
     p = sub.add_parser(
         "identify",
         help="fit friction mu and stiffness ratio beta to steady-state responses",
-        description="Fit mu and beta by Newton shooting + Levenberg-Marquardt.",
+        description=(
+            "Fit mu and beta by Newton shooting + Levenberg-Marquardt (optimistix)."
+        ),
         epilog=_DATA_HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -99,7 +99,7 @@ def _figure_kwargs(args):
 
 
 def _cmd_figure3(args) -> int:
-    from ._figures import figure3
+    from .figures import figure3
 
     t0 = time.perf_counter()
     res = figure3(args.out, **_figure_kwargs(args))
@@ -114,7 +114,7 @@ def _cmd_figure3(args) -> int:
 
 
 def _cmd_figure4(args) -> int:
-    from ._figures import figure4
+    from .figures import figure4
 
     t0 = time.perf_counter()
     r = figure4(args.out, **_figure_kwargs(args))

@@ -17,11 +17,14 @@ How. For each speed the model's periodic steady state is found by Newton
 shooting (`_shooting.periodic_core`) and differentiated implicitly, so the
 residuals and their Jacobian cost a few k-revolution passes, independent of the
 transient. Parameters are fitted in unconstrained coordinates (log for positive
-parameters, logit for beta in (0, 1)) by Levenberg-Marquardt, written out here
-as a host loop over a jitted, speed-batched (`vmap`) residual-and-Jacobian
-function: the loop carries each speed's periodic state to the next iteration as
-Newton's warm start, rejects any trial point where a shooting solve fails (so no
-step is ever taken on a wrong orbit), and reports progress every iteration.
+parameters, logit for beta in (0, 1)) by `optimistix.LevenbergMarquardt`,
+driven one `step` at a time from a host loop: at each trial point that the
+solver proposes, the loop evaluates a jitted, speed-batched (`vmap`)
+residual-and-Jacobian function and hands the result to the solver's next step
+(`_AtPoint`). Between steps the loop carries each speed's periodic state to
+the next Newton solve as its warm start, turns a trial point where a shooting
+solve fails into an infinite loss (the solver rejects it and shrinks its step,
+so no step is ever taken on a wrong orbit), and reports progress.
 
 Residuals are weighted per speed and kind by the RMS of that measurement, so
 that a relative noise level is the same everywhere and the Gauss-Newton
@@ -274,7 +277,6 @@ class _Problem(eqx.Module):
     n_steps: int = eqx.field(static=True)
     ppr: int | None = eqx.field(static=True)
     nharm: int | None = eqx.field(static=True)
-    reverse: bool = eqx.field(static=True, default=False)
 
     def params(self, theta):
         vals = {
@@ -287,7 +289,7 @@ class _Problem(eqx.Module):
         p = self.params(theta)
         c = p.coefficients(p.speed_ratio(hz))
         u, samples, orbit, res, nst, ok = periodic_core(
-            self.model, c, u_guess, self.n_steps, self.k, reverse=self.reverse
+            self.model, c, u_guess, self.n_steps, self.k
         )
         feats = _features(
             samples, orbit, self.kinds, self.k, self.n_steps, self.ppr, self.nharm, data
@@ -308,6 +310,14 @@ def _residuals_and_jac(problem: _Problem, theta, u_guess, hz, data, weights):
         return r, jac, aux
 
     return jax.vmap(one)(u_guess, hz, data, weights)
+
+
+@eqx.filter_jit
+def _residuals(problem: _Problem, theta, u_guess, hz, data, weights):
+    """The residuals alone (no Jacobian: compiles about half as much code)."""
+    return jax.vmap(lambda u0, h, d, w: problem.speed_residuals(theta, u0, h, d, w))(
+        u_guess, hz, data, weights
+    )
 
 
 def _with_value(out):
@@ -341,13 +351,16 @@ class IdentifyResult:
         correlation: correlation matrix of `values`, shape (p, p).
         loss: final 0.5 * sum of squared weighted residuals.
         sigma: estimated relative noise level sqrt(SSR / (n - p)).
-        iterations: Levenberg-Marquardt iterations (accepted or not).
-        evaluations: residual-and-Jacobian evaluations.
+        iterations: Levenberg-Marquardt steps after the initial point (accepted
+            or not).
+        evaluations: residual-and-Jacobian evaluations (iterations + 1 unless
+            the fit stopped early).
         seconds: wall time of the fit (compile included), s.
         converged: the step and loss tolerances were met, every shooting solve
             converged, and every fitted orbit is stable (|multipliers| < 1).
         message: why the fit stopped.
-        history: one dict per iteration (loss, values, lambda, accepted, t).
+        history: one dict per iteration (iteration, loss, values, lam, accepted,
+            shooting_ok, seconds).
         max_multiplier: largest Floquet-multiplier modulus over speeds at the fit.
     """
 
@@ -490,7 +503,7 @@ def synthesize(
     )
     data = {n: jnp.asarray(dummy[n]) for n in kinds}
     weights = {n: jnp.ones((hz.size, 1, 1)) for n in kinds}
-    r, _, (_, ok, _, _) = _residuals_and_jac(
+    r, (_, ok, _, _) = _residuals(
         problem, jnp.zeros(0), y, jnp.asarray(hz), data, weights
     )
     if not np.all(np.asarray(ok)):
@@ -509,9 +522,7 @@ def synthesize(
     return Measurements(hz, period, **out)
 
 
-def _setup(
-    data, params0, free, model, contact, steps_per_period, nat=False, reverse=False
-):
+def _setup(data, params0, free, model, contact, steps_per_period, nat=False):
     free = tuple(free)
     transforms = tuple("identity" if nat else _transform(n) for n in free)
     mdl = make_model(model, contact)
@@ -527,7 +538,6 @@ def _setup(
         n_steps,
         data.points_per_rev,
         data.n_harmonics,
-        reverse,
     )
     dat = {n: jnp.asarray(getattr(data, n)) for n in data.kinds}
     weights = {
@@ -558,7 +568,7 @@ def make_loss(
     """
     params0 = Params() if params0 is None else params0
     problem, mdl, hz, n_steps, dat, weights = _setup(
-        data, params0, free, model, contact, steps_per_period, nat=True, reverse=True
+        data, params0, free, model, contact, steps_per_period, nat=True
     )
     y_warm, _ = _warm_states(mdl, params0, hz, n_steps, n_warmup)
     hz_j = jnp.asarray(hz)

@@ -80,26 +80,20 @@ class PeriodicOrbit(eqx.Module):
         return np.linalg.eigvals(np.asarray(mono))
 
 
-#: RK4 (same arithmetic as `simulate`'s) with its stage loop changed:
-#: diffrax's default checkpointed loop is reverse-mode only, and Newton needs
-#: forward-mode Jacobians. "lax" (forward mode only) compiles fastest and serves
-#: the Levenberg-Marquardt fit, which needs only Jacobian-vector products;
-#: "bounded" supports both modes and serves `jax.grad`.
-_SOLVER = RK4()  # straight-line stages: reverse mode needs no stage loop
-_SOLVER_FWD = RK4()
+#: RK4, the same straight-line solver (and arithmetic) as `simulate`'s: with no
+#: stage loop it supports forward mode (Newton's and the fit's Jacobians) and
+#: reverse mode (`jax.grad` of `make_loss`) alike.
+_SOLVER = RK4()
 
 
-def _k_rev_map(
-    model, c: Coefficients, u, n_steps: int, k: int, record: bool, reverse: bool = True
-):
+def _k_rev_map(model, c: Coefficients, u, n_steps: int, k: int, record: bool):
     T = 2.0 * jnp.pi / c.Omega
-    solver = _SOLVER if reverse else _SOLVER_FWD
-    return _fixed_step_revs(model, solver, c, u, T, n_steps, k, record)
+    return _fixed_step_revs(model, _SOLVER, c, u, T, n_steps, k, record)
 
 
 @eqx.filter_jit
 def _monodromy(model, c, u, n_steps: int, k: int):
-    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False, False)[0])(u)
+    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False)[0])(u)
 
 
 def periodic_core(
@@ -112,9 +106,8 @@ def periodic_core(
     rtol: float = 1e-10,
     atol: float = 1e-10,
     max_steps: int = 40,
-    reverse: bool = True,
 ):
-    """Traceable shooting solve; differentiable in `c` (implicitly).
+    """Traceable shooting solve, differentiable in `c` implicitly (both AD modes).
 
     Args:
         model: a rubjax model instance.
@@ -125,8 +118,6 @@ def periodic_core(
         rtol, atol: Newton tolerances on the scaled state (atol in units of the
             scales: 1e-10 means 1e-16 m for displacements).
         max_steps: Newton iteration limit.
-        reverse: support reverse mode (`jax.grad`); False allows forward mode
-            (`jax.jvp`, `jax.jacfwd`) only and compiles faster.
 
     Returns:
         `(state, samples, orbit, residual, newton_steps, success)`, as in
@@ -137,7 +128,7 @@ def periodic_core(
 
     def F(z, c):
         u = z * scale
-        uk, _, _ = _k_rev_map(model, c, u, n_steps, k, False, reverse)
+        uk, _, _ = _k_rev_map(model, c, u, n_steps, k, False)
         return (uk - u) / scale
 
     z0 = jax.lax.stop_gradient(u_guess) / scale
@@ -153,7 +144,7 @@ def periodic_core(
     u = sol.value * scale
     # Independent check of the answer, not just of Newton's own bookkeeping:
     # one more k-revolution pass from the solution.
-    _, samples, orbit = _k_rev_map(model, c, u, n_steps, k, True, reverse)
+    _, samples, orbit = _k_rev_map(model, c, u, n_steps, k, True)
     residual = jnp.max(jnp.abs((samples[-1] - u) / scale))
     # 1e-6 µm: far below any measurement, far above the Newton tolerance.
     ok = (
@@ -167,8 +158,8 @@ def periodic_core(
 @eqx.filter_jit
 def _warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     T = 2.0 * jnp.pi / c.Omega
-    y, _, _ = _fixed_step_revs(model, RK4(), c, y0, T, n_steps, n_warm, False)
-    y, ends, _ = _fixed_step_revs(model, RK4(), c, y, T, n_steps, n_tail, False)
+    y, _, _ = _fixed_step_revs(model, _SOLVER, c, y0, T, n_steps, n_warm, False)
+    y, ends, _ = _fixed_step_revs(model, _SOLVER, c, y, T, n_steps, n_tail, False)
     return y, ends
 
 
@@ -183,7 +174,6 @@ def _periodic_jit(model, c, u_guess, n_steps, k, rtol, atol, max_steps):
         rtol=rtol,
         atol=atol,
         max_steps=max_steps,
-        reverse=False,
     )
 
 

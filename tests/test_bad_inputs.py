@@ -28,8 +28,8 @@ from rubjax import (
     simulate,
     sweep,
 )
-from rubjax._plot import bifurcation
 from rubjax.cli import main
+from rubjax.plot import bifurcation
 
 NAN, INF = float("nan"), float("inf")
 

@@ -120,7 +120,7 @@ def test_plot_leaves_failed_points_out_and_marks_them(nan_sweep):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rubjax._plot import bifurcation
+    from rubjax.plot import bifurcation
 
     ax = bifurcation(nan_sweep.values, nan_sweep.y, nan_sweep.status)
     plotted = np.asarray(ax.collections[0].get_offsets())

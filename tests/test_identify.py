@@ -4,6 +4,7 @@ Kept quick: two period-1 speeds, the lateral model, compiled functions shared
 through module-scoped fixtures.
 """
 
+import itertools
 import json
 
 import jax
@@ -83,6 +84,39 @@ def test_recovery_two_speeds(data2):
     assert abs(res.mu - 0.5) < 3 * res.stderr[0]
     assert abs(res.beta - 0.04) < 3 * res.stderr[1]
     assert len(res.history) >= res.iterations and res.history[0]["values"]["mu"] == 0.25
+
+
+def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
+    # Every trial point after the initial one reports a failed shooting solve:
+    # the fit must reject each (the loss is made infinite), never move off the
+    # initial point, and stop with a message naming the failure.
+    from rubjax import _identify
+
+    real = _identify._residuals_and_jac
+    calls = []
+
+    def failing(problem, theta, *a):
+        r, J, (u, ok, res, nst) = real(problem, theta, *a)
+        calls.append(1)
+        if len(calls) > 1:
+            ok = jnp.zeros_like(ok)
+        return r, J, (u, ok, res, nst)
+
+    monkeypatch.setattr(_identify, "_residuals_and_jac", failing)
+    seen = []
+    res = identify(
+        data2,
+        rj.Params(mu=0.25, beta=0.08),
+        contact=CONTACT,
+        max_iter=20,
+        callback=seen.append,
+    )
+    assert not res.converged and "shooting failed" in res.message
+    assert res.mu == 0.25 and abs(res.beta - 0.08) < 1e-15
+    assert all(not e["accepted"] and not e["shooting_ok"] for e in seen[1:])
+    # each rejection shrinks the solver's step: the damping grows
+    lams = [e["lam"] for e in seen[1:]]
+    assert all(b > a for a, b in itertools.pairwise(lams))
 
 
 def _write(path, **arrays):

@@ -23,8 +23,9 @@ N_REV, N_KEEP = 200, 20
 
 @pytest.fixture(scope="module")
 def lateral_sweep():
-    return rj.sweep(P, {"s": SPEEDS}, model="lateral", n_rev=N_REV, n_keep=N_KEEP,
-                    progress=False)  # fmt: skip
+    return rj.sweep(
+        P, {"s": SPEEDS}, model="lateral", n_rev=N_REV, n_keep=N_KEEP, progress=False
+    )
 
 
 @pytest.mark.parametrize("i", range(len(SPEEDS)))
@@ -54,17 +55,24 @@ def test_torsional_sweep_over_rts_matches_simulate():
     for i, r in enumerate(rts):
         sol = rj.simulate(P.replace(rts=r), 2.85, n_rev=N_REV, n_keep=N_KEEP)
         amp = np.abs(np.asarray(sol.y)).max()
-        np.testing.assert_allclose(res.y[i], np.asarray(sol.y), rtol=0, atol=1e-12 * amp)
-        np.testing.assert_allclose(res.theta[i], np.asarray(sol.theta), rtol=1e-8,
-                                   atol=1e-12 * np.abs(np.asarray(sol.theta)).max())  # fmt: skip
+        np.testing.assert_allclose(
+            res.y[i], np.asarray(sol.y), rtol=0, atol=1e-12 * amp
+        )
+        np.testing.assert_allclose(
+            res.theta[i],
+            np.asarray(sol.theta),
+            rtol=1e-8,
+            atol=1e-12 * np.abs(np.asarray(sol.theta)).max(),
+        )
 
 
 def test_two_d_map_shape_and_order():
     """A 2-D map is laid out (n_s, n_mu, n_keep); each point is its own run."""
     s = np.array([1.4, 2.85])
     mu = np.array([0.2, 0.5, 0.8])
-    res = rj.sweep(P, {"s": s, "mu": mu}, model="lateral", n_rev=60, n_keep=5,
-                   progress=False)  # fmt: skip
+    res = rj.sweep(
+        P, {"s": s, "mu": mu}, model="lateral", n_rev=60, n_keep=5, progress=False
+    )
     assert res.y.shape == (2, 3, 5) and res.status.shape == (2, 3)
     sol = rj.simulate(P.replace(mu=0.8), 1.4, model="lateral", n_rev=60, n_keep=5)
     amp = np.abs(np.asarray(sol.y)).max()
@@ -78,16 +86,31 @@ def test_continuation_starts_from_the_previous_point():
     and the first point of the chain starts from rest like `simulate`.
     """
     s = np.array([2.8, 2.85, 2.9])
-    up = rj.sweep(P, {"s": s}, model="lateral", mode="continuation", n_rev=40,
-                  n_keep=5, progress=False)  # fmt: skip
+    up = rj.sweep(
+        P,
+        {"s": s},
+        model="lateral",
+        mode="continuation",
+        n_rev=40,
+        n_keep=5,
+        progress=False,
+    )
     first = rj.simulate(P, 2.8, model="lateral", n_rev=40, n_keep=5)
     np.testing.assert_allclose(up.y[0], np.asarray(first.y), rtol=0, atol=1e-18)
     second = rj.simulate(P, 2.85, model="lateral", n_rev=40, n_keep=5, y0=up.final[0])
     amp = np.abs(np.asarray(second.y)).max()
     np.testing.assert_allclose(up.y[1], np.asarray(second.y), rtol=0, atol=1e-12 * amp)
     # Down: the chain runs the other way and starts from rest at the top.
-    down = rj.sweep(P, {"s": s}, model="lateral", mode="continuation", direction="down",
-                    n_rev=40, n_keep=5, progress=False)  # fmt: skip
+    down = rj.sweep(
+        P,
+        {"s": s},
+        model="lateral",
+        mode="continuation",
+        direction="down",
+        n_rev=40,
+        n_keep=5,
+        progress=False,
+    )
     top = rj.simulate(P, 2.9, model="lateral", n_rev=40, n_keep=5)
     np.testing.assert_allclose(down.y[2], np.asarray(top.y), rtol=0, atol=1e-18)
     assert down.meta["protocol"]["mode"] == "continuation"
@@ -133,7 +156,9 @@ def test_straight_line_rk4_equals_the_butcher_tableau_version():
     c = P.coefficients(2.85)
     rng = np.random.default_rng(0)
     for _ in range(5):
-        y0 = jnp.asarray(rng.normal(size=6) * np.array([3e-6, 3e-6, 5e-3, 5e-3, 1e-4, 1e-2]))
+        y0 = jnp.asarray(
+            rng.normal(size=6) * np.array([3e-6, 3e-6, 5e-3, 5e-3, 1e-4, 1e-2])
+        )
         h = 2 * np.pi / float(c.Omega) / 56
         a = rj.RK4().step(term, 0.1 * h, 1.1 * h, y0, c, None, False)[0]
         st = rj.TableauRK4().init(term, 0.1 * h, 1.1 * h, y0, c)
@@ -156,8 +181,9 @@ def test_continuation_restarts_from_rest_after_a_failure():
     rest, so it equals a fresh run at its speed."""
     s = np.array([0.5, 2.0])
     kw = dict(model="lateral", contact=_NaNBeyond(), n_rev=20, n_keep=5)
-    res = rj.sweep(P, {"s": s}, mode="continuation", direction="down", progress=False,
-                   **kw)  # fmt: skip
+    res = rj.sweep(
+        P, {"s": s}, mode="continuation", direction="down", progress=False, **kw
+    )
     assert res.status[1] == rj.Status.NONFINITE
     assert res.status[0] == rj.Status.OK
     fresh = rj.simulate(P, 0.5, **kw)

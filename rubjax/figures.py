@@ -17,9 +17,9 @@ import numpy as np
 
 from . import _io
 from ._params import Params
-from ._plot import bifurcation, orbit
 from ._solve import FixedStep, make_model, simulate
 from ._sweep import sweep
+from .plot import bifurcation, orbit
 
 __all__ = ["ORBIT_SPEEDS", "figure3", "figure3_speeds", "figure4", "figure4_rts"]
 
