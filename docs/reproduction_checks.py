@@ -239,7 +239,7 @@ def figure3_statements(f3):
             for i in np.where(per & (dset > 1e-3))[0]
         ],
     }
-    return out, nl, nt, d, per
+    return out, nl, nt, dset, per
 
 
 # ---------------------------------------------------------------------------
@@ -587,6 +587,7 @@ def attractors():
     g = np.linspace(-1e-5, 1e-5, 5)
     X, Y = np.meshgrid(g, g)
     basins = {}
+    first_start = {}  # (s, model) -> {count: first start that reaches it}
     for sv in (1.0, 1.4, 2.5):
         row = {}
         for m, ns in (("lateral", 4), ("torsional", 6)):
@@ -594,6 +595,7 @@ def attractors():
             U[:, 0], U[:, 1] = X.ravel(), Y.ravel()
             ys = jax.vmap(lambda u, m=m, sv=sv: rj.simulate(P, sv, model=m, y0=u).y)(U)
             c = [distinct(y) for y in np.asarray(ys)]
+            first_start[(sv, m)] = {k: U[c.index(k)] for k in set(c)}
             row[m] = {
                 str(k): int(v)
                 for k, v in zip(*np.unique(c, return_counts=True), strict=True)
@@ -602,11 +604,13 @@ def attractors():
         log(f"basins s = {sv:g}: {row}")
     out["basins_5x5_x0_y0_pm10um"] = basins
 
-    # the period-3 orbit at s = 1.4 (start x0 = -10 um, y0 = 0) and the
+    # the period-3 orbit at s = 1.4 (the first basin-grid start that reaches it) and the
     # period-2 orbit at s = 2.5 (start from the final state at s = 2.47)
     u_p2 = np.asarray(rj.simulate(P, 2.47, model="lateral").state[-1])
+    u_p3 = first_start[(1.4, "torsional")][3]
+    out["period3_start_s1p4_x0_y0_m"] = r3(u_p3[:2])
     starts = {
-        1.4: {"rest": np.zeros(6), "other": np.r_[-1e-5, 0, 0, 0, 0, 0]},
+        1.4: {"rest": np.zeros(6), "other": u_p3},
         2.5: {"rest": np.zeros(6), "other": np.r_[u_p2, 0, 0]},
     }
     orbits = {}
@@ -764,11 +768,15 @@ def make_figures(f3, d3, per3, rts_grid, d4, att_orbits):
 
     s = f3["s"]
     fig, ax = plt.subplots(figsize=(7.0, 3.2), layout="constrained")
+    d3 = np.maximum(d3, 1e-9)  # identical sets would vanish from a log plot
     ax.semilogy(s[per3], d3[per3], ".", ms=3, label="periodic in both models")
     ax.semilogy(s[~per3], d3[~per3], "x", ms=3, label="non-periodic in either")
     ax.set_xlabel("speed ratio $s$")
-    ax.set_ylabel(r"max $|y_{tor}-y_{lat}|$ / amplitude")
-    ax.set_title("Figure 3 grid: torsional minus lateral Poincaré samples")
+    ax.set_ylabel("set distance / amplitude")
+    ax.set_title(
+        "Figure 3 grid: distance between the lateral and torsional Poincaré sets",
+        fontsize=10,
+    )
     ax.legend(fontsize="small")
     fig.savefig(FIGS / "fig3_difference.png", dpi=110)
     plt.close(fig)
@@ -798,7 +806,7 @@ def make_figures(f3, d3, per3, rts_grid, d4, att_orbits):
     fig, axes = plt.subplots(1, 4, figsize=(11.0, 2.9), layout="constrained")
     panels = [
         ((1.4, "rest"), "s = 1.4 from rest"),
-        ((1.4, "other"), "s = 1.4 from x0 = -10 µm"),
+        ((1.4, "other"), "s = 1.4 from a displaced start"),
         ((2.5, "rest"), "s = 2.5 from rest"),
         ((2.5, "other"), "s = 2.5 after a run-up"),
     ]
