@@ -44,10 +44,11 @@ from ._params import Coefficients
 from ._solve import DIVERGENCE_RADII, STEP_MULTIPLE, Status
 
 #: fixed steps per loop iteration, written out (unrolled) in the loop body.
-#: More amortises the loop's overhead, but compile time grows with it: 8 took
-#: twice as long to compile as 4 for a few per cent of run time
-#: (benchmarks/results/designs.md). Step counts are multiples of STEP_MULTIPLE.
-UNROLL = 4
+#: With the bookkeeping already once per block, unrolling more bought no
+#: measurable run time but compile time grows with it (0.8, 1.0, 1.6, 2.2 s
+#: for 1, 2, 4, 8; benchmarks/results/designs.md). Step counts are multiples
+#: of STEP_MULTIPLE.
+UNROLL = 2
 assert STEP_MULTIPLE % UNROLL == 0
 
 __all__ = ["Schedule", "make_schedule", "run_schedule"]

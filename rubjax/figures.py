@@ -11,6 +11,8 @@ metadata says which was run.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -116,22 +118,30 @@ def figure3(
     _save_fig(fig, out / "figure3.png")
     plt.close(fig)
 
-    orbits = {}
+    # The eight orbit runs are independent and mostly compile time, which
+    # overlaps well on two threads (measured in benchmarks/results/designs.md).
+    cases = [(name, sv) for sv in ORBIT_SPEEDS for name in ("lateral", "torsional")]
+
+    def run(case):
+        name, sv = case
+        return simulate(
+            params,
+            sv,
+            model=make_model(name),
+            n_rev=n_rev,
+            n_keep=n_keep,
+            method=method,
+            dense=True,
+        )
+
+    with ThreadPoolExecutor(max_workers=min(len(cases), os.cpu_count() or 1)) as pool:
+        orbits = dict(zip(cases, pool.map(run, cases), strict=True))
     fig, axes = plt.subplots(
         2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained"
     )
     for j, sv in enumerate(ORBIT_SPEEDS):
         for i, name in enumerate(("lateral", "torsional")):
-            sol = simulate(
-                params,
-                sv,
-                model=make_model(name),
-                n_rev=n_rev,
-                n_keep=n_keep,
-                method=method,
-                dense=True,
-            )
-            orbits[(name, sv)] = sol
+            sol = orbits[(name, sv)]
             orbit(
                 sol.orbit[:, 0],
                 sol.orbit[:, 1],
