@@ -119,23 +119,26 @@ def make_schedule(
 
 def _lane_inputs(schedule: Schedule, coeffs: Coefficients, n_steps: np.ndarray):
     """Per-(lane, slot) copies of the point data, so lanes never read shared data."""
+    # Gathered in NumPy: an eager JAX gather would compile a program per field.
     idx = np.maximum(schedule.queue, 0)
-    lane_c = jax.tree_util.tree_map(lambda a: jnp.asarray(a)[idx], coeffs)
-    lane_n = jnp.asarray(n_steps[idx], dtype=jnp.int32)
+    lane_c = jax.tree_util.tree_map(lambda a: np.asarray(a)[idx], coeffs)
+    lane_n = np.asarray(n_steps[idx], dtype=np.int32)
     return lane_c, lane_n
 
 
 def _init_carry(schedule: Schedule, n_keep: int, n_state: int, y0):
+    # NumPy arrays (copied in by the first call), not eager jnp constructors,
+    # each of which would compile a small program of its own.
     b, q = schedule.queue.shape
     return dict(
-        y=jnp.asarray(y0, dtype=float).T,  # (n, B): component-major, see `_segment`
-        k=jnp.zeros(b, jnp.int32),  # step within the revolution
-        rev=jnp.zeros(b, jnp.int32),  # revolutions done in the current point
-        q=jnp.zeros(b, jnp.int32),  # slot of the current point
-        bad=jnp.zeros(b, jnp.int32),  # status of the current point so far
-        out=jnp.full((b, q, n_keep, n_state), jnp.nan),  # kept samples
-        status=jnp.full((b, q), -1, jnp.int32),  # -1: not finished
-        final=jnp.full((b, q, n_state), jnp.nan),  # state at the point's end
+        y=np.ascontiguousarray(np.asarray(y0, dtype=float).T),  # (n, B), see `_segment`
+        k=np.zeros(b, np.int32),  # step within the revolution
+        rev=np.zeros(b, np.int32),  # revolutions done in the current point
+        q=np.zeros(b, np.int32),  # slot of the current point
+        bad=np.zeros(b, np.int32),  # status of the current point so far
+        out=np.full((b, q, n_keep, n_state), np.nan),  # kept samples
+        status=np.full((b, q), -1, np.int32),  # -1: not finished
+        final=np.full((b, q, n_state), np.nan),  # state at the point's end
     )
 
 
@@ -288,14 +291,14 @@ def run_schedule(
         model, solver, n_rev, n_keep, carry_state, schedule.block, n_devices
     )
     lane_c, lane_n = _lane_inputs(schedule, coeffs, n_steps)
-    qlen = jnp.asarray(schedule.qlen)
+    qlen = np.asarray(schedule.qlen)
     carry = _init_carry(schedule, n_keep, model.n_state, y0)
     total = schedule.n_blocks
     seg = total if segment_blocks is None else max(1, segment_blocks)
     done_blocks = 0
     while done_blocks < total:
         n = min(seg, total - done_blocks)
-        carry = fn(lane_c, lane_n, qlen, carry, jnp.asarray(n, jnp.int32))
+        carry = fn(lane_c, lane_n, qlen, carry, np.int32(n))
         done_blocks += n
         if on_segment is not None:
             points_done = int(np.sum(np.asarray(carry["status"]) >= 0))

@@ -288,26 +288,19 @@ class Params(eqx.Module):
         """Speed ratio s of a drive speed given in Hz."""
         return 2.0 * _PI * hz / self.Omega_s1
 
+    def derived_arrays(self) -> dict[str, np.ndarray]:
+        """Every derived quantity as a NumPy array (SI units), from one program.
+
+        Evaluated eagerly, the properties would compile one small XLA program
+        per operation; this evaluates them all in one compiled call.
+        """
+        return jax.device_get(_derived_jit(self))
+
     def derived(self) -> dict[str, float]:
         """The derived quantities as plain floats (SI units), for metadata."""
-        names = (
-            "M",
-            "I",
-            "Ip",
-            "K1",
-            "K2",
-            "J",
-            "Lt",
-            "Kt",
-            "Cl",
-            "Ct",
-            "Omega2",
-            "Omega_y",
-            "Omega_s1",
-            "omega_t",
-        )
-        out = {n: np.asarray(getattr(self, n)).tolist() for n in names}
-        out["f_s1_Hz"] = np.asarray(self.Omega_s1 / (2 * _PI)).tolist()
+        arrays = self.derived_arrays()
+        out = {n: np.asarray(v).tolist() for n, v in arrays.items()}
+        out["f_s1_Hz"] = (np.asarray(arrays["Omega_s1"]) / (2 * _PI)).tolist()
         return out
 
     def coefficients(self, s) -> Coefficients:
@@ -328,3 +321,13 @@ class Params(eqx.Module):
             mu=self.mu,
             Omega=jnp.asarray(self.omega(s), dtype=float),
         )
+
+
+#: the derived quantities listed in metadata, in order
+DERIVED = ("M", "I", "Ip", "K1", "K2", "J", "Lt", "Kt", "Cl", "Ct", "Omega2",
+           "Omega_y", "Omega_s1", "omega_t")  # fmt: skip
+
+
+@jax.jit
+def _derived_jit(params: Params) -> dict:
+    return {n: getattr(params, n) for n in DERIVED}

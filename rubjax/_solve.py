@@ -189,8 +189,9 @@ def steps_array(params: Params, s, steps_per_period: int = 48) -> np.ndarray:
             "(inside jit/vmap/grad); pass steps_per_rev=N explicitly, e.g. "
             "N = rubjax.steps_per_rev(params, s_values) computed outside"
         )
-    omega_fast = np.maximum(np.asarray(params.Omega2), np.asarray(params.omega_t))
-    ratio = omega_fast / np.asarray(params.omega(np.asarray(s, dtype=float)))
+    d = params.derived_arrays()
+    omega_fast = np.maximum(d["Omega2"], d["omega_t"])
+    ratio = omega_fast / (np.asarray(s, dtype=float) * d["Omega_s1"])
     n = np.ceil(steps_per_period * ratio - 1e-9)
     return (STEP_MULTIPLE * np.ceil(n / STEP_MULTIPLE)).astype(np.int64)
 
@@ -274,8 +275,11 @@ def _fixed_step_revs(model, solver, c, y0, T, n_steps: int, n_revs: int, record:
 
 @eqx.filter_jit
 def _simulate_core(
-    model, method, c, y0, n_steps: int, n_rev: int, n_keep: int, dense: bool
+    model, method, params, s, y0, n_steps: int, n_rev: int, n_keep: int, dense: bool
 ):
+    # The coefficients are computed inside the compiled program, as the sweep
+    # does: eagerly, each of their operations would compile a program of its own.
+    c = params.coefficients(s)
     T = 2.0 * jnp.pi / c.Omega
     m = jnp.arange(n_rev - n_keep + 1, n_rev + 1)
     if isinstance(method, FixedStep):
@@ -400,8 +404,10 @@ def simulate(
                 f"'y0' must have shape ({mdl.n_state},) for the {mdl.name} model "
                 f"({', '.join(mdl.state_names)}), got {y0.shape}"
             )
-    c = params.coefficients(jnp.asarray(s, dtype=float))
-    return _simulate_core(mdl, method, c, y0, n_steps, n_rev, n_keep, bool(dense))
+    s = jnp.asarray(s, dtype=float)
+    return _simulate_core(
+        mdl, method, params, s, y0, n_steps, n_rev, n_keep, bool(dense)
+    )
 
 
 def _steps_for(params: Params, s, method) -> int:

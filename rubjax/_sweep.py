@@ -15,6 +15,7 @@ Modes:
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -108,6 +109,21 @@ def _grid(over: dict) -> tuple[tuple[str, ...], tuple[np.ndarray, ...]]:
         names.append(name)
         values.append(check_grid(name, vals))
     return tuple(names), tuple(values)
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _coefficients_jit(params: Params, s, n_points: int):
+    bcast = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n_points,)), params)
+    return jax.vmap(lambda p, sv: p.coefficients(sv))(bcast, s)
+
+
+def _point_coefficients(params: Params, s: np.ndarray):
+    """Coefficients of every grid point, (P,) per field, as NumPy arrays.
+
+    One compiled program for all of them: computed eagerly, each of the
+    dozens of small operations would compile a program of its own.
+    """
+    return jax.device_get(_coefficients_jit(params, jnp.asarray(s), len(s)))
 
 
 def _n_devices(requested: int | None, n_lanes_min: int) -> int:
@@ -220,12 +236,7 @@ def sweep(
     else:
         chains = None
 
-    coeffs = jax.vmap(lambda p, sv: p.coefficients(sv))(
-        jax.tree_util.tree_map(
-            lambda a: jnp.broadcast_to(a, (n_points,)), point_params
-        ),
-        jnp.asarray(s_flat),
-    )
+    coeffs = _point_coefficients(point_params, s_flat)
     meta = _io.metadata(
         params,
         model=mdl,
@@ -286,7 +297,7 @@ def sweep(
         else:
             n_lanes = n_dev * -(-len(lane_chains) // n_dev)
         sched = make_schedule(n_steps[pts], n_rev, n_lanes, chains=lane_chains)
-        sub = jax.tree_util.tree_map(lambda a, _p=pts: a[_p], coeffs)
+        sub = jax.tree_util.tree_map(lambda a, _p=pts: np.asarray(a)[_p], coeffs)
         y0 = np.zeros((n_lanes, mdl.n_state))
         chunk_work = float(np.sum(work[pts]))
 
