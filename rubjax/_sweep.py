@@ -25,7 +25,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _io
-from ._checks import check_choice, check_grid, check_int, unknown_name_error
+from ._checkpoint import ChunkStore
+from ._checks import (
+    check_choice,
+    check_grid,
+    check_int,
+    check_real,
+    check_step_budget,
+    unknown_name_error,
+)
 from ._engine import make_schedule, run_schedule
 from ._params import Params
 from ._results import SweepResult
@@ -136,6 +144,48 @@ def _n_devices(requested: int | None, n_lanes_min: int) -> int:
     return max(1, min(n, n_lanes_min))
 
 
+def _run_chunk(
+    mdl, method, pts, chains, coeffs, n_steps, work, *, n_rev, n_keep, devices, prog
+):
+    """Run one chunk of points (or of whole continuation chains) on the engine.
+
+    Returns `(samples, status, final)` for the points `pts`, in that order.
+    """
+    local = {int(p): i for i, p in enumerate(pts)}
+    lane_chains = (
+        [[local[p] for p in g] for g in chains] if chains is not None else None
+    )
+    n_dev = _n_devices(devices, len(lane_chains) if lane_chains else len(pts))
+    if lane_chains is None:
+        n_lanes = _lane_count(work[pts], n_dev)
+    else:
+        n_lanes = n_dev * -(-len(lane_chains) // n_dev)
+    sched = make_schedule(n_steps[pts], n_rev, n_lanes, chains=lane_chains)
+    sub = jax.tree_util.tree_map(lambda a: np.asarray(a)[pts], coeffs)
+    chunk_work = float(np.sum(work[pts]))
+
+    def on_segment(points_done, blocks_done, total):
+        frac = blocks_done / max(total, 1)
+        prog.update(prog.base_points + points_done, prog.base_work + frac * chunk_work)
+
+    # About 40 progress updates per chunk, each a few thousand blocks at most.
+    seg = max(1, min(-(-sched.n_blocks // 40), 5_000))
+    return run_schedule(
+        mdl,
+        method.solver,
+        sched,
+        sub,
+        n_steps[pts],
+        n_rev=n_rev,
+        n_keep=n_keep,
+        y0=np.zeros((n_lanes, mdl.n_state)),
+        carry_state=lane_chains is not None,
+        n_devices=n_dev,
+        segment_blocks=seg,
+        on_segment=on_segment,
+    )
+
+
 def sweep(
     params: Params | None = None,
     over: dict | None = None,
@@ -210,11 +260,9 @@ def sweep(
 
     # The grid, flattened in C order (the first axis is the slowest).
     mesh = np.meshgrid(*axes, indexing="ij")
-    flat = {n: m.ravel() for n, m in zip(names, mesh, strict=False)}
+    flat = {n: m.ravel() for n, m in zip(names, mesh, strict=True)}
     shape = tuple(len(a) for a in axes)
     n_points = int(np.prod(shape))
-    from ._checks import check_real, check_step_budget
-
     if "s" not in flat and np.ndim(check_real("s", s, lo=0.0)) != 0:
         raise ValueError(f"'s' must be a scalar when not swept, got {s!r}")
     s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
@@ -269,12 +317,10 @@ def sweep(
     chunks = [groups[i : i + per_chunk] for i in range(0, len(groups), per_chunk)]
     store = None
     if checkpoint is not None:
-        from ._checkpoint import ChunkStore
-
         store = ChunkStore(
             checkpoint,
             meta,
-            grid=dict(zip(names, axes, strict=False)),
+            grid=dict(zip(names, axes, strict=True)),
             resume=resume,
             chunk_size=chunk_size,
         )
@@ -286,40 +332,19 @@ def sweep(
             prog.base_points += len(pts)
             prog.base_work += float(np.sum(work[pts]))
             continue
-        local = {int(p): i for i, p in enumerate(pts)}
-        lane_chains = (
-            [[local[p] for p in g] for g in chunk] if chains is not None else None
-        )
-        n_lanes_min = len(lane_chains) if lane_chains is not None else len(pts)
-        n_dev = _n_devices(devices, n_lanes_min)
-        if lane_chains is None:
-            n_lanes = _lane_count(work[pts], n_dev)
-        else:
-            n_lanes = n_dev * -(-len(lane_chains) // n_dev)
-        sched = make_schedule(n_steps[pts], n_rev, n_lanes, chains=lane_chains)
-        sub = jax.tree_util.tree_map(lambda a, _p=pts: np.asarray(a)[_p], coeffs)
-        y0 = np.zeros((n_lanes, mdl.n_state))
-        chunk_work = float(np.sum(work[pts]))
-
-        def on_segment(points_done, blocks_done, total, _work=chunk_work):
-            frac = blocks_done / max(total, 1)
-            prog.update(prog.base_points + points_done, prog.base_work + frac * _work)
-
-        # About 40 progress updates per chunk, each a few thousand blocks at most.
-        seg = max(1, min(-(-sched.n_blocks // 40), 5_000))
-        out = run_schedule(
+        chunk_chains = chunk if chains is not None else None
+        out = _run_chunk(
             mdl,
-            method.solver,
-            sched,
-            sub,
-            n_steps[pts],
+            method,
+            pts,
+            chunk_chains,
+            coeffs,
+            n_steps,
+            work,
             n_rev=n_rev,
             n_keep=n_keep,
-            y0=y0,
-            carry_state=chains is not None,
-            n_devices=n_dev,
-            segment_blocks=seg,
-            on_segment=on_segment,
+            devices=devices,
+            prog=prog,
         )
         samples[pts], status[pts], final[pts] = out
         prog.base_points += len(pts)
