@@ -12,7 +12,7 @@ metadata says which was run.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,7 @@ import numpy as np
 from . import _io
 from ._params import Params
 from ._solve import FixedStep, make_model, simulate
-from ._sweep import sweep
+from ._sweep import Progress, sweep
 from .plot import bifurcation, orbit
 
 __all__ = ["ORBIT_SPEEDS", "figure3", "figure3_speeds", "figure4", "figure4_rts"]
@@ -134,8 +134,14 @@ def figure3(
             dense=True,
         )
 
+    prog = Progress(len(cases), label="figure 3 orbits", enabled=progress)
+    prog.total_work = float(len(cases))
+    orbits = {}
     with ThreadPoolExecutor(max_workers=min(len(cases), os.cpu_count() or 1)) as pool:
-        orbits = dict(zip(cases, pool.map(run, cases), strict=True))
+        futures = {pool.submit(run, case): case for case in cases}
+        for done, future in enumerate(as_completed(futures), start=1):
+            orbits[futures[future]] = future.result()
+            prog.update(done, done, final=done == len(cases))
     fig, axes = plt.subplots(
         2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained"
     )
