@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from . import _io
 from ._params import Params
@@ -41,7 +42,10 @@ def figure4_rts(reduced: bool = False) -> np.ndarray:
     return np.round(np.arange(1, 501) * 0.01, 10)
 
 
-def _save_fig(fig, path: Path) -> None:
+def _save_fig(fig: Figure, path: Path) -> None:
+    # Figures are built on `matplotlib.figure.Figure`, not pyplot, so that
+    # writing them neither needs nor changes the user's backend (a notebook
+    # keeps its inline backend).
     with _io.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=150, format=path.suffix.lstrip("."))
 
@@ -62,11 +66,6 @@ def figure3(
 
     Returns a dict with the two `SweepResult`s and the orbit solutions.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
     params = Params() if params is None else params
     method = FixedStep() if method is None else method
@@ -107,16 +106,14 @@ def figure3(
         status_torsional=tor.status,
     )
 
-    fig, axes = plt.subplots(
-        2, 1, figsize=(7.0, 7.0), sharex=True, sharey=True, layout="constrained"
-    )
+    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True, sharey=True)
     for ax, r, label in zip(
-        axes, (lat, tor), ("(a) without torsion", "(b) with torsion"), strict=False
+        axes, (lat, tor), ("(a) without torsion", "(b) with torsion"), strict=True
     ):
         bifurcation(r.values, r.y, r.status, ax=ax, title=label)
     axes[0].set_xlabel("")
     _save_fig(fig, out / "figure3.png")
-    plt.close(fig)
 
     # The eight orbit runs are independent and mostly compile time, which
     # overlaps well on two threads (measured in benchmarks/results/designs.md).
@@ -142,9 +139,8 @@ def figure3(
         for done, future in enumerate(as_completed(futures), start=1):
             orbits[futures[future]] = future.result()
             prog.update(done, done, final=done == len(cases))
-    fig, axes = plt.subplots(
-        2, len(ORBIT_SPEEDS), figsize=(12.0, 6.0), layout="constrained"
-    )
+    fig = Figure(figsize=(12.0, 6.0), layout="constrained")
+    axes = fig.subplots(2, len(ORBIT_SPEEDS))
     for j, sv in enumerate(ORBIT_SPEEDS):
         for i, name in enumerate(("lateral", "torsional")):
             sol = orbits[(name, sv)]
@@ -155,7 +151,6 @@ def figure3(
                 title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}",
             )
     _save_fig(fig, out / "orbits.png")
-    plt.close(fig)
     return {"lateral": lat, "torsional": tor, "orbits": orbits}
 
 
@@ -173,11 +168,6 @@ def figure4(
     resume: bool = False,
 ):
     """Run Figure 4 and write figure4.npz and figure4.png to `out_dir`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
     params = Params() if params is None else params
     rts = figure4_rts(reduced)
@@ -198,10 +188,10 @@ def figure4(
     _io.save_npz(
         out / "figure4.npz", meta, rts=rts, y=r.y, x=r.x, theta=r.theta, status=r.status
     )
-    fig, ax = plt.subplots(figsize=(7.0, 4.5), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = fig.subplots()
     bifurcation(
         rts, r.y, r.status, ax=ax, xlabel="rts", title=f"torsional model, s = {s}"
     )
     _save_fig(fig, out / "figure4.png")
-    plt.close(fig)
     return r
