@@ -631,11 +631,17 @@ def _rubjax_cli(spec: dict, cfg: dict, tmp: Path) -> dict:
         args.append("--reduced")
     if spec["n_rev"] != 500 or spec["n_keep"] != 125:
         args += ["--n-rev", str(spec["n_rev"]), "--n-keep", str(spec["n_keep"])]
-    m = common.measure_process(cmd + args, label="rubjax figure3")
+    # A fresh persistent compilation cache: the first run compiles everything
+    # (the number the targets use); the second is a user's repeated run.
+    env = {"RUBJAX_CACHE_DIR": str(tmp / "xla_cache")}
+    m = common.measure_process(cmd + args, label="rubjax figure3", env=env)
     if m["returncode"] != 0:
         raise RuntimeError(
             f"rubjax figure3 failed (exit {m['returncode']}):\n{m['stdout']}"
         )
+    warm = common.measure_process(
+        cmd + args, label="rubjax figure3 (warm cache)", env=env
+    )
     with np.load(out_dir / "figure3.npz") as f:
         if not np.allclose(f["s"], spec["s"], rtol=1e-12, atol=0):
             raise RuntimeError(
@@ -650,6 +656,7 @@ def _rubjax_cli(spec: dict, cfg: dict, tmp: Path) -> dict:
     return dict(
         command="rubjax " + " ".join(a if a != str(out_dir) else "DIR" for a in args),
         wall_s=m["wall_s"],
+        warm_wall_s=warm["wall_s"],
         peak_rss_mib=m["peak_rss_mib"],
         stdout=m["stdout"].strip(),
         samples=samples,
@@ -748,6 +755,7 @@ def analyse(cfg: dict, spec: dict, parts: dict) -> dict:
     ivp_measured = {m: sum(ivp["seconds"][m].values()) for m in MODELS}
     headline = dict(
         rubjax_figure3_wall_s=cli["wall_s"],
+        rubjax_figure3_warm_wall_s=cli.get("warm_wall_s"),
         rubjax_figure3_peak_rss_mib=cli["peak_rss_mib"],
         rubjax_sweep_first_calls_s=sweep_first,
         rubjax_sweep_second_calls_s=sweep_run,
@@ -986,7 +994,15 @@ def markdown(r: dict) -> str:
             _fmt_s(h["rubjax_figure3_wall_s"]),
             f"{h['rubjax_figure3_peak_rss_mib']:.0f}",
             "measured",
-            f"`{cli['command']}` (also writes figure3.npz, 2 PNGs, 8 dense orbit runs)",
+            f"`{cli['command']}` (also writes figure3.npz, 2 PNGs, 8 dense orbit "
+            "runs), empty compilation cache",
+        ],
+        [
+            "rubjax figure3, repeated (warm compilation cache)",
+            _fmt_s(h["rubjax_figure3_warm_wall_s"]),
+            "",
+            "measured",
+            "the same command again: compiled programs come from the persistent cache",
         ],
         [
             "rubjax.sweep, first calls (compile + run)",
@@ -1102,6 +1118,8 @@ def markdown(r: dict) -> str:
         "numba on one thread)",
         f"rubjax figure3 process / numba process: "
         f"{h['rubjax_figure3_wall_s'] / h['numba_process_wall_s']:.2f}x",
+        f"rubjax figure3 repeated (warm cache) / numba compile + run: "
+        f"{h['rubjax_figure3_warm_wall_s'] / h['numba_compile_plus_run_s']:.2f}x",
     ]
     lines += ["", "Other ratios: " + "; ".join(other) + "."]
 
