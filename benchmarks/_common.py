@@ -131,6 +131,7 @@ def measure_process(
     env: dict | None = None,
     timeout: float | None = None,
     label: str | None = None,
+    cwd: str | os.PathLike | None = None,
 ) -> dict:
     """Run `cmd`, return its wall time, peak RSS, exit code and stdout.
 
@@ -144,6 +145,8 @@ def measure_process(
         env: extra environment variables.
         timeout: seconds before the child is killed (then `returncode` is None).
         label: printed before the command starts.
+        cwd: the child's working folder (default: the repository), which
+            `python -m` puts first on the child's module path.
 
     Returns:
         dict with `command` (a shell-quoted string), `wall_s`, `peak_rss_mib`,
@@ -159,7 +162,9 @@ def measure_process(
         print(f"[{label}] $ {command}", file=sys.stderr, flush=True)
     with tempfile.TemporaryFile(mode="w+") as out:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(cmd, cwd=REPO, env=full_env, stdout=out, stderr=None)
+        proc = subprocess.Popen(
+            cmd, cwd=cwd or REPO, env=full_env, stdout=out, stderr=None
+        )
         deadline = None if timeout is None else t0 + timeout
         while True:
             pid, status, usage = os.wait4(proc.pid, os.WNOHANG)

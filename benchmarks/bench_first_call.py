@@ -13,12 +13,14 @@ takes at most twice a bare `import rubjax`; a cold-process `rubjax.sweep` of
 10 speeds adds at most 3 s beyond its run time.
 
     python -m benchmarks.bench_first_call     # writes results/first_call.json, .md
+    python -m benchmarks.bench_first_call --before /tmp/before   # and an older rubjax
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -53,33 +55,54 @@ def worker_sweep() -> dict:
     )
 
 
-def _fresh(args: list[str], cache: str) -> dict:
+IDENTIFY = ["-m", "rubjax", "identify", "--synthetic", "--json", "--quiet"]
+
+
+def _fresh(args: list[str], cache: str, source: str | None = None) -> dict:
+    """A fresh process; `source`: run it in another checkout of rubjax."""
     return common.measure_process(
-        [common.PYTHON, *args], env={"RUBJAX_CACHE_DIR": cache}, timeout=600
+        [common.PYTHON, *args],
+        env={"RUBJAX_CACHE_DIR": cache},
+        timeout=600,
+        cwd=source,
     )
 
 
-def run() -> dict:
+def _revision(source: str) -> str:
+    done = subprocess.run(
+        ["git", "-C", source, "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+    )
+    return done.stdout.strip() or source
+
+
+def run(before: str | None = None) -> dict:
     out = {"machine": common.machine(), "versions": common.versions()}
     out["date"] = common.now()
+    out["before"] = _revision(before) if before else None
     rows = []
-    with tempfile.TemporaryDirectory() as cache:
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as old:
         for state in ("empty", "filled", "filled"):
             bare = _fresh(["-c", "import rubjax"], cache)
             sweep = _fresh(["-m", "benchmarks.bench_first_call", "--worker"], cache)
-            ident = _fresh(
-                ["-m", "rubjax", "identify", "--synthetic", "--json", "--quiet"], cache
+            ident = _fresh(IDENTIFY, cache)
+            row = dict(
+                cache=state,
+                import_s=bare["wall_s"],
+                sweep=json.loads(sweep["stdout"].strip().splitlines()[-1]),
+                sweep_process_s=sweep["wall_s"],
+                identify_process_s=ident["wall_s"],
+                identify_rc=ident["returncode"],
+                identify_fit=json.loads(ident["stdout"]),
             )
-            rows.append(
-                dict(
-                    cache=state,
-                    import_s=bare["wall_s"],
-                    sweep=json.loads(sweep["stdout"].strip().splitlines()[-1]),
-                    sweep_process_s=sweep["wall_s"],
-                    identify_process_s=ident["wall_s"],
-                    identify_rc=ident["returncode"],
-                )
-            )
+            if before:
+                # The same command on the earlier checkout, with a cache of
+                # its own that fills the same way.
+                earlier = _fresh(IDENTIFY, old, before)
+                row["identify_before_s"] = earlier["wall_s"]
+                row["identify_before_fit"] = json.loads(earlier["stdout"])
+            rows.append(row)
     out["rows"] = rows
     warm = rows[-1]
     out["bars"] = dict(
@@ -95,7 +118,11 @@ def markdown(r: dict) -> str:
     head = (
         "| cache | import rubjax s | sweep first s | sweep second s | overhead s "
         "| trace s | lower s | XLA compile s | cache read s | programs "
-        "| identify process s |\n" + "| --- " * 11 + "|\n"
+        "| identify process s |"
+        + (f" identify process s, {r['before']} |" if r.get("before") else "")
+        + "\n"
+        + "| --- " * (12 if r.get("before") else 11)
+        + "|\n"
     )
     lines = []
     for row in r["rows"]:
@@ -113,6 +140,8 @@ def markdown(r: dict) -> str:
             str(ev["programs"]),
             f"{row['identify_process_s']:.2f}",
         ]
+        if "identify_before_s" in row:
+            cells.append(f"{row['identify_before_s']:.2f}")
         lines.append("| " + " | ".join(cells) + " |")
     b = r["bars"]
     verdict = (
@@ -121,6 +150,16 @@ def markdown(r: dict) -> str:
         f"{SWEEP_SPEEDS} speeds adds {b['sweep_overhead_s']:.2f} s to its run time "
         f"(bar <= {b['sweep_overhead_bar_s']:g} s).\n"
     )
+    last = r["rows"][-1]
+    if "identify_before_s" in last:
+        now, then = last["identify_fit"], last["identify_before_fit"]
+        diff = max(abs(now[k] - then[k]) / abs(then[k]) for k in ("mu", "beta"))
+        verdict += (
+            f"The same command on {r['before']}: {last['identify_before_s']:.2f} s "
+            f"({last['identify_before_s'] / last['import_s']:.2f}x the bare import); "
+            f"fitted mu and beta agree to {diff:.1e} relative, "
+            f"in {now['iterations']} and {then['iterations']} iterations.\n"
+        )
     m = r["machine"]
     return (
         f"### First-call cost\n\nDate {r['date']}; command "
@@ -141,11 +180,17 @@ def markdown(r: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--before",
+        metavar="CHECKOUT",
+        help="also time `rubjax identify` from an earlier checkout of rubjax "
+        "(e.g. `git worktree add /tmp/before REV`), side by side",
+    )
     args = ap.parse_args(argv)
     if args.worker:
         print(json.dumps(worker_sweep()))
         return 0
-    r = run()
+    r = run(args.before)
     md = markdown(r)
     common.write_results("first_call", r, md)
     print(md)

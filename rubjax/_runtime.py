@@ -12,8 +12,10 @@ from pathlib import Path
 
 __all__ = ["default_cache_dir", "use_all_cores", "use_compilation_cache"]
 
-#: compilations shorter than this are not worth a disk round trip
-MIN_CACHED_COMPILE_S = 0.1
+#: compilations shorter than this are not written to the cache. Zero: reading a
+#: small program back (~5 ms) beats compiling it (20-40 ms), and a command-line
+#: call compiles dozens of small ones (eager array operations)
+MIN_CACHED_COMPILE_S = 0.0
 
 
 def use_all_cores(n: int | None = None) -> None:
@@ -47,7 +49,8 @@ def use_compilation_cache(folder: str | None = None) -> str:
     Returns the folder in use ("" when off). What is cached: every compiled
     XLA program that took at least `MIN_CACHED_COMPILE_S` to compile, keyed by
     the program and the JAX/XLA versions. What is not: Python tracing and
-    lowering, which every new process repeats.
+    lowering, which every new process repeats, except for the programs kept
+    traced in `<folder>/programs/` (`rubjax._program_cache`: the fit's).
     """
     import jax
 

@@ -96,11 +96,11 @@ def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
     calls = []
 
     def failing(problem, theta, *a):
-        r, J, (u, ok, res, nst) = real(problem, theta, *a)
+        r, J, shots = real(problem, theta, *a)
         calls.append(1)
         if len(calls) > 1:
-            ok = jnp.zeros_like(ok)
-        return r, J, (u, ok, res, nst)
+            shots = shots._replace(ok=jnp.zeros_like(shots.ok))
+        return r, J, shots
 
     monkeypatch.setattr(fit, "residuals_and_jacobian", failing)
     seen = []

@@ -14,13 +14,14 @@ last axis (x, y) in metres:
   j = 0..L-1 (j = 0: the mean), from the FFT of one period kT of the orbit.
 
 How. For each speed the model's periodic steady state is found by Newton
-shooting (`rubjax._shooting.periodic_core`) and differentiated implicitly, so the
-residuals and their Jacobian cost a few k-revolution passes, independent of the
-transient. Parameters are fitted in unconstrained coordinates (log for positive
+shooting and differentiated implicitly (`rubjax._lane_shooting`: all speeds at
+once, as lanes of one state), so the residuals and their Jacobian cost a few
+k-revolution passes, independent of the transient. Parameters are fitted in
+unconstrained coordinates (log for positive
 parameters, logit for beta in (0, 1)) by `optimistix.LevenbergMarquardt`,
 driven one `step` at a time from a host loop: at each trial point that the
-solver proposes, the loop evaluates a jitted, speed-batched (`vmap`)
-residual-and-Jacobian function and hands the result to the solver's next step
+solver proposes, the loop evaluates one compiled residual-and-Jacobian
+function of all speeds and hands the result to the solver's next step
 (`fit._AtPoint`). Between steps the loop carries each speed's periodic state to
 the next Newton solve as its warm start, turns a trial point where a shooting
 solve fails into an infinite loss (the solver rejects it and shrinks its step,

@@ -25,15 +25,15 @@ import optimistix as optx
 
 from .._checks import check_int, check_real
 from .._params import Params
-from .._shooting import ShootingError, detect_period, monodromy
+from .._shooting import ShootingError, detect_period
 from .measurements import Measurements
 from .residuals import (
     FIT_CONTACT,
     Problem,
     build_problem,
     dnatural_dtheta,
+    natural_value,
     residuals_and_jacobian,
-    to_natural,
     to_unconstrained,
     validate_free,
     warm_start,
@@ -212,6 +212,7 @@ class _Point:
         jacobian: d residuals / d theta, (m, p).
         states: each speed's periodic state, (n_speeds, n_state).
         ok: whether each speed's shooting solve converged, (n_speeds,).
+        monodromy: each speed's scaled monodromy at its orbit, (n_speeds, n, n).
     """
 
     theta: np.ndarray
@@ -219,6 +220,7 @@ class _Point:
     jacobian: np.ndarray
     states: jax.Array
     ok: np.ndarray
+    monodromy: np.ndarray
 
     @property
     def loss(self) -> float:
@@ -227,9 +229,9 @@ class _Point:
     def solver_args(self):
         """`(theta0, r0, J0)` for `_AtPoint`."""
         return (
-            jnp.asarray(self.theta),
-            jnp.asarray(self.residuals),
-            jnp.asarray(self.jacobian),
+            np.asarray(self.theta),
+            np.asarray(self.residuals),
+            np.asarray(self.jacobian),
         )
 
     def rejected(self) -> _Point:
@@ -243,15 +245,16 @@ class _Point:
 
 def _evaluate(problem: Problem, theta, u_guess) -> _Point:
     """Residuals and Jacobian at `theta`, Newton warm-started from `u_guess`."""
-    r, jacobian, (states, ok, _, _) = residuals_and_jacobian(
-        problem, jnp.asarray(theta), u_guess
+    r, jacobian, shots = residuals_and_jacobian(
+        problem, np.asarray(theta, dtype=float), u_guess
     )
     return _Point(
         theta=np.asarray(theta),
         residuals=np.asarray(r).ravel(),
         jacobian=np.asarray(jacobian).reshape(-1, len(problem.free)),
-        states=states,
-        ok=np.asarray(ok),
+        states=shots.states,
+        ok=np.asarray(shots.ok),
+        monodromy=np.asarray(shots.monodromy),
     )
 
 
@@ -271,7 +274,7 @@ class _Progress:
 
     def record(self, iteration, loss, theta, lam, accepted, shooting_ok) -> None:
         values = {
-            name: float(to_natural(kind, theta[i]))
+            name: natural_value(kind, float(theta[i]))
             for i, (name, kind) in enumerate(
                 zip(self.problem.free, self.problem.transforms, strict=True)
             )
@@ -472,7 +475,7 @@ def _next_trial(problem: Problem, it: _Iteration) -> bool:
 def _iterate(problem, first: _Point, settings: _Settings, progress) -> _Iteration:
     """Levenberg-Marquardt from `first` until a tolerance, a limit or a failure."""
     solver = _solver(settings.xtol, settings.lam0)
-    y = jnp.asarray(first.theta)
+    y = np.asarray(first.theta, dtype=float)
     state = _lm_init(solver, y, first.solver_args())
     it = _Iteration(y=y, state=state, trial=first, accepted=first, loss=first.loss)
     it.message = f"reached max_iter={settings.max_iter}"
@@ -498,8 +501,7 @@ class _Uncertainty:
 def _covariance(problem: Problem, point: _Point) -> _Uncertainty:
     """Gauss-Newton covariance sigma^2 (J^T J)^-1 in the natural parameters."""
     theta = np.asarray(point.theta)
-    fitted = problem.params(jnp.asarray(theta))
-    values = np.array([float(getattr(fitted, name)) for name in problem.free])
+    values = _natural_values(problem, theta)
     jacobian_natural = point.jacobian / dnatural_dtheta(problem.transforms, theta)
     n_params = theta.size
     r = point.residuals
@@ -514,27 +516,33 @@ def _covariance(problem: Problem, point: _Point) -> _Uncertainty:
     return _Uncertainty(values, cov, stderr, correlation, math.sqrt(sigma2))
 
 
-def _max_multiplier(problem: Problem, params: Params, states) -> float:
-    """Largest Floquet-multiplier modulus of the fitted orbits over all speeds.
+def _natural_values(problem: Problem, theta) -> np.ndarray:
+    """The free parameters' natural values at `theta`, (p,) (host)."""
+    return np.array(
+        [
+            natural_value(kind, float(t))
+            for kind, t in zip(problem.transforms, theta, strict=True)
+        ]
+    )
+
+
+def _fitted_params(problem: Problem, theta) -> Params:
+    """`params0` with the free parameters at `theta` (checked by `Params`)."""
+    values = _natural_values(problem, theta)
+    return problem.params0.replace(
+        **{name: float(v) for name, v in zip(problem.free, values, strict=True)}
+    )
+
+
+def _max_multiplier(point: _Point) -> float:
+    """Largest Floquet-multiplier modulus of the point's orbits over all speeds.
 
     An unstable period-k orbit is not what a rig would show, so a fit onto one
-    is reported as not converged. One speed at a time: `monodromy` compiles
-    once for a (model, step count, period), whatever the data.
+    is reported as not converged. The monodromies come with the point's
+    residuals (the same pass along each orbit).
     """
-    largest = 0.0
-    states = np.asarray(states)
-    for i, hz in enumerate(np.asarray(problem.speeds_hz)):
-        c = problem.model.coefficients(params, params.speed_ratio(hz))
-        mono = monodromy(
-            problem.model,
-            c,
-            jnp.asarray(states[i]),
-            problem.steps_per_rev,
-            problem.period,
-        )
-        moduli = np.abs(np.linalg.eigvals(np.asarray(mono)))
-        largest = max(largest, float(np.max(moduli)))
-    return largest
+    moduli = np.abs(np.linalg.eigvals(point.monodromy))
+    return float(np.max(moduli)) if moduli.size else 0.0
 
 
 def _final_message(it: _Iteration, max_multiplier: float, notes) -> str:
@@ -630,8 +638,8 @@ def identify(
     it = _iterate(problem, first, settings, progress)
     fit = dataclasses.replace(it.accepted, theta=np.asarray(it.y))
     uncertainty = _covariance(problem, fit)
-    fitted = problem.params(jnp.asarray(fit.theta))
-    max_multiplier = _max_multiplier(problem, fitted, fit.states)
+    fitted = _fitted_params(problem, fit.theta)
+    max_multiplier = _max_multiplier(fit)
     message = _final_message(it, max_multiplier, notes)
     seconds = time.perf_counter() - t_start
     progress.log(f"identify: {message}; {it.evaluations} evaluations, {seconds:.1f} s")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
-import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_int, check_real
@@ -17,7 +16,7 @@ from .residuals import (
     FIT_CONTACT,
     Problem,
     fit_steps_per_rev,
-    residuals_jit,
+    residuals_and_jacobian,
     warm_start,
 )
 
@@ -231,8 +230,8 @@ def _with_noise(clean: dict, noise: float, seed: int) -> dict:
 def _clean_features(problem: Problem, y_warm) -> dict:
     """kind -> the model's features at `problem.params0`, (n_speeds, L, 2)."""
     # Zero data and unit weights: the residuals are the features themselves.
-    r, (_, ok, _, _) = residuals_jit(problem, jnp.zeros(0), y_warm)
-    ok = np.asarray(ok)
+    r, _, shots = residuals_and_jacobian(problem, np.zeros(0), y_warm)
+    ok = np.asarray(shots.ok)
     if not np.all(ok):
         hz = np.asarray(problem.speeds_hz)
         raise ShootingError(f"shooting failed at speeds {hz[~ok].tolist()} Hz")
@@ -297,7 +296,7 @@ def synthesize(
     problem = Problem(
         model=model,
         params0=params,
-        speeds_hz=jnp.asarray(hz),
+        speeds_hz=hz,
         data={},
         weights={},
         free=(),
@@ -316,8 +315,8 @@ def synthesize(
     shapes = _shapes(kinds, hz.size, period, points_per_rev, n_harmonics)
     problem = dataclasses.replace(
         problem,
-        data={kind: jnp.zeros(shape) for kind, shape in shapes.items()},
-        weights={kind: jnp.ones((hz.size, 1, 1)) for kind in kinds},
+        data={kind: np.zeros(shape) for kind, shape in shapes.items()},
+        weights={kind: np.ones((hz.size, 1, 1)) for kind in kinds},
         period=period,
     )
     clean = _clean_features(problem, y_warm)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import equinox as eqx
 import jax
@@ -21,8 +21,9 @@ import numpy as np
 
 from .._checks import unknown_name_error
 from .._contact import Smooth
+from .._lane_shooting import lane_warmup, shoot_lanes
 from .._params import PARAM_RANGES, Params
-from .._shooting import periodic_core, warmup
+from .._program_cache import cached_jit, register_output
 from .._solve import resolve_steps
 from .._vector_field import AbstractModel, make_model
 
@@ -32,13 +33,13 @@ if TYPE_CHECKING:
 __all__ = [
     "FIT_CONTACT",
     "Problem",
+    "Shots",
     "build_problem",
     "dnatural_dtheta",
     "fit_steps_per_rev",
     "make_loss",
-    "residuals",
+    "natural_value",
     "residuals_and_jacobian",
-    "residuals_jit",
     "to_natural",
     "to_unconstrained",
     "transform_for",
@@ -96,14 +97,28 @@ def to_unconstrained(kind: str, value: float) -> float:
     return value
 
 
+def natural_value(kind: str, theta: float) -> float:
+    """`to_natural` on the host, for one concrete coordinate.
+
+    The fit's host loop reports and checks values in NumPy: an eager JAX
+    operation would compile a small program of its own in every new process.
+    """
+    if kind == "logit":
+        return float(1.0 / (1.0 + math.exp(-theta)))
+    if kind == "log":
+        return math.exp(theta)
+    return float(theta)
+
+
 def dnatural_dtheta(transforms: Sequence[str], theta) -> np.ndarray:
-    """d(natural value)/d(theta) per coordinate, shape (p,)."""
-    return np.array(
-        [
-            float(jax.grad(lambda t, kind=kind: to_natural(kind, t))(theta[i]))
-            for i, kind in enumerate(transforms)
-        ]
-    )
+    """d(natural value)/d(theta) per coordinate, shape (p,) (host, analytic)."""
+    out = []
+    for kind, t in zip(transforms, np.asarray(theta, dtype=float), strict=True):
+        value = natural_value(kind, float(t))
+        out.append(
+            {"logit": value * (1.0 - value), "log": value, "identity": 1.0}[kind]
+        )
+    return np.array(out)
 
 
 def validate_free(free: Sequence[str]) -> tuple[str, ...]:
@@ -220,24 +235,15 @@ class Problem(eqx.Module):
             [((features[n] - data[n]) * weights[n]).ravel() for n in self.kinds]
         )
 
-    def speed_residuals(self, theta, u_guess, hz, data, weights):
-        """Weighted residuals at one speed, and (state, ok, residual, newton_steps)."""
-        params = self.params(theta)
-        coefficients = self.model.coefficients(params, params.speed_ratio(hz))
-        state, samples, orbit, residual, newton_steps, ok = periodic_core(
-            self.model, coefficients, u_guess, self.steps_per_rev, self.period
-        )
-        feats = self.features(samples, orbit, data)
-        r = self.weighted_residuals(feats, data, weights)
-        return r, (state, ok, residual, newton_steps)
-
 
 def fit_steps_per_rev(
     model, params: Params, speeds_hz, steps_per_period: int, points_per_rev
 ) -> int:
     """One step count for all speeds: the step policy's (`resolve_steps`), raised
     to a multiple of `points_per_rev` so that the orbit points fall on steps."""
-    s = np.asarray(params.speed_ratio(np.asarray(speeds_hz)))
+    # s = 2 pi hz / Omega_s1 on the host, as `Params.speed_ratio` computes it.
+    omega_s1 = params.derived_arrays()["Omega_s1"]
+    s = 2.0 * np.pi * np.asarray(speeds_hz, dtype=float) / omega_s1
     return resolve_steps(
         model, params, s, None, steps_per_period, multiple_of=points_per_rev
     )
@@ -246,7 +252,7 @@ def fit_steps_per_rev(
 def rms_weights(data: Measurements) -> dict[str, jax.Array]:
     """kind -> 1 / RMS of each measurement per speed, (n_speeds, 1, 1)."""
     return {
-        n: jnp.asarray(
+        n: np.asarray(
             1.0 / np.sqrt(np.mean(getattr(data, n) ** 2, axis=(1, 2), keepdims=True))
         )
         for n in data.kinds
@@ -275,8 +281,8 @@ def build_problem(
     return Problem(
         model=model,
         params0=params0,
-        speeds_hz=jnp.asarray(hz),
-        data={n: jnp.asarray(getattr(data, n)) for n in data.kinds},
+        speeds_hz=hz,
+        data={n: np.asarray(getattr(data, n)) for n in data.kinds},
         weights=rms_weights(data),
         free=free,
         transforms=transforms,
@@ -291,48 +297,108 @@ def build_problem(
 
 
 # ---------------------------------------------------------------------------
-# batched over speeds
+# all speeds at once: the speeds are lanes of one state
 
 
-def residuals(problem: Problem, theta, u_guess):
-    """Residuals at all speeds (vmap), and the per-speed (state, ok, ...) aux."""
-    return jax.vmap(
-        lambda u0, hz, data, weights: problem.speed_residuals(
-            theta, u0, hz, data, weights
-        )
-    )(u_guess, problem.speeds_hz, problem.data, problem.weights)
+@register_output
+class Shots(NamedTuple):
+    """What the fit keeps of each speed's periodic orbit.
+
+    Attributes:
+        states: the periodic state at t = 0 (mod kT), (n_speeds, n_state), SI.
+        ok: whether the shooting solve converged, (n_speeds,).
+        residual: max |Phi_k(u) - u| / scale, (n_speeds,).
+        newton_steps: Newton iterations, (n_speeds,).
+        monodromy: the scaled monodromy at the orbit, (n_speeds, n, n); its
+            eigenvalues are the orbit's Floquet multipliers.
+    """
+
+    states: jax.Array
+    ok: jax.Array
+    residual: jax.Array
+    newton_steps: jax.Array
+    monodromy: jax.Array
 
 
-#: the residuals alone, jitted (no Jacobian: compiles about half as much code)
-residuals_jit = eqx.filter_jit(residuals)
+def _coefficients(problem: Problem, theta):
+    """The model's coefficients at every speed, leaves (n_speeds,)."""
+    params = problem.params(theta)
+    return problem.model.coefficients(params, params.speed_ratio(problem.speeds_hz))
 
 
-def _with_value(out):
-    r, aux = out
-    return r, (r, aux)
-
-
-@eqx.filter_jit
+@cached_jit
 def residuals_and_jacobian(problem: Problem, theta, u_guess):
-    """Residuals (n_speeds, m), Jacobian (n_speeds, m, p) and aux, at all speeds."""
+    """Residuals, their Jacobian and the orbits, at all speeds in one program.
 
-    def one(u0, hz, data, weights):
-        jacobian, (r, aux) = jax.jacfwd(
-            lambda th: _with_value(problem.speed_residuals(th, u0, hz, data, weights)),
-            has_aux=True,
-        )(theta)
-        return r, jacobian, aux
+    The periodic orbits come from `shoot_lanes` (the speeds are lanes), with
+    their derivatives along each free parameter from the implicit function
+    theorem; the Jacobian of the features is their forward derivative along
+    those orbit derivatives. `theta` may be empty (no free parameters, as in
+    `synthesize`): the Jacobian then has no columns.
 
-    return jax.vmap(one)(u_guess, problem.speeds_hz, problem.data, problem.weights)
+    Args:
+        problem: the `Problem`; theta: unconstrained coordinates, (p,).
+        u_guess: Newton warm starts, (n_speeds, n_state), SI.
+
+    Returns:
+        `(r, J, shots)`: weighted residuals (n_speeds, m), Jacobian
+        (n_speeds, m, p) and the `Shots`.
+    """
+    p = theta.shape[0]
+    c = _coefficients(problem, theta)
+    c_tangents = None
+    if p:
+        c_tangents = jax.vmap(
+            lambda e: jax.jvp(lambda th: _coefficients(problem, th), (theta,), (e,))[1]
+        )(jnp.eye(p))
+    shot = shoot_lanes(
+        problem.model, c, c_tangents, u_guess.T, problem.steps_per_rev, problem.period
+    )
+
+    def speed_lanes_first(x):
+        return jnp.moveaxis(x, -1, 0)
+
+    samples, orbit = speed_lanes_first(shot.samples), speed_lanes_first(shot.orbit)
+
+    def one(samples, orbit, data, weights):
+        feats = problem.features(samples, orbit, data)
+        return problem.weighted_residuals(feats, data, weights)
+
+    r = jax.vmap(one)(samples, orbit, problem.data, problem.weights)
+    if p:
+
+        def one_jacobian(samples, orbit, d_samples, d_orbit, data, weights):
+            def along(ds, do):
+                return jax.jvp(
+                    lambda s, o: one(s, o, data, weights), (samples, orbit), (ds, do)
+                )[1]
+
+            return jax.vmap(along, out_axes=1)(d_samples, d_orbit)
+
+        jacobian = jax.vmap(one_jacobian)(
+            samples,
+            orbit,
+            speed_lanes_first(shot.d_samples),
+            speed_lanes_first(shot.d_orbit),
+            problem.data,
+            problem.weights,
+        )
+    else:
+        jacobian = jnp.zeros((*r.shape, 0))
+    shots = Shots(
+        states=shot.state.T,
+        ok=shot.ok,
+        residual=shot.residual,
+        newton_steps=shot.newton_steps,
+        monodromy=shot.monodromy,
+    )
+    return r, jacobian, shots
 
 
-@eqx.filter_jit
-def _batched_warmup(model, params, speeds_hz, n_steps: int, n_warm: int, y0):
-    def one(hz, u0):
-        c = model.coefficients(params, params.speed_ratio(hz))
-        return warmup(model, c, u0, n_steps, n_warm, N_TAIL)
-
-    return jax.vmap(one)(speeds_hz, y0)
+@cached_jit
+def _warm_start(model, params, speeds_hz, y0, n_steps: int, n_warmup: int):
+    c = model.coefficients(params, params.speed_ratio(speeds_hz))
+    return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL)
 
 
 def warm_start(problem: Problem, n_warmup: int):
@@ -343,16 +409,16 @@ def warm_start(problem: Problem, n_warmup: int):
     to read the period from.
     """
     n_speeds = problem.speeds_hz.shape[0]
-    y0 = jnp.zeros((n_speeds, problem.model.n_state))
-    states, ends = _batched_warmup(
+    y0 = np.zeros((problem.model.n_state, n_speeds))
+    states, ends = _warm_start(
         problem.model,
         problem.params0,
         problem.speeds_hz,
+        y0,
         problem.steps_per_rev,
         n_warmup,
-        y0,
     )
-    return states, np.asarray(ends)
+    return np.asarray(states).T, np.moveaxis(np.asarray(ends), -1, 0)
 
 
 # ---------------------------------------------------------------------------
@@ -371,9 +437,10 @@ def make_loss(
 ) -> Callable:
     """The fit's loss 0.5 * sum(r^2) as a differentiable function of the free values.
 
-    `jax.grad(loss)` differentiates through the Newton shooting by the
-    implicit function theorem. The Newton warm starts are fixed at the end of
-    an `n_warmup`-revolution transient at `params0`. The residuals r are those
+    `jax.grad(loss)` is the gradient J^T r, with the Jacobian J of the
+    residuals from the implicit function theorem at each periodic orbit. The
+    Newton warm starts are fixed at the end of an `n_warmup`-revolution
+    transient at `params0`. The residuals r are those
     of `identify`: each measurement weighted by 1 / its RMS per speed.
 
     Args:
@@ -394,6 +461,9 @@ def make_loss(
         `loss(values)`, jitted: `values` are the natural (not transformed)
         values of `free`, shape (p,), in their `Params` units; the result is
         a 0-d float (dimensionless), NaN when any shooting solve fails.
+        `jax.grad` (and any first derivative: `jvp`, `jacfwd`, `jacrev`)
+        gives the exact derivative of the discretised fixed point; second
+        derivatives are not supported (they would miss the implicit terms).
     """
     params0 = Params() if params0 is None else params0
     problem = build_problem(
@@ -407,10 +477,26 @@ def make_loss(
     )
     y_warm, _ = warm_start(problem, n_warmup)
 
-    @jax.jit
-    def loss(values):
-        r, (_, ok, _, _) = residuals(problem, values, y_warm)
+    def value_and_gradient(values):
+        r, jacobian, shots = residuals_and_jacobian(problem, values, y_warm)
+        r, jacobian = r.ravel(), jacobian.reshape(r.size, -1)
         # NaN rather than a silently wrong number when a shooting solve fails.
-        return jnp.where(jnp.all(ok), 0.5 * jnp.sum(r**2), jnp.nan)
+        ok = jnp.all(shots.ok)
+        return (
+            jnp.where(ok, 0.5 * jnp.sum(r**2), jnp.nan),
+            jnp.where(ok, jacobian.T @ r, jnp.nan),
+        )
 
-    return loss
+    # The gradient J^T r comes with the residuals (forward tangents through
+    # the orbits, the implicit function theorem at the fixed point), so the
+    # loss states its own first derivative instead of being traced through.
+    @jax.custom_jvp
+    def loss(values):
+        return value_and_gradient(values)[0]
+
+    @loss.defjvp
+    def _loss_jvp(primals, tangents):
+        value, gradient = value_and_gradient(primals[0])
+        return value, gradient @ tangents[0]
+
+    return jax.jit(loss)

@@ -84,7 +84,10 @@ def _load(args):
         except ValueError as err:
             raise CLIError(f"--data: {_user_terms(err)}") from None
     truth = base.replace(mu=args.true_mu, beta=args.true_beta)
-    hz = [float(truth.drive_speed(s)) / (2 * math.pi) for s in _floats(args.speeds)]
+    # Omega = s Omega_s1, from one compiled evaluation of the derived values
+    # (eager array operations would compile one small program each).
+    omega_s1 = float(truth.derived_arrays()["Omega_s1"])
+    hz = [s * omega_s1 / (2 * math.pi) for s in _floats(args.speeds)]
     kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
     data = synthesize(
         truth,

@@ -1,0 +1,318 @@
+"""Shooting on lanes with forward tangents: many periodic orbits, their sensitivities.
+
+The fit evaluates, at every trial point, the periodic orbit at each measured
+speed and its derivative in the fitted parameters. Written as
+`vmap(jacfwd(periodic_core))`, that program nests five transformations
+(batching over speeds, forward AD in the parameters, the implicit-function
+rule, Newton's own Jacobian, batching of the tangents) around two nested
+loops, and JAX re-traces a loop body once per nesting level and per
+fixed-point pass: about 4 s of Python tracing on every new process, which no
+persistent cache serves. The implicit rule's linear solve also raises through
+a host callback, and a program with a host callback is never written to the
+persistent cache, so its 7-8 s XLA compilation was paid again by every process
+(`benchmarks/RESULTS.md`, "First-call cost").
+
+This module computes the same quantities with one level of transformation
+around one flat loop:
+
+* the speeds are lanes of the state, `u` of shape (n_state, lanes), which
+  every model's vector field takes natively (the sweep engine's layout), so no
+  `vmap` over speeds is traced;
+* one `lax.scan` (or `fori_loop`) runs all k * n_steps RK4 steps, with the
+  time since the start of the current revolution, (i mod n_steps) h, exactly
+  the value the two-level loop of `_solve.fixed_step_revs` passes;
+* Newton runs per lane in a `lax.while_loop` whose one pass along the orbit
+  carries n + p forward tangents, step by step (`jax.jvp` of one RK4 step,
+  batched over the directions): the n state directions give Newton's
+  Jacobian, and at the solution the monodromy M; the p parameter directions
+  give the map's derivative B there. A lane stops at the first point whose
+  Newton step and residual are below tolerance, and keeps that point's pass,
+  so the recorded orbit and its tangents are those of the returned state;
+* the implicit function theorem gives du*/dp = (I - M)^-1 B, solved per lane
+  with `jnp.linalg.solve`; the orbit's derivative is its state tangents times
+  du*/dp plus its parameter tangents.
+
+Everything is returned as arrays; nothing here is meant to be differentiated
+by JAX (the tangents are computed, not traced through), and the program
+contains no callback, so XLA's persistent cache keeps it and `jax.export` can
+serialize it (`rubjax._program_cache`).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from ._rk4 import RK4
+
+__all__ = ["LaneOrbits", "lane_steps", "lane_warmup", "shoot_lanes"]
+
+_SOLVER = RK4()
+
+
+def lane_steps(model, c, y0, n_steps: int, n_total: int, record: bool, tangents=None):
+    """`n_total` fixed RK4 steps of `n_steps` per revolution, on lanes.
+
+    Args:
+        model: the vector field; c: its coefficients, leaves broadcasting
+            against (lanes,); y0: the state, (n_state, lanes).
+        n_steps: steps per revolution (static); n_total: steps in all (static).
+        record: also return the states after every step.
+        tangents: None, or `(dy0, dc)`: D tangent directions of the start
+            (D, n_state, lanes) and of the coefficients (the pytree of `c`
+            with a leading axis D, or None for none), carried along step by
+            step (the forward derivative of each step, batched over the D
+            directions, so JAX transforms one step rather than the loop).
+
+    Returns:
+        `(y, dy, ys, dys)`: the final state (n_state, lanes) and its tangents
+        (D, n_state, lanes); if `record`, the states after every step
+        (n_total, n_state, lanes) and their tangents (n_total, D, n_state,
+        lanes). Entries that were not asked for are None.
+    """
+    term = diffrax.ODETerm(model)
+
+    def step(i, y, c):
+        h = model.period(c) / n_steps
+        # Time since the start of the revolution keeps the phase Omega t exact.
+        t0 = (i % n_steps) * h
+        return _SOLVER.step(term, t0, t0 + h, y, c, None, made_jump=False)[0]
+
+    if tangents is None:
+
+        def advance(i, carry):
+            return step(i, carry[0], c), None
+
+        carry = (y0, None)
+    else:
+        dy0, dc = tangents
+
+        def along(i, y, d, d_c):
+            if d_c is None:
+                return jax.jvp(lambda v: step(i, v, c), (y,), (d,))
+            return jax.jvp(lambda v, cc: step(i, v, cc), (y, c), (d, d_c))
+
+        def advance(i, carry):
+            y, dy = carry
+            return jax.vmap(
+                lambda d, d_c: along(i, y, d, d_c),
+                in_axes=(0, None if dc is None else 0),
+                out_axes=(None, 0),
+            )(dy, dc)
+
+        carry = (y0, dy0)
+
+    if record:
+
+        def body(carry, i):
+            carry = advance(i, carry)
+            return carry, carry
+
+        (y, dy), (ys, dys) = jax.lax.scan(body, carry, jnp.arange(n_total))
+        return y, dy, ys, dys
+    y, dy = jax.lax.fori_loop(0, n_total, advance, carry)
+    return y, dy, None, None
+
+
+@eqx.filter_jit
+def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
+    """`n_warm` revolutions from `y0`, then `n_tail` more keeping their ends.
+
+    Returns the final state (n_state, lanes) and the tail's revolution-end
+    states (n_tail, n_state, lanes).
+    """
+    y, _, _, _ = lane_steps(model, c, y0, n_steps, n_warm * n_steps, False)
+    y, _, ys, _ = lane_steps(model, c, y, n_steps, n_tail * n_steps, True)
+    return y, ys[n_steps - 1 :: n_steps]
+
+
+class LaneOrbits(eqx.Module):
+    """Periodic orbits on lanes and their derivatives in p parameters (SI units).
+
+    Attributes:
+        state: the state at t = 0 (mod kT), (n_state, lanes).
+        samples: states at t = T, ..., kT, (k, n_state, lanes).
+        orbit: states after every step over k revolutions, (K, n_state, lanes),
+            K = k * n_steps.
+        d_samples, d_orbit: their derivatives along each parameter direction,
+            (p, k, n_state, lanes) and (p, K, n_state, lanes).
+        monodromy: the scaled monodromy dPhi_k/du at the orbit, (lanes, n, n).
+        residual: max |Phi_k(u) - u| / scale, (lanes,).
+        newton_steps: Newton iterations, (lanes,).
+        ok: Newton converged, the residual check passed, all finite, (lanes,).
+    """
+
+    state: Float[Array, "n lanes"]
+    samples: Float[Array, "k n lanes"]
+    orbit: Float[Array, "K n lanes"]
+    d_samples: Float[Array, "p k n lanes"]
+    d_orbit: Float[Array, "p K n lanes"]
+    monodromy: Float[Array, "lanes n n"]
+    residual: Float[Array, " lanes"]
+    newton_steps: Int[Array, " lanes"]
+    ok: Bool[Array, " lanes"]
+
+
+def _lane_solve(a, b):
+    """Solve a[l] x[l] = b[l] per lane: a (lanes, n, n), b (lanes, n, m)."""
+    return jnp.linalg.solve(a, b)
+
+
+def _unit_tangents(n: int, shape):
+    """The n unit state directions, each broadcast over the lanes: (n, n, lanes)."""
+    return jnp.broadcast_to(jnp.eye(n)[:, :, None], (n, n, *shape[1:]))
+
+
+def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
+    """Per-lane Newton on phi(z) - z = 0, z (n, lanes); optimistix.Newton's test.
+
+    `evaluate(z)` is one pass along the orbit from z: it returns `(f, df,
+    record)`, the map phi(z) (n, lanes), its derivative along the n unit
+    directions (n, n_out, lanes), and whatever else the pass computes
+    (arrays with the lanes last; `kept0` gives their shapes). A lane stops
+    when both its step and its residual are below atol + rtol |.| in the
+    max-norm (optimistix's Cauchy termination), and then keeps the point it
+    was evaluated at and that pass, so the loop holds the only pass along the
+    orbit: the answer is the evaluated point, whose residual is below atol,
+    not a predicted next step.
+
+    Returns `(z, record, steps, converged)` per lane.
+    """
+    eye = jnp.eye(z0.shape[0])
+
+    def lanes_where(mask, a, b):
+        return jax.tree_util.tree_map(lambda x, y: jnp.where(mask, x, y), a, b)
+
+    def cond(carry):
+        _, i, done, _, _, _ = carry
+        return (i < max_steps) & ~jnp.all(done)
+
+    def body(carry):
+        z, i, done, converged, steps, kept = carry
+        f, df, record = evaluate(z)
+        kept = lanes_where(done, kept, (z, record))
+        r = f - z
+        # df[j, :, l] is column j of lane l's Jacobian of phi.
+        a = jnp.moveaxis(df, (0, 1), (2, 1)) - eye  # (lanes, n, n)
+        dz = -_lane_solve(a, jnp.moveaxis(r, 0, -1)[..., None])[..., 0].T
+        z_new = z + dz
+        step_ok = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new)), axis=0) < 1
+        f_ok = jnp.max(jnp.abs(r) / (atol + rtol * jnp.abs(r)), axis=0) < 1
+        converged = converged | (~done & step_ok & f_ok)
+        stuck = ~jnp.all(jnp.isfinite(z_new), axis=0)
+        steps = jnp.where(done, steps, steps + 1)
+        done = done | converged | stuck
+        return jnp.where(done, z, z_new), i + 1, done, converged, steps, kept
+
+    lanes = z0.shape[1:]
+    init = (
+        z0,
+        0,
+        jnp.zeros(lanes, bool),
+        jnp.zeros(lanes, bool),
+        jnp.zeros(lanes, int),
+        (z0, kept0),
+    )
+    _, _, _, converged, steps, (z, record) = jax.lax.while_loop(cond, body, init)
+    return z, record, steps, converged
+
+
+@eqx.filter_jit
+def shoot_lanes(
+    model,
+    c,
+    c_tangents,
+    u_guess,
+    n_steps: int,
+    k: int,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    max_steps: int = 40,
+) -> LaneOrbits:
+    """Period-k orbits on lanes by Newton shooting, with parameter sensitivities.
+
+    Args:
+        model: a model instance.
+        c: its coefficients, leaves broadcasting against (lanes,).
+        c_tangents: the derivative of `c` along each of p parameter
+            directions, the same pytree with a leading axis p; None for none.
+        u_guess: Newton's warm start, (n_state, lanes), SI.
+        n_steps: fixed RK4 steps per revolution (static); k: revolutions.
+        rtol, atol, max_steps: Newton settings on the scaled state (atol in
+            units of the model's scales), as in `_shooting.periodic_core`.
+
+    Returns:
+        A `LaneOrbits`.
+    """
+    # The scales are (n_state,) when no coefficient varies across the lanes:
+    # give them the lane axis explicitly, rather than broadcasting by position.
+    scale = model.scales(c)
+    scale = jnp.broadcast_to(
+        jnp.reshape(scale, scale.shape + (1,) * (u_guess.ndim - scale.ndim)),
+        u_guess.shape,
+    )
+    n = u_guess.shape[0]
+    n_total = k * n_steps
+    p = 0 if c_tangents is None else jax.tree_util.tree_leaves(c_tangents)[0].shape[0]
+
+    # Each pass along the orbit carries n + p tangents: the state directions
+    # (in SI, one scale unit each), which give Newton's Jacobian and at the
+    # solution the monodromy, and the parameter directions. Newton's passes
+    # carry the parameter directions too, so that one loop body serves both
+    # (half the code to trace and compile for p extra tangents per step).
+    u_dirs = jnp.concatenate(
+        [_unit_tangents(n, u_guess.shape) * scale, jnp.zeros((p, *u_guess.shape))]
+    )
+    c_dirs = None
+    if p:
+        c_dirs = jax.tree_util.tree_map(
+            lambda x, tc: jnp.concatenate([jnp.zeros((n, *jnp.shape(x))), tc]),
+            c,
+            c_tangents,
+        )
+
+    def evaluate(z):
+        _, _, orbit, d_orbit = lane_steps(
+            model, c, z * scale, n_steps, n_total, True, (u_dirs, c_dirs)
+        )
+        return orbit[-1] / scale, d_orbit[-1, :n] / scale, (orbit, d_orbit)
+
+    shapes = (
+        jnp.zeros((n_total, *u_guess.shape)),
+        jnp.zeros((n_total, n + p, *u_guess.shape)),
+    )
+    z, (orbit, d_orbit), steps, converged = _newton(
+        evaluate, u_guess / scale, shapes, rtol, atol, max_steps
+    )
+    u = z * scale
+    d_orbit = jnp.moveaxis(d_orbit, 1, 0)  # (n + p, K, n, lanes)
+    ends = d_orbit[:, n_steps - 1 :: n_steps]  # (n + p, k, n, lanes)
+    # Scaled monodromy and parameter derivative of the k-revolution map.
+    mono = jnp.moveaxis(ends[:n, -1] / scale, (0, 1), (2, 1))  # (lanes, n, n)
+    eye = jnp.eye(n)
+    if p:
+        b = jnp.moveaxis(ends[n:, -1] / scale, (0, 1), (2, 1))  # (lanes, n, p)
+        dz = _lane_solve(eye - mono, b)  # (lanes, n, p): d(u*/scale)/dp
+        # d orbit / dp_i = sum_j (d orbit / d z_j) dz_j/dp_i + d orbit / dp_i|_u
+        d_orbit = jnp.einsum("jKnl,lji->iKnl", d_orbit[:n], dz) + d_orbit[n:]
+    else:
+        d_orbit = d_orbit[:0]
+    samples = orbit[n_steps - 1 :: n_steps]
+    # The residual at the returned state, from its own pass along the orbit.
+    residual = jnp.max(jnp.abs((samples[-1] - u) / scale), axis=0)
+    # 1e-6 of the scale: far below any measurement, far above the Newton tolerance.
+    ok = converged & (residual < 1e-6) & jnp.all(jnp.isfinite(u), axis=0)
+    return LaneOrbits(
+        state=u,
+        samples=samples,
+        orbit=orbit,
+        d_samples=d_orbit[:, n_steps - 1 :: n_steps],
+        d_orbit=d_orbit,
+        monodromy=mono,
+        residual=residual,
+        newton_steps=steps,
+        ok=ok,
+    )
