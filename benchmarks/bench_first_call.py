@@ -163,13 +163,22 @@ def markdown(r: dict) -> str:
     m = r["machine"]
     return (
         f"### First-call cost\n\nDate {r['date']}; command "
-        "`python -m benchmarks.bench_first_call`; machine: "
+        "`python -m benchmarks.bench_first_call"
+        + (" --before CHECKOUT" if r.get("before") else "")
+        + "`; machine: "
         f"{m.get('cpu', '?')}, {m.get('cpus', '?')} CPUs.\n\n"
         "Fresh processes, one after another, sharing one persistent compilation "
         "cache that starts empty. The sweep worker runs `rubjax.sweep` of "
         f"{SWEEP_SPEEDS} speeds (100 revolutions) twice in one process; "
         "'overhead' is first minus second call; the event columns split the first "
-        "call's compilation work by JAX's own monitoring events.\n\n"
+        "call's compilation work by JAX's own monitoring events."
+        + (
+            f" The last column runs the identify command on {r['before']}, with "
+            "a compilation cache of its own that fills the same way."
+            if r.get("before")
+            else ""
+        )
+        + "\n\n"
         + head
         + "\n".join(lines)
         + "\n"

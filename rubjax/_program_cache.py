@@ -15,13 +15,16 @@ The file name is a hash of everything that determines the program: the
 function, the bytes of every rubjax source file, the versions of JAX and the
 libraries it traces through, the platform and float mode, the static (non-array)
 arguments and the shapes and dtypes of the array arguments. A change to any
-of them is a new file, never a stale program. Calls whose static arguments
+of them is a new file, never a stale program. Only calls on concrete
+arrays use the kept programs: a call inside a caller's `jit`, `vmap` or
+`grad` is traced into the caller's program as `equinox.filter_jit` would
+(an exported program has no batching rule). Calls whose static arguments
 have no stable text form (a repr holding a memory address) and programs that
-cannot be exported are not kept; they run through `equinox.filter_jit` as
-usual. The outputs must be arrays in tuples, lists, dicts or NamedTuples
-registered with `register_output` (the exported file records its output
-structure). With the compilation cache off (`RUBJAX_CACHE_DIR=""`) nothing is
-written.
+cannot be exported are not kept either; they run through
+`equinox.filter_jit` as usual. The outputs must be arrays in tuples, lists,
+dicts or NamedTuples registered with `register_output` (the exported file
+records its output structure). With the compilation cache off
+(`RUBJAX_CACHE_DIR=""`) nothing is written.
 """
 
 from __future__ import annotations
@@ -134,7 +137,11 @@ def cached_jit(fn: Callable) -> Callable:
         folder = program_folder()
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree_util.tree_flatten(dynamic)
-        key = None if folder is None else _key(fn, static, treedef, leaves)
+        # Under a transformation (jit, vmap, grad of a caller) the call is part
+        # of the caller's program, and an exported program would not compose
+        # with every transformation (it has no batching rule): trace it there.
+        traced = any(isinstance(x, jax.core.Tracer) for x in leaves)
+        key = None if folder is None or traced else _key(fn, static, treedef, leaves)
         if key is None or key in refused:
             return jitted(*args)
         if key not in calls:

@@ -106,6 +106,20 @@ def test_calls_that_cannot_be_kept_still_run(folder):
     assert not list(folder.iterdir())
 
 
+def test_transformations_of_callers_still_compose(folder):
+    # Inside a caller's vmap or grad the call is traced into the caller's
+    # program (an exported program has no batching rule): no file, and the
+    # same numbers as without the cache.
+    f = pc.cached_jit(_work)
+    xs = jnp.linspace(0.1, 2.0, 12).reshape(3, 4)
+    got = jax.vmap(lambda x: f(x, 3, 1).total)(xs)
+    want = jax.vmap(lambda x: _work(x, 3, 1).total)(xs)
+    np.testing.assert_allclose(got, want, rtol=1e-15)
+    g = jax.grad(lambda x: f(x, 3, 1).total)(xs[0])
+    np.testing.assert_allclose(g, jax.grad(lambda x: _work(x, 3, 1).total)(xs[0]))
+    assert not list(folder.iterdir())
+
+
 def test_no_folder_no_files(monkeypatch, tmp_path):
     monkeypatch.setattr(pc, "program_folder", lambda: None)
     x = jnp.linspace(0.1, 2.0, 7)

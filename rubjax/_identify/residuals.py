@@ -191,9 +191,9 @@ class Problem(eqx.Module):
 
     model: AbstractModel
     params0: Params
-    speeds_hz: jax.Array
-    data: dict[str, jax.Array]
-    weights: dict[str, jax.Array]
+    speeds_hz: np.ndarray
+    data: dict[str, np.ndarray]
+    weights: dict[str, np.ndarray]
     free: tuple[str, ...] = eqx.field(static=True)
     transforms: tuple[str, ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
@@ -249,7 +249,7 @@ def fit_steps_per_rev(
     )
 
 
-def rms_weights(data: Measurements) -> dict[str, jax.Array]:
+def rms_weights(data: Measurements) -> dict[str, np.ndarray]:
     """kind -> 1 / RMS of each measurement per speed, (n_speeds, 1, 1)."""
     return {
         n: np.asarray(
