@@ -30,21 +30,37 @@ from benchmarks import _common as common
 SWEEP_SPEEDS = 10
 
 
-def worker_sweep() -> dict:
-    """Run in a fresh process: import, first sweep, second sweep, compile events."""
-    t0 = time.perf_counter()
-    totals = common.compile_event_totals()
+def _sweep_call():
     import numpy as np
 
     import rubjax as rj
 
-    t1 = time.perf_counter()
     s = np.linspace(0.5, 3.5, SWEEP_SPEEDS)
-    kw = dict(over={"s": s}, n_rev=100, n_keep=10, progress=False)
-    rj.sweep(**kw)
+    rj.sweep(over={"s": s}, n_rev=100, n_keep=10, progress=False)
+
+
+def _figure3_call():
+    from rubjax import figures
+
+    with tempfile.TemporaryDirectory() as out:
+        figures.figure3(out, reduced=True, progress=False)
+
+
+#: what a worker process times: its call, made twice
+WORKERS = {"sweep": _sweep_call, "figure3": _figure3_call}
+
+
+def worker(kind: str) -> dict:
+    """Run in a fresh process: import, first call, second call, compile events."""
+    t0 = time.perf_counter()
+    totals = common.compile_event_totals()
+    import rubjax  # noqa: F401
+
+    t1 = time.perf_counter()
+    WORKERS[kind]()
     t2 = time.perf_counter()
     first_events = dict(totals)
-    rj.sweep(**kw)
+    WORKERS[kind]()
     t3 = time.perf_counter()
     return dict(
         import_s=t1 - t0,
@@ -85,13 +101,18 @@ def run(before: str | None = None) -> dict:
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as old:
         for state in ("empty", "filled", "filled"):
             bare = _fresh(["-c", "import rubjax"], cache)
-            sweep = _fresh(["-m", "benchmarks.bench_first_call", "--worker"], cache)
+            sweep, fig3 = (
+                _fresh(["-m", "benchmarks.bench_first_call", "--worker", kind], cache)
+                for kind in ("sweep", "figure3")
+            )
             ident = _fresh(IDENTIFY, cache)
             row = dict(
                 cache=state,
                 import_s=bare["wall_s"],
                 sweep=json.loads(sweep["stdout"].strip().splitlines()[-1]),
                 sweep_process_s=sweep["wall_s"],
+                figure3=json.loads(fig3["stdout"].strip().splitlines()[-1]),
+                figure3_process_s=fig3["wall_s"],
                 identify_process_s=ident["wall_s"],
                 identify_rc=ident["returncode"],
                 identify_fit=json.loads(ident["stdout"]),
@@ -112,6 +133,33 @@ def run(before: str | None = None) -> dict:
         sweep_overhead_bar_s=3.0,
     )
     return out
+
+
+def _figure3_table(rows) -> str:
+    """The reduced figure3 call, first against second, split like the sweep's."""
+    lines = [
+        "",
+        "`rubjax.figures.figure3(reduced=True)` (41 speeds per model, both "
+        "models, PNGs), first and second call in one fresh process:",
+        "",
+        "| cache | first s | second s | overhead s | trace s | lower s "
+        "| XLA compile s | cache read s | programs | process s |",
+        "| --- " * 10 + "|",
+    ]
+    for row in rows:
+        f, ev = row["figure3"], row["figure3"]["events"]
+        cells = [
+            row["cache"],
+            *(f"{f[k]:.2f}" for k in ("first_s", "second_s", "overhead_s")),
+            *(
+                f"{ev[k]:.2f}"
+                for k in ("trace_s", "lower_s", "compile_s", "cache_read_s")
+            ),
+            str(ev["programs"]),
+            f"{row['figure3_process_s']:.2f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(r: dict) -> str:
@@ -160,6 +208,8 @@ def markdown(r: dict) -> str:
             f"fitted mu and beta agree to {diff:.1e} relative, "
             f"in {now['iterations']} and {then['iterations']} iterations.\n"
         )
+    if all("figure3" in row for row in r["rows"]):
+        verdict += _figure3_table(r["rows"])
     m = r["machine"]
     return (
         f"### First-call cost\n\nDate {r['date']}; command "
@@ -188,7 +238,7 @@ def markdown(r: dict) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)
     ap.add_argument(
         "--before",
         metavar="CHECKOUT",
@@ -197,7 +247,7 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker_sweep()))
+        print(json.dumps(worker(args.worker)))
         return 0
     r = run(args.before)
     md = markdown(r)

@@ -175,11 +175,12 @@ def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
     (arrays with the lanes last; `kept0` gives their shapes). A lane stops
     when both its step and its residual are below atol + rtol |.| in the
     max-norm (optimistix's Cauchy termination), and then keeps the point it
-    was evaluated at and that pass, so the loop holds the only pass along the
-    orbit: the answer is the evaluated point, whose residual is below atol,
-    not a predicted next step.
+    was evaluated at, that pass and its last Newton step dz, so the loop
+    holds the only pass along the orbit (the caller moves the pass's record
+    along dz to first order, with its tangents: the error is O(dz^2), as
+    for the Newton step itself).
 
-    Returns `(z, record, steps, converged)` per lane.
+    Returns `(z, dz, record, steps, converged)` per lane.
     """
     eye = jnp.eye(z0.shape[0])
 
@@ -193,11 +194,11 @@ def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
     def body(carry):
         z, i, done, converged, steps, kept = carry
         f, df, record = evaluate(z)
-        kept = lanes_where(done, kept, (z, record))
         r = f - z
         # df[j, :, l] is column j of lane l's Jacobian of phi.
         a = jnp.moveaxis(df, (0, 1), (2, 1)) - eye  # (lanes, n, n)
         dz = -_lane_solve(a, jnp.moveaxis(r, 0, -1)[..., None])[..., 0].T
+        kept = lanes_where(done, kept, (z, dz, record))
         z_new = z + dz
         step_ok = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new)), axis=0) < 1
         f_ok = jnp.max(jnp.abs(r) / (atol + rtol * jnp.abs(r)), axis=0) < 1
@@ -214,10 +215,11 @@ def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
         jnp.zeros(lanes, bool),
         jnp.zeros(lanes, bool),
         jnp.zeros(lanes, int),
-        (z0, kept0),
+        (z0, jnp.zeros_like(z0), kept0),
     )
-    _, _, _, converged, steps, (z, record) = jax.lax.while_loop(cond, body, init)
-    return z, record, steps, converged
+    _, _, _, converged, steps, kept = jax.lax.while_loop(cond, body, init)
+    z, dz, record = kept
+    return z, dz, record, steps, converged
 
 
 @eqx.filter_jit
@@ -284,11 +286,16 @@ def shoot_lanes(
         jnp.zeros((n_total, *u_guess.shape)),
         jnp.zeros((n_total, n + p, *u_guess.shape)),
     )
-    z, (orbit, d_orbit), steps, converged = _newton(
+    z, dz_last, (orbit, d_orbit), steps, converged = _newton(
         evaluate, u_guess / scale, shapes, rtol, atol, max_steps
     )
-    u = z * scale
     d_orbit = jnp.moveaxis(d_orbit, 1, 0)  # (n + p, K, n, lanes)
+    # The pass was made at z; the answer is Newton's last step from it, and
+    # the orbit moves with it to first order (its state tangents are per
+    # scaled unit): an O(dz^2) error, below 1e-20 of the scale.
+    residual = jnp.max(jnp.abs(orbit[-1] / scale - z), axis=0)
+    u = (z + dz_last) * scale
+    orbit = orbit + jnp.einsum("jKnl,jl->Knl", d_orbit[:n], dz_last)
     ends = d_orbit[:, n_steps - 1 :: n_steps]  # (n + p, k, n, lanes)
     # Scaled monodromy and parameter derivative of the k-revolution map.
     mono = jnp.moveaxis(ends[:n, -1] / scale, (0, 1), (2, 1))  # (lanes, n, n)
@@ -301,9 +308,9 @@ def shoot_lanes(
     else:
         d_orbit = d_orbit[:0]
     samples = orbit[n_steps - 1 :: n_steps]
-    # The residual at the returned state, from its own pass along the orbit.
-    residual = jnp.max(jnp.abs((samples[-1] - u) / scale), axis=0)
-    # 1e-6 of the scale: far below any measurement, far above the Newton tolerance.
+    # `residual` is that of the evaluated point z, from its own pass along the
+    # orbit. 1e-6 of the scale: far below any measurement, far above the
+    # Newton tolerance.
     ok = converged & (residual < 1e-6) & jnp.all(jnp.isfinite(u), axis=0)
     return LaneOrbits(
         state=u,
