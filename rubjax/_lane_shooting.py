@@ -156,11 +156,6 @@ class LaneOrbits(eqx.Module):
     ok: Bool[Array, " lanes"]
 
 
-def _lane_solve(a, b):
-    """Solve a[l] x[l] = b[l] per lane: a (lanes, n, n), b (lanes, n, m)."""
-    return jnp.linalg.solve(a, b)
-
-
 def _unit_tangents(n: int, shape):
     """The n unit state directions, each broadcast over the lanes: (n, n, lanes)."""
     return jnp.broadcast_to(jnp.eye(n)[:, :, None], (n, n, *shape[1:]))
@@ -197,7 +192,7 @@ def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
         r = f - z
         # df[j, :, l] is column j of lane l's Jacobian of phi.
         a = jnp.moveaxis(df, (0, 1), (2, 1)) - eye  # (lanes, n, n)
-        dz = -_lane_solve(a, jnp.moveaxis(r, 0, -1)[..., None])[..., 0].T
+        dz = -jnp.linalg.solve(a, jnp.moveaxis(r, 0, -1)[..., None])[..., 0].T
         kept = lanes_where(done, kept, (z, dz, record))
         z_new = z + dz
         step_ok = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new)), axis=0) < 1
@@ -302,7 +297,7 @@ def shoot_lanes(
     eye = jnp.eye(n)
     if p:
         b = jnp.moveaxis(ends[n:, -1] / scale, (0, 1), (2, 1))  # (lanes, n, p)
-        dz = _lane_solve(eye - mono, b)  # (lanes, n, p): d(u*/scale)/dp
+        dz = jnp.linalg.solve(eye - mono, b)  # (lanes, n, p): d(u*/scale)/dp
         # d orbit / dp_i = sum_j (d orbit / d z_j) dz_j/dp_i + d orbit / dp_i|_u
         d_orbit = jnp.einsum("jKnl,lji->iKnl", d_orbit[:n], dz) + d_orbit[n:]
     else:

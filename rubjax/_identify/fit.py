@@ -228,11 +228,7 @@ class _Point:
 
     def solver_args(self):
         """`(theta0, r0, J0)` for `_AtPoint`."""
-        return (
-            np.asarray(self.theta),
-            np.asarray(self.residuals),
-            np.asarray(self.jacobian),
-        )
+        return (self.theta, self.residuals, self.jacobian)
 
     def rejected(self) -> _Point:
         """The point with infinite residuals: the solver rejects it."""
@@ -273,12 +269,8 @@ class _Progress:
             print(message, file=sys.stderr, flush=True)
 
     def record(self, iteration, loss, theta, lam, accepted, shooting_ok) -> None:
-        values = {
-            name: natural_value(kind, float(theta[i]))
-            for i, (name, kind) in enumerate(
-                zip(self.problem.free, self.problem.transforms, strict=True)
-            )
-        }
+        natural = _natural_values(self.problem, theta)
+        values = {n: float(v) for n, v in zip(self.problem.free, natural, strict=True)}
         entry = dict(
             iteration=iteration,
             loss=loss,

@@ -320,10 +320,14 @@ class Shots(NamedTuple):
     monodromy: jax.Array
 
 
-def _coefficients(problem: Problem, theta):
+def _speed_coefficients(model, params: Params, speeds_hz):
     """The model's coefficients at every speed, leaves (n_speeds,)."""
-    params = problem.params(theta)
-    return problem.model.coefficients(params, params.speed_ratio(problem.speeds_hz))
+    return model.coefficients(params, params.speed_ratio(speeds_hz))
+
+
+def _coefficients(problem: Problem, theta):
+    """The coefficients at every speed with the free parameters at `theta`."""
+    return _speed_coefficients(problem.model, problem.params(theta), problem.speeds_hz)
 
 
 @cached_jit
@@ -397,7 +401,7 @@ def residuals_and_jacobian(problem: Problem, theta, u_guess):
 
 @cached_jit
 def _warm_start(model, params, speeds_hz, y0, n_steps: int, n_warmup: int):
-    c = model.coefficients(params, params.speed_ratio(speeds_hz))
+    c = _speed_coefficients(model, params, speeds_hz)
     return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL)
 
 
