@@ -81,7 +81,7 @@ def baseline_fit(data, contact, n_rev: int):
     )
     mdl, n_steps = problem.model, problem.steps_per_rev
     hz_j, dat, weights = problem.speeds_hz, problem.data, problem.weights
-    from rubjax._rk4 import RK4
+    from rubjax._stepper.rk4 import RK4
 
     @jax.jit
     def residuals(theta):

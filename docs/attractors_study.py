@@ -21,11 +21,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import rubjax as rj
-from rubjax._basins import basins
-from rubjax._continuation import continuation
-from rubjax._plot_attractors import basins as plot_basins
-from rubjax._plot_attractors import branches as plot_branches
-from rubjax._shooting import periodic_orbit
+from rubjax._attractors.basins import basins
+from rubjax._attractors.continuation import continuation
+from rubjax._attractors.plot import basins as plot_basins
+from rubjax._attractors.plot import branches as plot_branches
+from rubjax._attractors.shooting import periodic_orbit
 
 HERE = Path(__file__).parent
 OUT = HERE / "attractors_numbers.json"
@@ -96,7 +96,7 @@ def _bifs(res) -> list:
 def run_up(model, values, n_steps, param="s", s=2.5, start=None):
     import jax.numpy as jnp
 
-    from rubjax._shooting import with_param
+    from rubjax._attractors.shooting import with_param
 
     u, ys = start, []
     for v in values:

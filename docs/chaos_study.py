@@ -22,12 +22,12 @@ from matplotlib.figure import Figure
 
 import rubjax
 from rubjax import plot
-from rubjax._classify import classify, distinct_values
+from rubjax._attractors.shooting import periodic_orbit
+from rubjax._chaos.classify import classify, distinct_values
+from rubjax._chaos.lyapunov import lyapunov, lyapunov_points
+from rubjax._chaos.runup import runup
+from rubjax._chaos.spectra import WaterfallResult, waterfall
 from rubjax._contact import Smooth
-from rubjax._lyapunov import lyapunov, lyapunov_points
-from rubjax._runup import runup
-from rubjax._shooting import periodic_orbit
-from rubjax._spectra import WaterfallResult, waterfall
 from rubjax._steps import fixed_steps_array
 from rubjax._sweep import point_coefficients
 from rubjax.examples import Lorenz, LorenzParams
@@ -213,7 +213,7 @@ def ramps():
         return out
 
     cached("ramps_done", compute)
-    from rubjax._runup import RunupResult
+    from rubjax._chaos.runup import RunupResult
 
     return {
         (m, d): RunupResult.load(CACHE / f"ramp_{m}_{d}.npz")

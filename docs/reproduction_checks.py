@@ -867,7 +867,8 @@ def main() -> None:
         "max_abs_omega_rad_s": r3(np.abs(rt.component("omega")).max()),
         "max_omega_over_Omega": r3(
             (
-                np.abs(rt.component("omega")).max(axis=1) / np.asarray(P.drive_speed(f3["s"]))
+                np.abs(rt.component("omega")).max(axis=1)
+                / np.asarray(P.drive_speed(f3["s"]))
             ).max()
         ),
         "Kt_N_m_rad": r3(float(P.Kt), 5),

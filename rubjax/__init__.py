@@ -21,11 +21,20 @@ from ._runtime import use_compilation_cache as _use_compilation_cache  # noqa: E
 if not jax.config.jax_compilation_cache_dir:
     _use_compilation_cache()
 from ._adaptive import AdaptiveStep  # noqa: E402
-from ._basins import BasinResult, basins  # noqa: E402
+from ._attractors.basins import BasinResult, basins  # noqa: E402
+from ._attractors.continuation import BranchResult, continuation  # noqa: E402
+from ._attractors.shooting import (  # noqa: E402
+    PeriodicOrbit,
+    ShootingError,
+    detect_period,
+    periodic_orbit,
+)
+from ._chaos.classify import Classification, classify, distinct_values  # noqa: E402
+from ._chaos.lyapunov import LyapunovResult, lyapunov  # noqa: E402
+from ._chaos.runup import RampLateral, RampTorsional, RunupResult, runup  # noqa: E402
+from ._chaos.spectra import WaterfallResult, waterfall  # noqa: E402
 from ._classic import Classic  # noqa: E402
-from ._classify import Classification, classify, distinct_values  # noqa: E402
 from ._contact import CONTACTS, AbstractContact, Smooth, Switched, make_contact  # noqa: E402
-from ._continuation import BranchResult, continuation  # noqa: E402
 from ._identify import (  # noqa: E402
     IdentifyResult,
     Measurements,
@@ -35,15 +44,11 @@ from ._identify import (  # noqa: E402
     save_measurements,
     synthesize,
 )
-from ._lyapunov import LyapunovResult, lyapunov  # noqa: E402
 from ._params import Coefficients, Params  # noqa: E402
 from ._results import SweepResult  # noqa: E402
-from ._rk4 import RK4  # noqa: E402
-from ._runup import RampLateral, RampTorsional, RunupResult, runup  # noqa: E402
-from ._shooting import PeriodicOrbit, ShootingError, detect_period, periodic_orbit  # noqa: E402
 from ._solve import Adaptive, FixedStep, Solution, simulate  # noqa: E402
-from ._spectra import WaterfallResult, waterfall  # noqa: E402
 from ._status import Status  # noqa: E402
+from ._stepper.rk4 import RK4  # noqa: E402
 from ._steps import fixed_step_count  # noqa: E402
 from ._sweep import sweep  # noqa: E402
 from ._vector_field import (  # noqa: E402

@@ -30,8 +30,8 @@ from ._adaptive import AdaptiveStep, simulate_point
 from ._checks import check_int, check_real, check_step_budget
 from ._classic import Classic, classic_run
 from ._params import Params
-from ._rk4 import RK4
 from ._status import Status, first_failure
+from ._stepper.rk4 import RK4
 from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array, is_traced
 from ._vector_field import AbstractModel, make_model, model_params
 
@@ -452,7 +452,7 @@ def _with_exponents(sol, lyapunov, model, params, s, y0, n_rev, n_keep):
         raise ValueError(
             f"'lyapunov' must be True, False or 'spectrum', got {lyapunov!r}"
         )
-    from ._lyapunov import lyapunov as exponents_at
+    from ._chaos.lyapunov import lyapunov as exponents_at
 
     exps = exponents_at(
         params,

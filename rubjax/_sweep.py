@@ -468,7 +468,7 @@ def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
 
 def _exponents(mdl, method, plan, final, status, lyapunov, n_rev, n_keep):
     """Lyapunov exponents of every point, each from the state it started from."""
-    from ._lyapunov import lyapunov_points
+    from ._chaos.lyapunov import lyapunov_points
 
     if lyapunov not in (True, "spectrum"):
         raise ValueError(

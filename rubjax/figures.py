@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 
 from . import _io
 from ._adaptive import AdaptiveStep
-from ._classify import classify
+from ._chaos.classify import classify
 from ._params import Params
 from ._results import SweepResult
 from ._solve import Solution, simulate

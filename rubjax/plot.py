@@ -434,4 +434,4 @@ def runup(results, *, component="y", axes=None, labels=None, title=None):
 
 
 # Attractor plots live in their own module; they are part of this namespace.
-from ._plot_attractors import basins, branches  # noqa: E402
+from ._attractors.plot import basins, branches  # noqa: E402

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._basins import BasinResult, basins
-from rubjax._plot_attractors import basins as plot_basins
+from rubjax._attractors.basins import BasinResult, basins
+from rubjax._attractors.plot import basins as plot_basins
 
 P = rj.Params()
 

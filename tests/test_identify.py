@@ -1,4 +1,4 @@
-"""Tests of shooting, gradients and identification (rubjax._shooting, _identify).
+"""Shooting, gradients and identification (`rubjax._attractors.shooting`, `_identify`).
 
 Kept quick: two period-1 speeds, the lateral model, compiled functions shared
 through module-scoped fixtures.
@@ -14,6 +14,7 @@ import pytest
 
 import rubjax as rj
 from rubjax import cli
+from rubjax._attractors.shooting import detect_period, periodic_orbit
 from rubjax._identify import (
     Measurements,
     identify,
@@ -22,7 +23,6 @@ from rubjax._identify import (
     save_measurements,
     synthesize,
 )
-from rubjax._shooting import detect_period, periodic_orbit
 
 TRUE = rj.Params(mu=0.5, beta=0.04)
 CONTACT = rj.Smooth(width=5e-8)

@@ -1,4 +1,4 @@
-"""Shooting on lanes with forward tangents (`rubjax._lane_shooting`), the fit's engine.
+"""Shooting on lanes with forward tangents (`rubjax._attractors.lanes`).
 
 Checked against independent code paths: each lane's orbit and Floquet
 multipliers against `periodic_orbit` at that speed alone (a host Newton loop
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._lane_shooting import lane_warmup, shoot_lanes
-from rubjax._shooting import periodic_orbit
+from rubjax._attractors.lanes import lane_warmup, shoot_lanes
+from rubjax._attractors.shooting import periodic_orbit
 from rubjax._vector_field import make_model
 
 CONTACT = rj.Smooth(width=5e-8)

@@ -1,4 +1,4 @@
-"""Lyapunov exponents (rubjax._lyapunov) and the classification of points.
+"""Lyapunov exponents (rubjax._chaos.lyapunov) and the classification of points.
 
 The expensive runs are module fixtures, each compiled once: the Lorenz
 largest exponent, its spectrum, and one batched rotor run (a periodic and a
@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import rubjax
-from rubjax._classify import (
+from rubjax._attractors.shooting import monodromy
+from rubjax._chaos.classify import (
     CHAOTIC,
     FAILED,
     PERIODIC,
@@ -24,8 +25,7 @@ from rubjax._classify import (
     repeat_period,
     zero_one_test,
 )
-from rubjax._lyapunov import lyapunov, lyapunov_points
-from rubjax._shooting import monodromy
+from rubjax._chaos.lyapunov import lyapunov, lyapunov_points
 from rubjax.examples import Lorenz, LorenzParams
 
 #: Viswanath (1998): the largest exponent of Lorenz at (10, 28, 8/3)

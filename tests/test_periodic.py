@@ -17,7 +17,11 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._shooting import ShootingError, classify_multipliers, periodic_orbit
+from rubjax._attractors.shooting import (
+    ShootingError,
+    classify_multipliers,
+    periodic_orbit,
+)
 from rubjax.examples import Lorenz, LorenzParams, Mathieu, MathieuParams
 
 #: RK4 at 400 steps per revolution: the multiplier error is about

@@ -1,4 +1,4 @@
-"""Run-up and coast-down (rubjax._runup): the ramped drive and its limits.
+"""Run-up and coast-down (rubjax._chaos.runup): the ramped drive and its limits.
 
 * at rate 0 the ramped model is the constant-speed model (same samples);
 * as the rate -> 0 the run-up's once-per-revolution samples approach the
@@ -13,7 +13,13 @@ import numpy as np
 import pytest
 
 import rubjax
-from rubjax._runup import RampLateral, RampTorsional, RunupResult, make_ramp, runup
+from rubjax._chaos.runup import (
+    RampLateral,
+    RampTorsional,
+    RunupResult,
+    make_ramp,
+    runup,
+)
 
 S0, S1 = 1.15, 1.30
 RATES = (40.0, 10.0)  # Hz/s

@@ -1,4 +1,4 @@
-"""Spectra and the waterfall (rubjax._spectra): peaks where the period says.
+"""Spectra and the waterfall (rubjax._chaos.spectra): peaks where the period says.
 
 One waterfall run, compiled once, of a period-1 and a period-3 speed side by
 side (lateral model; docs/reproduction.md: s = 1.4 is period 1, s = 2.85
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import rubjax
-from rubjax._spectra import WaterfallResult, amplitude_spectrum, waterfall
+from rubjax._chaos.spectra import WaterfallResult, amplitude_spectrum, waterfall
 
 SPEEDS = np.array([1.4, 2.85])
 PERIODS = (1, 3)

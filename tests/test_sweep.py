@@ -16,7 +16,7 @@ import pytest
 
 import rubjax as rj
 from rubjax._engine import UNROLL, make_schedule
-from rubjax._rk4 import TableauRK4
+from rubjax._stepper.rk4 import TableauRK4
 
 
 def _fixed_sweep(*args, **kw):

@@ -14,7 +14,7 @@ last axis (x, y) in metres:
   j = 0..L-1 (j = 0: the mean), from the FFT of one period kT of the orbit.
 
 How. For each speed the model's periodic steady state is found by Newton
-shooting and differentiated implicitly (`rubjax._lane_shooting`: all speeds at
+shooting and differentiated implicitly (`rubjax._attractors.lanes`: all speeds at
 once, as lanes of one state), so the residuals and their Jacobian cost a few
 k-revolution passes, independent of the transient. Parameters are fitted in
 unconstrained coordinates (log for positive

@@ -23,9 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._attractors.shooting import ShootingError, detect_period
 from .._checks import check_int, check_real
 from .._params import Params
-from .._shooting import ShootingError, detect_period
 from .measurements import Measurements
 from .residuals import (
     FIT_CONTACT,

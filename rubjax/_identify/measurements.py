@@ -7,10 +7,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .._attractors.shooting import ShootingError, detect_period
 from .._checks import check_int, check_real
 from .._io import atomic_path, read_arrays
 from .._params import Params
-from .._shooting import ShootingError, detect_period
 from .._vector_field import make_model
 from .residuals import (
     FIT_CONTACT,

@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._attractors.lanes import lane_warmup, shoot_lanes
 from .._checks import unknown_name_error
 from .._contact import Smooth
-from .._lane_shooting import lane_warmup, shoot_lanes
 from .._params import PARAM_RANGES, Params
 from .._program_cache import cached_jit, register_output
 from .._solve import resolve_steps

@@ -21,8 +21,8 @@ __all__ = ["analyse", "register"]
 
 def analyse(params, s, model, *, n_rev=500, n_keep=125, max_period=12) -> dict:
     """Period, Floquet moduli, stability and class of the response from rest."""
-    from .._classify import classify
-    from .._shooting import ShootingError, periodic_orbit
+    from .._attractors.shooting import ShootingError, periodic_orbit
+    from .._chaos.classify import classify
     from .._solve import simulate
 
     sol = simulate(params, s, model=model, n_rev=n_rev, n_keep=n_keep, lyapunov=True)

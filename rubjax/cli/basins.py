@@ -33,8 +33,8 @@ def _range(text: str, option: str) -> tuple[float, float]:
 
 
 def _cmd_basins(args) -> int:
-    from .._basins import basins
-    from .._plot_attractors import basins as plot_basins
+    from .._attractors.basins import basins
+    from .._attractors.plot import basins as plot_basins
 
     out = check_out_dir(args.out, FILES)
     x0 = _range(args.x0, "--x0")

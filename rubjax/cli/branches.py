@@ -27,7 +27,7 @@ def _brute_force(params, model, param, s, values, n_steps, n_rev, n_keep):
     """A run-up over `values` (each run starts where the previous one ended)."""
     import jax.numpy as jnp
 
-    from .._shooting import with_param
+    from .._attractors.shooting import with_param
     from .._solve import simulate
 
     u, ys = None, []
@@ -49,8 +49,8 @@ def _brute_force(params, model, param, s, values, n_steps, n_rev, n_keep):
 
 
 def _cmd_branches(args) -> int:
-    from .._continuation import continuation
-    from .._plot_attractors import branches as plot_branches
+    from .._attractors.continuation import continuation
+    from .._attractors.plot import branches as plot_branches
 
     out = check_out_dir(args.out, FILES)
     if args.start == args.stop:

@@ -104,8 +104,8 @@ def _load(args):
 
 
 def _cmd_identify(args) -> int:
+    from .._attractors.shooting import ShootingError
     from .._identify import identify
-    from .._shooting import ShootingError
 
     try:
         data, base, contact = _load(args)

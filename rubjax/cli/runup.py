@@ -24,7 +24,7 @@ FILES = ("runup.npz", "runup.png", "coastdown.npz")
 
 def _cmd_runup(args) -> int:
     from .. import _io, plot
-    from .._runup import runup
+    from .._chaos.runup import runup
 
     out = check_out_dir(args.out, FILES)
     if args.rate <= 0:

@@ -34,7 +34,7 @@ def _cmd_waterfall(args) -> int:
     import numpy as np
 
     from .. import plot
-    from .._spectra import waterfall
+    from .._chaos.spectra import waterfall
 
     out = check_out_dir(args.out, FILES)
     if args.num < 2:

@@ -33,14 +33,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _io
-from ._checks import check_int, check_real
-from ._lyapunov import _point_coefficients, _step_fn
-from ._rk4 import RK4
-from ._solve import FixedStep
-from ._status import first_failure
-from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from ._vector_field import make_model
+from .. import _io
+from .._checks import check_int, check_real
+from .._solve import FixedStep
+from .._status import first_failure
+from .._stepper.rk4 import RK4
+from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from .._vector_field import make_model
+from .lyapunov import _point_coefficients, _step_fn
 
 __all__ = ["WaterfallResult", "amplitude_spectrum", "waterfall"]
 
@@ -232,7 +232,7 @@ def waterfall(
     Returns:
         A `WaterfallResult`.
     """
-    from ._params import Params
+    from .._params import Params
 
     mdl = make_model(model, contact, equations)
     params = Params() if params is None else params

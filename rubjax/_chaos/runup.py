@@ -43,13 +43,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _io
-from ._checks import check_int, check_real
-from ._params import Coefficients, Params
-from ._rk4 import RK4
-from ._solve import FixedStep, fixed_step_revs
-from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from ._vector_field import (
+from .. import _io
+from .._checks import check_int, check_real
+from .._params import Coefficients, Params
+from .._solve import FixedStep, fixed_step_revs
+from .._stepper.rk4 import RK4
+from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from .._vector_field import (
     AbstractModel,
     AbstractRotorModel,
     Lateral,

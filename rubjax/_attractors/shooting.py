@@ -51,11 +51,11 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from ._checks import check_int, check_real
-from ._params import Params
-from ._rk4 import RK4
-from ._solve import Solution, fixed_step_revs, resolve_steps
-from ._vector_field import make_model, model_params
+from .._checks import check_int, check_real
+from .._params import Params
+from .._solve import Solution, fixed_step_revs, resolve_steps
+from .._stepper.rk4 import RK4
+from .._vector_field import make_model, model_params
 
 __all__ = [
     "UNIT_TOL",

@@ -11,7 +11,7 @@ curve of such points in (u, p):
 * the residual F(X) = Phi_k(z scale; p) / scale - z and its Jacobian
   [F_z, F_p] come from one compiled program, forward AD (`jax.jacfwd`)
   through the same fixed-step RK4 map that `simulate` integrates
-  (`rubjax._shooting.map_and_jacobian`); F_z + I is the scaled monodromy,
+  (`rubjax._attractors.shooting.map_and_jacobian`); F_z + I is the scaled monodromy,
   whose eigenvalues are the Floquet multipliers;
 * predictor: a step `ds` along the unit tangent t (the null vector of
   [F_z, F_p], oriented by the previous tangent); corrector: Newton on
@@ -49,9 +49,12 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from . import _io
-from ._checks import check_int, check_real
-from ._shooting import (
+from .. import _io
+from .._checks import check_int, check_real
+from .._solve import FixedStep, resolve_steps
+from .._steps import DEFAULT_STEPS_PER_PERIOD
+from .._vector_field import make_model, model_params
+from .shooting import (
     UNIT_TOL,
     ShootingError,
     check_param_name,
@@ -61,9 +64,6 @@ from ._shooting import (
     sorted_eigvals,
     with_param,
 )
-from ._solve import FixedStep, resolve_steps
-from ._steps import DEFAULT_STEPS_PER_PERIOD
-from ._vector_field import make_model, model_params
 
 __all__ = ["BIFURCATION_TYPES", "BranchResult", "continuation"]
 
@@ -814,7 +814,7 @@ def continuation(
 
 
 def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
-    from ._shooting import PeriodicOrbit
+    from .shooting import PeriodicOrbit
 
     if isinstance(orbit, PeriodicOrbit):
         if orbit.period != period:

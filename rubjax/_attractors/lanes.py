@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from ._rk4 import RK4
+from .._stepper.rk4 import RK4
 
 __all__ = ["LaneOrbits", "lane_steps", "lane_warmup", "shoot_lanes"]
 

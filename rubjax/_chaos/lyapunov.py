@@ -52,10 +52,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_choice, check_int, check_real
-from ._rk4 import RK4
-from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from ._vector_field import make_model, model_params
+from .._checks import check_choice, check_int, check_real
+from .._stepper.rk4 import RK4
+from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from .._vector_field import make_model, model_params
 
 __all__ = ["LyapunovResult", "lyapunov", "lyapunov_points"]
 

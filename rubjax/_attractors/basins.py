@@ -25,7 +25,7 @@ attractor of the reference that this grid does not reach keeps its row, with
 fraction 0).
 
 Each periodic attractor's Floquet multipliers come from Newton shooting
-(`rubjax._shooting.newton_shoot`) started on its last sample, with the same
+(`rubjax._attractors.shooting.newton_shoot`) started on its last sample, with the same
 model, contact law and step count as the runs.
 """
 
@@ -40,13 +40,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _io
-from ._checks import check_int, check_real
-from ._rk4 import RK4
-from ._shooting import classify_multipliers, newton_shoot, sorted_eigvals
-from ._solve import FixedStep, fixed_step_revs, resolve_steps
-from ._steps import DEFAULT_STEPS_PER_PERIOD
-from ._vector_field import make_model, model_params
+from .. import _io
+from .._checks import check_int, check_real
+from .._solve import FixedStep, fixed_step_revs, resolve_steps
+from .._stepper.rk4 import RK4
+from .._steps import DEFAULT_STEPS_PER_PERIOD
+from .._vector_field import make_model, model_params
+from .shooting import classify_multipliers, newton_shoot, sorted_eigvals
 
 __all__ = ["BasinResult", "basins"]
 
@@ -74,7 +74,7 @@ def _run_starts(model, c, U, n_steps: int, n_trans: int, n_keep: int):
 
 
 def _first_failure(model, ends, c):
-    from ._status import first_failure
+    from .._status import first_failure
 
     return first_failure(model.failure(ends.T, c))
 

@@ -1,0 +1,1 @@
+"""Periodic orbits and what they do: shooting, lane shooting, continuation, basins."""

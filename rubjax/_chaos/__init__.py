@@ -1,0 +1,1 @@
+"""Chaos and spectra: Lyapunov exponents, classification, waterfalls, run-ups."""
