@@ -20,7 +20,6 @@ from ._runtime import use_compilation_cache as _use_compilation_cache  # noqa: E
 
 if not jax.config.jax_compilation_cache_dir:
     _use_compilation_cache()
-from ._adaptive import AdaptiveStep  # noqa: E402
 from ._attractors.basins import BasinResult, basins  # noqa: E402
 from ._attractors.continuation import BranchResult, continuation  # noqa: E402
 from ._attractors.shooting import (  # noqa: E402
@@ -44,11 +43,12 @@ from ._identify import (  # noqa: E402
     save_measurements,
     synthesize,
 )
+from ._methods import Adaptive, AdaptiveStep, FixedStep  # noqa: E402
 from ._params import Coefficients, Params  # noqa: E402
 from ._results import SweepResult  # noqa: E402
-from ._solve import Adaptive, FixedStep, Solution, simulate  # noqa: E402
+from ._solve import Solution, simulate  # noqa: E402
 from ._status import Status  # noqa: E402
-from ._stepper.rk4 import RK4  # noqa: E402
+from ._stepper import RK4  # noqa: E402
 from ._steps import fixed_step_count  # noqa: E402
 from ._sweep import sweep  # noqa: E402
 from ._vector_field import (  # noqa: E402

@@ -2,67 +2,13 @@
 
 The paper (Edwards, Lees & Friswell 1999) says only that "Runge-Kutta
 integration" was used. In 1999 that most likely meant MATLAB's `ode45` at its
-defaults. This module emulates that integrator step for step in JAX, so that
-the paper's results can be re-run with the error control they probably had:
-
-* **Pair.** Dormand-Prince 5(4), 7 stages, first same as last (FSAL); the
-  5th-order solution is propagated (local extrapolation).
-* **Error test** (MATLAB flavour, Shampine & Reichelt 1997, "The MATLAB ODE
-  Suite", SIAM J. Sci. Comput. 18(1), 1-22, section 5 and `ode45.m`):
-  `err = |h| * max_i |(K E)_i| / max(|y_i|, |ynew_i|, AbsTol/RelTol)` with
-  `E = b5 - b4` over the seven stages, and the step is accepted when
-  `err <= RelTol` (a NaN error is *accepted*, as in MATLAB; the run then
-  stops with status 1 here). The norm is the component-wise max norm
-  (`NormControl` off). `AbsTol` is one scalar for all components, in SI
-  units (m, m/s, rad, rad/s): with the defaults `RelTol = 1e-3`,
-  `AbsTol = 1e-6`, the floor `AbsTol/RelTol = 1e-3` means that a displacement
-  of a few micrometres is controlled only to about 1e-6 m absolute.
-* **Initial step**: `h = min(hmax, htspan)`, reduced to
-  `1 / rh` with `rh = max_i |f0_i| / max(|y0_i|, AbsTol/RelTol) / (0.8 RelTol^(1/5))`
-  when `h rh > 1`, and at least `hmin = 16 eps(t0)`; `htspan` is the first
-  interval of the requested output times (`tspan(2) - tspan(1)` = one
-  revolution T here).
-* **Step-size rules.** After a failure:
-  `h <- max(hmin, h max(0.1, 0.8 (RelTol/err)^(1/5)))` on the first failure
-  of a step and `h <- max(hmin, h/2)` on later ones; the step is not allowed
-  to grow right after a failure. After a success without failure:
-  `h <- h / (1.25 (err/RelTol)^(1/5))`, by at most a factor 5
-  (`temp <= 0.2`). `hmax = 0.1 |tf - t0|` (the `MaxStep` default), and
-  `hmin = 16 eps(t)` at every step; a failure at `|h| <= hmin` stops the run
-  (MATLAB's "unable to meet integration tolerances"; status 3 here).
-  `RelTol` is raised to at least `100 eps`, as `odearguments` does.
-* **Stretch to tfinal**: if `1.1 |h| >= |tf - t|` the step is stretched (or
-  shrunk) to end exactly at `tf`.
-* **Output** at the requested times `t = m T` by the pair's continuous
-  extension, MATLAB's `ntrp45` (4th order; coefficients `BI` below). The
-  steps do not stop at output times; an output time that coincides with a
-  step end takes the step's solution itself.
-
-`flavor="octave"` emulates GNU Octave's `ode45` instead (read from Octave
-7.3's `scripts/ode/ode45.m`, `private/integrate_adaptive.m`,
-`runge_kutta_45_dorpri.m`, `starting_stepsize.m`, `AbsRel_norm.m`,
-`runge_kutta_interpolate.m`, `kahan.m`), which differs in every rule but the
-pair and the norm:
-
-* error `max_i |ynew_i - yest_i| / max(AbsTol, RelTol max(|y_i|, |ynew_i|))`
-  (the same quantity as MATLAB's err/RelTol), accepted when `<= 1`;
-* initial step by Hairer's algorithm (`starting_stepsize`: from rest,
-  `h0 = 1e-6`, `h = min(100 h0, (0.01 / max(d1, d2))^(1/6))`);
-* after every attempt, accepted or not,
-  `h <- h min(1.5, max(0.8, 0.38^(1/6) err^(-1/6)))` (so a failed step is
-  retried at 0.8-0.85 of its size), then `h <- min(h, MaxStep, tf - t)`;
-* time advanced by Kahan-compensated summation (the compensation is updated
-  on rejected attempts too, as in Octave);
-* output by Hermite quartic interpolation through the step ends and the
-  Shampine midpoint (`hermite_quartic_interpolation`), also 4th order;
-* no `hmin`: a run stops (status 3) after 5000 consecutive rejections or
-  when the step falls to `eps` of the last output time.
-
-Not emulated (neither flavour): events, `NonNegative`, `OutputFcn`,
-`NormControl = 'on'`, vector `AbsTol`, mass matrices, and the exact order of
-floating-point operations (MATLAB/Octave form `y + f*(h*B)` with BLAS; the
-results agree to round-off, not bit for bit). A non-finite state stops the run
-(status 1) where MATLAB would carry NaN on and Octave would keep rejecting.
+defaults. `Classic` emulates that integrator step for step, so that the
+paper's results can be re-run with the error control they probably had. The
+rules (MATLAB's and Octave's, pair, error test, step-size control, output by
+the continuous extension) are in `rubjax._controller.ode45`; the pair's stages
+are the adaptive engine's (`rubjax._stepper.pair`, Dormand-Prince with
+ode45's error weights). Batches and sweeps run on the lane engine; a single
+run on an arbitrary ODE is `dopri_solve`, built on the same rules.
 
 **State forms** of the torsional model. `state_form="twist"` integrates
 rubjax's state `(x, y, vx, vy, theta, theta_dot)`, theta = phi - Omega t;
@@ -76,18 +22,19 @@ step control. The lateral model has one form (x, y, vx, vy). Whatever the
 form, results are returned in twist coordinates so that they compare with
 rubjax's other methods.
 
-Time is global, t from 0 to `n_rev T`, and enters the field through the drive
-angle `Omega t`, as it would in MATLAB (rubjax's fixed-step solver instead
-restarts its clock every revolution).
+With the defaults `RelTol = 1e-3`, `AbsTol = 1e-6` (one scalar for all
+components, in SI units), the floor `AbsTol/RelTol = 1e-3` means that a
+displacement of a few micrometres is controlled only to about 1e-6 m.
 
-Entry points: `classic_run` (one run, jittable, vmappable) and
-`classic_batch` (a vmapped batch from rest, one compiled program);
-`dopri_solve` is the integrator on an arbitrary ODE `f(t, y)`.
+Entry points: `Classic` as the `method` of `simulate` and `sweep`;
+`classic_run` (one run, jittable); `classic_batch` (many runs from rest on
+the lane engine); `dopri_solve`, the integrator on an arbitrary ODE `f(t, y)`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -95,8 +42,31 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._params import Coefficients
+from ._checks import check_choice, check_int
+from ._controller.ode45 import (  # _B4: Octave's 4th-order weights, for the tests
+    _B4,  # noqa: F401
+    FLAVORS,
+    Ode45,
+    _interpolate,
+    hermite_quartic,
+    matlab_initial_step,
+    matlab_try,
+    ntrp45,
+    octave_initial_step,
+    octave_try,
+)
+from ._methods import (
+    AbstractMethod,
+    LaneParts,
+    _lane_point_run,
+    adaptive_cost,
+    run_method,
+    run_point_on_lanes,
+    unit_steps,
+)
+from ._params import Coefficients, Params
 from ._status import Status
+from ._stepper.pair import TABLEAUX, EmbeddedPair, PairState, stages
 from ._vector_field import AbstractModel, Torsional
 
 __all__ = [
@@ -109,66 +79,180 @@ __all__ = [
     "classic_run",
     "dopri_solve",
     "dopri_step",
+    "hermite_quartic",
+    "ntrp45",
 ]
 
 STATE_FORMS = ("twist", "phi")
-FLAVORS = ("matlab", "octave")
+
+_TAB = TABLEAUX["ode45"]
+#: the pair in ode45.m's layout (derived from the tableau; for cross-checks):
+#: nodes, rows of A, 5th-order weights, b5 - b4, 4th-order weights
+_C = (0.0, *_TAB.c[:-1])
+_A = ((), *_TAB.a[:-1])
+_B5 = _TAB.b
+_E = _TAB.e
+
+
+def _as_float(v):
+    if isinstance(v, jax.core.Tracer):
+        return v
+    return jnp.asarray(v, dtype=float)
+
+
+class PhiForm(AbstractModel):
+    """The torsional model in the absolute angle: state (x, y, vx, vy, phi, phi_dot).
+
+    `f_phi(t, u) = f_twist(t, (x, y, vx, vy, phi - Omega t, phi_dot -
+    Omega))` with the last two derivatives mapped back (d phi/dt = phi_dot,
+    d phi_dot/dt = theta_ddot); `t` is global time, s. Everything else
+    (coefficients, period, failure test) is the torsional model's.
+    """
+
+    model: Torsional
+
+    name: ClassVar[str] = "torsional (phi form)"
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y", "vx", "vy", "phi", "phi_dot")
+    params_type: ClassVar[type] = Params
+
+    def coefficients(self, params, s):
+        return self.model.coefficients(params, s)
+
+    def __call__(self, t, u, c: Coefficients):
+        theta = u[4] - c.Omega * t
+        omega = u[5] - c.Omega
+        du = self.model(t, jnp.concatenate([u[:4], jnp.stack([theta, omega])]), c)
+        return jnp.concatenate([du[:4], jnp.stack([u[5], du[5]])])
+
+    def period(self, c):
+        return self.model.period(c)
+
+    def fastest_rate(self, c):
+        return self.model.fastest_rate(c)
+
+    def scales(self, c):
+        return self.model.scales(c)
+
+    def failure(self, u, c):
+        return self.model.failure(u, c)  # x, y and finiteness: the same test
+
+    def to_dict(self):
+        return {**self.model.to_dict(), "state_form": "phi"}
+
+    @staticmethod
+    def to_lanes(y, coeffs):
+        """Twist states at t = 0, `(P, n)`, in the phi form (NumPy)."""
+        y = np.array(y, dtype=float)
+        y[:, 5] += np.asarray(coeffs.Omega)
+        return y
+
+    @staticmethod
+    def from_lanes(y, t, coeffs):
+        """Phi-form states at times `t` (the leading axes of `y`) as twist."""
+        y = np.array(y, dtype=float)
+        t = np.asarray(t, dtype=float)
+        om = np.asarray(coeffs.Omega, dtype=float)
+        om = om.reshape(om.shape + (1,) * (t.ndim - om.ndim))
+        y[..., 4] -= om * t
+        y[..., 5] -= om
+        return y
+
+
+def classic_field(model: AbstractModel, method: Classic) -> AbstractModel:
+    """The vector field `(t, u, c) -> du/dt` the method integrates."""
+    if isinstance(model, Torsional) and method.state_form == "phi":
+        return PhiForm(model)
+    return model
+
+
+class Classic(AbstractMethod):
+    """MATLAB's (or Octave's) `ode45` at given tolerances, emulated in JAX.
+
+    Attributes:
+        rtol: `RelTol`, dimensionless (MATLAB default 1e-3).
+        atol: `AbsTol`, one scalar in SI units of every state component (m,
+            m/s, rad, rad/s; MATLAB default 1e-6).
+        state_form: "twist" (x, y, vx, vy, theta, theta_dot), rubjax's form,
+            or "phi" (x, y, vx, vy, phi, phi_dot), the paper's absolute
+            angle. Only matters for the torsional model. Default "twist".
+        flavor: "matlab" (default; Shampine & Reichelt 1997, `ode45.m`) or
+            "octave" (GNU Octave 7's `ode45`); see `rubjax._controller.ode45`.
+        max_steps: cap on the attempted steps (accepted + rejected) of one
+            run (default 20 000 000); reaching it gives status 3.
+        max_step: `MaxStep`, s; None (default) is `0.1 |tf - t0|`.
+
+    `rtol` and `atol` are pytree leaves (arrays), so a batch of tolerances
+    can be vmapped through `classic_run`; the other fields are static.
+    """
+
+    rtol: Float[Array, "..."] = eqx.field(default=1e-3, converter=_as_float)
+    atol: Float[Array, "..."] = eqx.field(default=1e-6, converter=_as_float)
+    state_form: str = eqx.field(default="twist", static=True)
+    flavor: str = eqx.field(default="matlab", static=True)
+    max_steps: int = eqx.field(default=20_000_000, static=True)
+    max_step: float | None = eqx.field(default=None, static=True)
+
+    traceable: ClassVar[bool] = False
+
+    def __check_init__(self):
+        check_choice("state_form", self.state_form, STATE_FORMS)
+        check_choice("flavor", self.flavor, FLAVORS)
+        check_int("max_steps", self.max_steps, minimum=1)
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if not isinstance(v, jax.core.Tracer):
+                a = np.asarray(v)
+                if not (np.all(np.isfinite(a)) and np.all(a > 0)):
+                    raise ValueError(f"{name!r} must be positive and finite, got {v!r}")
+        if self.max_step is not None and not self.max_step > 0:
+            raise ValueError(f"'max_step' must be positive, got {self.max_step!r}")
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "kind": "classic",
+            "solver": f"ode45 ({self.flavor})",
+            "rtol": np.asarray(self.rtol).tolist(),
+            "atol": np.asarray(self.atol).tolist(),
+            "state_form": self.state_form,
+            "max_steps": self.max_steps,
+            "max_step": self.max_step,
+        }
+
+    def controller(self) -> Ode45:
+        """The ode45 rules with this method's settings."""
+        return Ode45(
+            rtol=jnp.asarray(self.rtol, float),
+            atol=jnp.asarray(self.atol, float),
+            max_steps=jnp.asarray(self.max_steps, jnp.int32),
+            max_step=jnp.asarray(np.nan if self.max_step is None else self.max_step),
+            flavor=self.flavor,
+        )
+
+    def lane_parts(self, model) -> LaneParts:
+        field = classic_field(model, self)
+        return LaneParts(
+            field,
+            EmbeddedPair("ode45", keep_stages=True),
+            self.controller(),
+            form=field if isinstance(field, PhiForm) else None,
+            # a phi-form state at the end of a run is not a start at t = 0
+            continuation=False,
+        )
+
+    def steps_per_rev(self, model, coeffs):
+        return unit_steps(coeffs)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del n_steps
+        return adaptive_cost(model, coeffs, n_rev)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        del n_steps
+        return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
+
 
 # ---------------------------------------------------------------------------
-# the Dormand-Prince 5(4) pair (Dormand & Prince 1980; MATLAB ode45.m)
-
-#: nodes c_i of the six stages of a step (the 7th, FSAL, is at t + h)
-_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0)
-#: A matrix, row i = coefficients of stages 1..i for stage i+1
-_A = (
-    (),
-    (1 / 5,),
-    (3 / 40, 9 / 40),
-    (44 / 45, -56 / 15, 32 / 9),
-    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
-)
-#: 5th-order weights (also row 7 of A: the FSAL stage is f(t+h, ynew))
-_B5 = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
-#: b5 - b4 over the 7 stages (MATLAB's E)
-_E = (71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40)
-#: 4th-order weights over the 7 stages (Octave's c_prime)
-_B4 = (5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40)
-#: MATLAB ntrp45: y(t + s h) = y + h K @ (BI @ [s, s^2, s^3, s^4])
-_BI = np.array(
-    [
-        [1, -183 / 64, 37 / 12, -145 / 128],
-        [0, 0, 0, 0],
-        [0, 1500 / 371, -1000 / 159, 1000 / 371],
-        [0, -125 / 32, 125 / 12, -375 / 64],
-        [0, 9477 / 3392, -729 / 106, 25515 / 6784],
-        [0, -11 / 7, 11 / 3, -55 / 28],
-        [0, 3 / 2, -4, 5 / 2],
-    ]
-)
-#: Octave's Hermite quartic: u(t + h/2) = y + h/2 K @ _U_HALF
-_U_HALF = np.array(
-    [
-        6025192743 / 30085553152,
-        0,
-        51252292925 / 65400821598,
-        -2691868925 / 45128329728,
-        187940372067 / 1594534317056,
-        -1776094331 / 19743644256,
-        11237099 / 235043384,
-    ]
-)
-
-
-def _comb(ks, coeffs, h):
-    """h * sum_j coeffs[j] ks[j] (skipping zero coefficients)."""
-    acc = None
-    for k, a in zip(ks, coeffs, strict=False):
-        if a == 0.0:
-            continue
-        term = k * (h * a)
-        acc = term if acc is None else acc + term
-    return acc if acc is not None else jnp.zeros_like(ks[0])
+# one run of an arbitrary ODE
 
 
 def dopri_step(fun: Callable, t, y, k1, h, t_new=None):
@@ -185,116 +269,8 @@ def dopri_step(fun: Callable, t, y, k1, h, t_new=None):
         `(ynew, K)`: the 5th-order solution at t + h, shape (n,), and the seven
         stages K, shape (7, n) (K[6] = fun(t_new, ynew), the next step's k1).
     """
-    ks = [k1]
-    for i in range(1, 6):
-        yi = y + _comb(ks, _A[i], h)
-        ks.append(fun(t + _C[i] * h, yi))
-    ynew = y + _comb(ks, _B5, h)
-    t7 = t + h if t_new is None else t_new
-    ks.append(fun(t7, ynew))
+    ynew, ks = stages(lambda ti, yi, _: fun(ti, yi), _TAB, None, t, h, y, k1, t_new)
     return ynew, jnp.stack(ks)
-
-
-def _err_vector(K):
-    """(b5 - b4) . K: the local error estimate divided by h (MATLAB's f*E)."""
-    return jnp.tensordot(jnp.asarray(_E, dtype=K.dtype), K, axes=1)
-
-
-def ntrp45(s, y, K, h):
-    """MATLAB's continuous extension at t + s h (4th order), shape (n,)."""
-    s = jnp.asarray(s, dtype=K.dtype)
-    powers = jnp.stack([s, s * s, s * s * s, s * s * s * s])
-    w = jnp.asarray(_BI, dtype=K.dtype) @ powers
-    return y + h * jnp.tensordot(w, K, axes=1)
-
-
-def hermite_quartic(s, y, ynew, K, dt):
-    """Octave's Hermite quartic interpolant at t + s dt (4th order), shape (n,)."""
-    u_half = y + 0.5 * dt * jnp.tensordot(jnp.asarray(_U_HALF, K.dtype), K, axes=1)
-    s2, s3, s4 = s * s, s * s * s, s * s * s * s
-    return (
-        (1 - 11 * s2 + 18 * s3 - 8 * s4) * y
-        + (s - 4 * s2 + 5 * s3 - 2 * s4) * (dt * K[0])
-        + (16 * s2 - 32 * s3 + 16 * s4) * u_half
-        + (-5 * s2 + 14 * s3 - 8 * s4) * ynew
-        + (s2 - 3 * s3 + 2 * s4) * (dt * K[6])
-    )
-
-
-def _eps(t):
-    """MATLAB/Octave eps(t): the spacing of doubles at |t|."""
-    a = jnp.abs(t)
-    return jnp.nextafter(a, jnp.inf) - a
-
-
-# ---------------------------------------------------------------------------
-# the method
-
-
-def _as_float(v):
-    if isinstance(v, jax.core.Tracer):
-        return v
-    return jnp.asarray(v, dtype=float)
-
-
-class Classic(eqx.Module):
-    """MATLAB's (or Octave's) `ode45` at given tolerances, emulated in JAX.
-
-    Attributes:
-        rtol: `RelTol`, dimensionless (MATLAB default 1e-3).
-        atol: `AbsTol`, one scalar in SI units of every state component (m,
-            m/s, rad, rad/s; MATLAB default 1e-6).
-        state_form: "twist" (x, y, vx, vy, theta, theta_dot), rubjax's form,
-            or "phi" (x, y, vx, vy, phi, phi_dot), the paper's absolute
-            angle. Only matters for the torsional model. Default "twist".
-        flavor: "matlab" (default; Shampine & Reichelt 1997, `ode45.m`) or
-            "octave" (GNU Octave 7's `ode45`); see the module docstring.
-        max_steps: cap on the attempted steps (accepted + rejected) of one
-            run (default 20 000 000); reaching it gives status 3.
-        max_step: `MaxStep`, s; None (default) is `0.1 |tf - t0|`.
-
-    `rtol` and `atol` are pytree leaves (arrays), so a batch of tolerances
-    can be vmapped through one compiled program; the other fields are static.
-    """
-
-    rtol: Float[Array, "..."] = eqx.field(default=1e-3, converter=_as_float)
-    atol: Float[Array, "..."] = eqx.field(default=1e-6, converter=_as_float)
-    state_form: str = eqx.field(default="twist", static=True)
-    flavor: str = eqx.field(default="matlab", static=True)
-    max_steps: int = eqx.field(default=20_000_000, static=True)
-    max_step: float | None = eqx.field(default=None, static=True)
-
-    def __check_init__(self):
-        if self.state_form not in STATE_FORMS:
-            raise ValueError(
-                f"'state_form' must be one of {STATE_FORMS}, got {self.state_form!r}"
-            )
-        if self.flavor not in FLAVORS:
-            raise ValueError(f"'flavor' must be one of {FLAVORS}, got {self.flavor!r}")
-        if not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(
-                f"'max_steps' must be a positive int, got {self.max_steps!r}"
-            )
-        for name in ("rtol", "atol"):
-            v = getattr(self, name)
-            if not isinstance(v, jax.core.Tracer):
-                a = np.asarray(v)
-                if not (np.all(np.isfinite(a)) and np.all(a > 0)):
-                    raise ValueError(f"{name!r} must be positive and finite, got {v!r}")
-        if self.max_step is not None and not self.max_step > 0:
-            raise ValueError(f"'max_step' must be positive, got {self.max_step!r}")
-
-    def to_dict(self) -> dict[str, object]:
-        """The method's settings as JSON-ready values (file metadata)."""
-        return {
-            "kind": "classic",
-            "solver": f"ode45 ({self.flavor})",
-            "rtol": np.asarray(self.rtol).tolist(),
-            "atol": np.asarray(self.atol).tolist(),
-            "state_form": self.state_form,
-            "max_steps": self.max_steps,
-            "max_step": self.max_step,
-        }
 
 
 class DopriResult(eqx.Module):
@@ -320,6 +296,108 @@ class DopriResult(eqx.Module):
     steps_h: Float[Array, " n_record"]
 
 
+class _Run(eqx.Module):
+    """dopri_solve's carry."""
+
+    t: Array
+    y: Array
+    state: PairState
+    h: Array  # MATLAB |h|, Octave dt
+    count: Array  # failures in this step (MATLAB), consecutive rejections (Octave)
+    comp: Array  # Kahan compensation (Octave)
+    t_last: Array  # last output time (Octave)
+    done: Array
+    i_out: Array
+    y_out: Array
+    n_acc: Array
+    n_rej: Array
+    status: Array
+    rec_t: Array
+    rec_h: Array
+
+
+def _write_outputs(flavor, t_out, accepted, run: _Run, tr):
+    """Fill the output rows whose times fall in this accepted step."""
+    n_out = t_out.shape[0]
+
+    def inside(st):
+        i, _ = st
+        ti = t_out[jnp.minimum(i, n_out - 1)]
+        within = (
+            ti <= tr.t_new if flavor == "matlab" else (ti > run.t) & (ti <= tr.t_new)
+        )
+        return accepted & (i < n_out) & within
+
+    def write(st):
+        i, yo = st
+        yi = _interpolate(
+            flavor, t_out[i], run.t, run.y, tr.t_new, tr.y1, tr.h, tr.state.ks
+        )
+        return i + 1, yo.at[i].set(yi)
+
+    return jax.lax.while_loop(inside, write, (run.i_out, run.y_out))
+
+
+def _record(run: _Run, accepted, t_new, h):
+    n = run.rec_t.shape[0]
+    if n == 0:
+        return run.rec_t, run.rec_h
+    idx = jnp.where(accepted & (run.n_acc < n), run.n_acc, n)
+    return run.rec_t.at[idx].set(t_new, mode="drop"), run.rec_h.at[idx].set(
+        h, mode="drop"
+    )
+
+
+def _solve_step(method, fun, check, t_out, tf, hmax, run: _Run) -> _Run:
+    """One attempt of `dopri_solve`: the flavour's rules, outputs, status."""
+    model = lambda ti, yi, _: fun(ti, yi)  # noqa: E731
+    rtol, atol = jnp.asarray(method.rtol, float), jnp.asarray(method.atol, float)
+    if method.flavor == "matlab":
+        rtol = jnp.maximum(rtol, 100 * np.finfo(float).eps)
+        tr = matlab_try(
+            model, None, run.t, run.y, run.state, run.h, run.count, tf, hmax, rtol,
+            atol / rtol,
+        )  # fmt: skip
+    else:
+
+        def last_output(t_new, accepted):
+            i = jnp.searchsorted(t_out, t_new, side="right") - 1
+            written = accepted & (i >= run.i_out)
+            return jnp.where(written, t_out[jnp.maximum(i, 0)], run.t_last)
+
+        tr = octave_try(
+            model, None, run.t, run.y, run.state, run.h, run.count, run.comp,
+            last_output, tf, hmax, rtol, atol,
+        )  # fmt: skip
+    acc = tr.accepted
+    i_out, y_out = _write_outputs(method.flavor, t_out, acc, run, tr)
+    finite = jnp.all(jnp.isfinite(tr.y1)) & jnp.isfinite(tr.err)
+    code = jnp.where(finite, check(tr.y1), Status.NONFINITE)
+    code = jnp.where(acc, code, Status.OK)
+    status = jnp.where(code != Status.OK, code, tr.code).astype(jnp.int32)
+    rec_t, rec_h = _record(run, acc, tr.t_new, tr.h)
+    ended = acc & (tr.t_new >= tf)
+    return _Run(
+        t=jnp.where(acc, tr.t_new, run.t),
+        y=jnp.where(acc, tr.y1, run.y),
+        state=jax.tree_util.tree_map(
+            lambda a, b: jnp.where(acc, a, b), tr.state, run.state
+        ),
+        h=tr.h_next,
+        count=tr.count,
+        comp=tr.comp,
+        t_last=tr.t_last if method.flavor == "octave" else run.t_last,
+        done=ended,
+        i_out=i_out,
+        y_out=y_out,
+        n_acc=run.n_acc + acc.astype(jnp.int32),
+        n_rej=run.n_rej + (~acc).astype(jnp.int32),
+        status=status,
+        rec_t=rec_t,
+        rec_h=rec_h,
+    )
+
+
 def dopri_solve(
     fun: Callable,
     y0,
@@ -341,7 +419,8 @@ def dopri_solve(
         t_out: increasing output times in (t0, tf], shape (n_out,). Unlike
             MATLAB's `tspan` it need not contain every requested time: the
             step sequence depends on `tspan` only through t0, tf and
-            `htspan`, so only the times one wants back are passed.
+            `htspan` (and, for Octave, the step floor at eps of the last
+            output time, which only matters at an underflow).
         method: a `Classic` (its `state_form` is ignored here).
         htspan: MATLAB's `tspan(2) - tspan(1)`, which caps the initial step
             (default `t_out[0] - t0`); unused by the Octave flavour.
@@ -356,266 +435,64 @@ def dopri_solve(
     t0 = jnp.asarray(t0, dtype=float)
     tf = jnp.asarray(tf, dtype=float)
     t_out = jnp.asarray(t_out, dtype=float)
-    n_out = t_out.shape[0]
     htspan = t_out[0] - t0 if htspan is None else jnp.asarray(htspan, dtype=float)
     hmax = (
         0.1 * jnp.abs(tf - t0)
         if method.max_step is None
         else jnp.minimum(jnp.asarray(method.max_step, float), jnp.abs(tf - t0))
     )
-    rtol = jnp.asarray(method.rtol, dtype=float)
-    atol = jnp.asarray(method.atol, dtype=float)
-    check = (lambda y: jnp.int32(0)) if check is None else check
+    rtol, atol = jnp.asarray(method.rtol, float), jnp.asarray(method.atol, float)
+    check = (lambda y: jnp.int32(Status.OK)) if check is None else check
     f0 = fun(t0, y0)
-    matlab = method.flavor == "matlab"
-
-    if matlab:
+    if method.flavor == "matlab":
         rtol = jnp.maximum(rtol, 100 * np.finfo(float).eps)
-        threshold = atol / rtol
-        pow_ = 0.2
-        hmin0 = 16 * _eps(t0)
-        absh = jnp.minimum(hmax, htspan)
-        rh = jnp.max(jnp.abs(f0) / jnp.maximum(jnp.abs(y0), threshold)) / (
-            0.8 * rtol**pow_
-        )
-        absh = jnp.where(absh * rh > 1, 1 / rh, absh)
-        h_init = jnp.maximum(absh, hmin0)
+        h0 = matlab_initial_step(f0, y0, htspan, hmax, rtol, atol / rtol)
     else:
-        h_init = jnp.minimum(_octave_start(fun, t0, y0, f0, atol, rtol), hmax)
-
-    nan_out = jnp.full((n_out, y0.shape[0]), jnp.nan)
-    rec = jnp.full((n_record,), jnp.nan)
+        model = lambda ti, yi, _: fun(ti, yi)  # noqa: E731
+        h0 = jnp.minimum(octave_initial_step(model, None, t0, y0, f0, atol, rtol), hmax)
     i32 = jnp.int32
-    # carry: t, y, k1, h, nofailed/ireject, comp, done, i_out, y_out,
-    # n_acc, n_rej, status, t_last_out, rec_t, rec_h
-    carry0 = (
-        t0,
-        y0,
-        f0,
-        h_init,
-        i32(0),  # MATLAB: 0 = no failure in this step; Octave: consecutive rejects
-        jnp.zeros_like(t0),  # Kahan compensation (Octave)
-        jnp.array(False),
-        i32(0),
-        nan_out,
-        i32(0),
-        i32(0),
-        i32(Status.OK),
-        t0,
-        rec,
-        rec,
+    rec = jnp.full((n_record,), jnp.nan)
+    run0 = _Run(
+        t=t0,
+        y=y0,
+        state=PairState(f0, jnp.zeros((7, *y0.shape))),
+        h=h0,
+        count=i32(0),
+        comp=jnp.zeros_like(t0),
+        t_last=t0,
+        done=jnp.array(False),
+        i_out=i32(0),
+        y_out=jnp.full((t_out.shape[0], y0.shape[0]), jnp.nan),
+        n_acc=i32(0),
+        n_rej=i32(0),
+        status=i32(Status.OK),
+        rec_t=rec,
+        rec_h=rec,
     )
 
-    def cond(c):
-        done, status, n_acc, n_rej = c[6], c[11], c[9], c[10]
-        return (~done) & (status == Status.OK) & (n_acc + n_rej < method.max_steps)
+    def cond(run):
+        tries = run.n_acc + run.n_rej
+        return (~run.done) & (run.status == Status.OK) & (tries < method.max_steps)
 
-    def write_outputs(accepted, t, y, ynew, K, h, t_new, i_out, y_out, interp):
-        """Fill the output rows whose times fall in this accepted step."""
+    def body(run):
+        return _solve_step(method, fun, check, t_out, tf, hmax, run)
 
-        def oc(st):
-            i, _ = st
-            ti = t_out[jnp.minimum(i, n_out - 1)]
-            if matlab:
-                inside = ti <= t_new
-            else:
-                inside = (ti > t) & (ti <= t_new)
-            return accepted & (i < n_out) & inside
-
-        def ob(st):
-            i, yo = st
-            ti = t_out[i]
-            yi = interp(ti)
-            return i + 1, yo.at[i].set(yi)
-
-        return jax.lax.while_loop(oc, ob, (i_out, y_out))
-
-    def body_matlab(c):
-        (t, y, k1, absh, nfail, comp, _done, i_out, y_out, n_acc, n_rej,
-         _status, t_last, rec_t, rec_h) = c  # fmt: skip
-        hmin = 16 * _eps(t)
-        first = nfail == 0
-        absh = jnp.where(first, jnp.minimum(hmax, jnp.maximum(hmin, absh)), absh)
-        stretch = first & (1.1 * absh >= jnp.abs(tf - t))
-        h = jnp.where(stretch, tf - t, absh)
-        absh = jnp.abs(h)
-        t_new = jnp.where(stretch, tf, t + h)
-        ynew, K = dopri_step(fun, t, y, k1, h, t_new)
-        h = t_new - t  # "purify h"
-        errwt = jnp.maximum(jnp.maximum(jnp.abs(y), jnp.abs(ynew)), threshold)
-        err = absh * jnp.max(jnp.abs(_err_vector(K)) / errwt)
-        failed = err > rtol  # NaN compares False: accepted, as in MATLAB
-        accepted = ~failed
-
-        # failure: shrink (no growth until the next success)
-        too_small = failed & (absh <= hmin)
-        absh_fail = jnp.where(
-            first,
-            jnp.maximum(hmin, absh * jnp.maximum(0.1, 0.8 * (rtol / err) ** pow_)),
-            jnp.maximum(hmin, 0.5 * absh),
-        )
-        # success: grow if no failure in this step
-        temp = 1.25 * (err / rtol) ** pow_
-        absh_ok = jnp.where(first, jnp.where(temp > 0.2, absh / temp, 5.0 * absh), absh)
-
-        def interp(ti):
-            return jnp.where(ti == t_new, ynew, ntrp45((ti - t) / h, y, K, h))
-
-        i_out, y_out = write_outputs(
-            accepted, t, y, ynew, K, h, t_new, i_out, y_out, interp
-        )
-        code = _state_code(ynew, err, check)
-        status = jnp.where(
-            too_small, Status.MAX_STEPS, jnp.where(accepted, code, Status.OK)
-        ).astype(jnp.int32)
-        rec_t, rec_h = _record(rec_t, rec_h, accepted, n_acc, t_new, h)
-        return (
-            jnp.where(accepted, t_new, t),
-            jnp.where(accepted, ynew, y),
-            jnp.where(accepted, K[6], k1),
-            jnp.where(accepted, absh_ok, absh_fail),
-            jnp.where(accepted, 0, nfail + 1).astype(jnp.int32),
-            comp,
-            accepted & stretch,
-            i_out,
-            y_out,
-            n_acc + accepted.astype(jnp.int32),
-            n_rej + failed.astype(jnp.int32),
-            status,
-            t_last,
-            rec_t,
-            rec_h,
-        )
-
-    fac = 0.38 ** (1 / 6)
-
-    def body_octave(c):
-        (t, y, k1, dt, nrej, comp, _done, i_out, y_out, n_acc, n_rej,
-         _status, t_last, rec_t, rec_h) = c  # fmt: skip
-        # [t_new, comp] = kahan(t_old, comp, dt)
-        yk = dt - comp
-        t_new = t + yk
-        comp = (t_new - t) - yk
-        ynew, K = dopri_step(fun, t, y, k1, dt, t_new)
-        yest = y + _comb(list(K), _B4, dt)
-        sc = jnp.maximum(atol, rtol * jnp.maximum(jnp.abs(ynew), jnp.abs(y)))
-        err = jnp.max(jnp.abs(ynew - yest) / sc)
-        accepted = err <= 1.0
-
-        def interp(ti):
-            return hermite_quartic((ti - t) / (t_new - t), y, ynew, K, t_new - t)
-
-        i_out2, y_out = write_outputs(
-            accepted, t, y, ynew, K, dt, t_new, i_out, y_out, interp
-        )
-        t_last = jnp.where(i_out2 > i_out, t_out[jnp.maximum(i_out2 - 1, 0)], t_last)
-        nrej = jnp.where(accepted, 0, nrej + 1).astype(jnp.int32)
-        t_old = jnp.where(accepted, t_new, t)
-        err_e = err + np.finfo(float).eps
-        dt = dt * jnp.minimum(1.5, jnp.maximum(0.8, fac * (1 / err_e) ** (1 / 6)))
-        dt = jnp.minimum(dt, hmax)
-        underflow = ~(dt > _eps(t_last))
-        dt = jnp.minimum(dt, tf - t_old)
-        code = jnp.where(
-            jnp.isfinite(err), _state_code(ynew, err, check), Status.NONFINITE
-        )
-        code = jnp.where(accepted | ~jnp.isfinite(err), code, Status.OK)
-        # Octave leaves the loop when dt underflows (warning) or errors after
-        # 5000 consecutive rejections; both are status 3 here.
-        fail3 = (nrej >= 5000) | (underflow & (t_old < tf))
-        status = jnp.where(code != 0, code, jnp.where(fail3, Status.MAX_STEPS, 0))
-        rec_t, rec_h = _record(rec_t, rec_h, accepted, n_acc, t_new, t_new - t)
-        return (
-            t_old,
-            jnp.where(accepted, ynew, y),
-            jnp.where(accepted, K[6], k1),
-            dt,
-            nrej,
-            comp,
-            t_old >= tf,
-            i_out2,
-            y_out,
-            n_acc + accepted.astype(jnp.int32),
-            n_rej + (~accepted).astype(jnp.int32),
-            status.astype(jnp.int32),
-            t_last,
-            rec_t,
-            rec_h,
-        )
-
-    out = jax.lax.while_loop(cond, body_matlab if matlab else body_octave, carry0)
-    t, done, status, n_acc, n_rej = out[0], out[6], out[11], out[9], out[10]
-    status = jnp.where((status == Status.OK) & ~done, Status.MAX_STEPS, status).astype(
-        jnp.int32
+    out = jax.lax.while_loop(cond, body, run0)
+    status = jnp.where(
+        (out.status == Status.OK) & ~out.done, Status.MAX_STEPS, out.status
     )
-    return DopriResult(out[8], status, n_acc, n_rej, t, out[13], out[14])
-
-
-def _state_code(ynew, err, check):
-    finite = jnp.all(jnp.isfinite(ynew)) & jnp.isfinite(err)
-    return jnp.where(finite, check(ynew), Status.NONFINITE).astype(jnp.int32)
-
-
-def _record(rec_t, rec_h, accepted, n_acc, t_new, h):
-    if rec_t.shape[0] == 0:
-        return rec_t, rec_h
-    idx = jnp.where(accepted & (n_acc < rec_t.shape[0]), n_acc, rec_t.shape[0])
-    return (
-        rec_t.at[idx].set(t_new, mode="drop"),
-        rec_h.at[idx].set(h, mode="drop"),
+    return DopriResult(
+        out.y_out, status.astype(i32), out.n_acc, out.n_rej, out.t, out.rec_t, out.rec_h
     )
-
-
-def _octave_start(fun, t0, x0, f0, atol, rtol, order=5):
-    """Octave's `starting_stepsize` (Hairer, Norsett & Wanner, II.4)."""
-
-    def norm(x):
-        return jnp.max(jnp.abs(x) / jnp.maximum(atol, rtol * jnp.abs(x)))
-
-    d0 = norm(x0)
-    d1 = norm(f0)
-    h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * (d0 / d1))
-    yh = fun(t0 + h0, x0 + h0 * f0)
-    d2 = (1 / h0) * norm(yh - f0)
-    dm = jnp.maximum(d1, d2)
-    h1 = jnp.where(
-        dm <= 1e-15,
-        jnp.maximum(1e-6, h0 * 1e-3),
-        (1e-2 / jnp.where(dm <= 1e-15, 1.0, dm)) ** (1 / (order + 1)),
-    )
-    return jnp.minimum(100 * h0, h1)
 
 
 # ---------------------------------------------------------------------------
 # the rotor
 
 
-class PhiForm(eqx.Module):
-    """The torsional field in the absolute angle: state (x, y, vx, vy, phi, phi_dot).
-
-    A thin wrapper: `f_phi(t, u) = f_twist(t, (x, y, vx, vy, phi - Omega t,
-    phi_dot - Omega))` with the last two derivatives mapped back
-    (d phi/dt = phi_dot, d phi_dot/dt = theta_ddot). `t` is global time, s.
-    """
-
-    model: Torsional
-
-    def __call__(self, t, u, c: Coefficients):
-        theta = u[4] - c.Omega * t
-        omega = u[5] - c.Omega
-        du = self.model(t, jnp.concatenate([u[:4], jnp.stack([theta, omega])]), c)
-        return jnp.concatenate([du[:4], jnp.stack([u[5], du[5]])])
-
-
-def classic_field(model: AbstractModel, method: Classic):
-    """The vector field `(t, u, c) -> du/dt` the method integrates."""
-    if isinstance(model, Torsional) and method.state_form == "phi":
-        return PhiForm(model)
-    return model
-
-
 class ClassicSolution(eqx.Module):
-    """Result of `classic_run` (SI units; leading batch axes from `classic_batch`).
+    """Result of `classic_run` or `classic_batch` (SI units; a leading batch
+    axis from `classic_batch`).
 
     Attributes:
         t: sample times m T of the kept revolutions, s, shape (n_keep,).
@@ -643,8 +520,11 @@ def classic_run(
     n_keep: int,
     method: Classic | None = None,
     points_per_rev: int = 1,
-) -> ClassicSolution | tuple[ClassicSolution, jax.Array, jax.Array]:
+) -> ClassicSolution | tuple[ClassicSolution, np.ndarray, np.ndarray]:
     """One run under the emulated `ode45`: integrate 0..n_rev T, sample at t = m T.
+
+    The sweep's program on two lanes (`rubjax._methods.run_point_on_lanes`),
+    so a run gives the bits a batch or a sweep gives its point.
 
     Args:
         model: `rubjax.Lateral(...)` or `rubjax.Torsional(...)` (any contact
@@ -653,56 +533,30 @@ def classic_run(
         y0: initial state in *twist* coordinates, shape (n_state,) (zeros =
             rest). Converted to phi form (phi = theta, phi_dot = Omega +
             omega at t = 0) when `method.state_form == "phi"`.
-        n_rev: revolutions integrated (static int); tf = n_rev T.
+        n_rev: revolutions integrated; tf = n_rev T.
         n_keep: Poincaré samples kept, at m = n_rev - n_keep + 1 .. n_rev.
         method: a `Classic`.
+        points_per_rev: with more than 1, the kept revolutions are also output
+            at that many equally spaced times each (MATLAB's interpolated
+            output at a finer `tspan`; the steps do not change), and
+            `(solution, orbit_t, orbit)` is returned.
 
     The output grid is MATLAB's `tspan = 0:T:n_rev*T`, so the initial step is
-    capped by T (`htspan`) and `hmax = 0.1 n_rev T`. With `points_per_rev`
-    > 1 the kept revolutions are also output at that many equally spaced
-    times each (MATLAB's interpolated output at a finer `tspan`; the steps do
-    not change), and `(solution, orbit_t, orbit)` is returned. Jittable; `jax.vmap`
-    over `c`, `y0` and `method`'s rtol/atol leaves.
+    capped by T (`htspan`) and `hmax = 0.1 n_rev T`. Concrete inputs only
+    (batches: `classic_batch`; one ODE inside `jit`: `dopri_solve`).
     """
     method = Classic() if method is None else method
-    field = classic_field(model, method)
-    T = model.period(c)
     ppr = int(points_per_rev)
-    k = jnp.arange(1, n_keep * ppr + 1)
-    t_out = (n_rev - n_keep) * T + k * (T / ppr)
-    y0 = jnp.asarray(y0, dtype=float)
-    phi = isinstance(field, PhiForm)
-    if phi:
-        y0 = y0.at[5].add(c.Omega)
-
-    def check(y):
-        # the model's own test: non-finite (1) or beyond 100 clearances (2)
-        return model.failure(y, c)
-
-    res = dopri_solve(
-        lambda t, u: field(t, u, c),
-        y0,
-        0.0,
-        n_rev * T,
-        t_out,
-        method,
-        htspan=T,
-        check=check,
+    r = run_point_on_lanes(
+        method, model, c, y0, n_rev=n_rev, n_keep=n_keep, dense=ppr > 1, n_sub=ppr
     )
-    ys = res.y_out
-    if phi:
-        ys = ys.at[:, 4].add(-c.Omega * t_out).at[:, 5].add(-c.Omega)
-    # the samples at t = m T are every ppr-th output (exactly m T when ppr = 1)
-    t_m = (jnp.arange(n_rev - n_keep + 1, n_rev + 1)) * T
-    sol = ClassicSolution(
-        t_m, ys[ppr - 1 :: ppr], res.status, res.n_accepted, res.n_rejected
-    )
-    return sol if ppr == 1 else (sol, t_out, ys)
-
-
-@eqx.filter_jit
-def _batch(model, coeffs, y0, n_rev, n_keep, method):
-    return jax.vmap(lambda c: classic_run(model, c, y0, n_rev, n_keep, method))(coeffs)
+    T = float(np.asarray(model.period(c)))
+    t_m = np.arange(n_rev - n_keep + 1, n_rev + 1) * T
+    sol = ClassicSolution(t_m, r["samples"], r["status"], r["accepted"], r["rejected"])
+    if ppr == 1:
+        return sol
+    k = np.arange(1, n_keep * ppr + 1)
+    return sol, (n_rev - n_keep) * T + k * (T / ppr), r["orbit"]
 
 
 def classic_batch(
@@ -711,30 +565,31 @@ def classic_batch(
     n_rev: int = 500,
     n_keep: int = 125,
     method: Classic | None = None,
+    y0=None,
 ) -> ClassicSolution:
-    """Many runs from rest in one compiled, vmapped program.
+    """Many runs on the lane engine (the sweep's program), from rest or `y0`.
 
     Args:
         model: the model (as for `classic_run`).
         coeffs_batched: `Coefficients` whose leaves all have one leading batch
-            axis of size B, e.g. `jax.vmap(params.coefficients)(s_values)` or
-            `params_batched.coefficients(s_values)` broadcast to (B,).
-        n_rev, n_keep: as for `classic_run` (static).
+            axis of size B, e.g. `params.coefficients(s_values)`.
+        n_rev, n_keep: as for `classic_run`.
         method: one `Classic` for the whole batch.
+        y0: initial states in twist coordinates (B, n_state); rest by default.
 
     Returns:
         A `ClassicSolution` with a leading axis B on every field: state
         (B, n_keep, n_state), status (B,), step counts (B,).
-
-    Under vmap every lane runs until the slowest has finished (masked), so
-    batch runs of similar cost together (e.g. by speed: the step count grows
-    like 1/s).
     """
     method = Classic() if method is None else method
     leaves = jax.tree_util.tree_leaves(coeffs_batched)
     B = max(np.shape(v)[0] if np.ndim(v) else 1 for v in leaves)
-    coeffs_batched = jax.tree_util.tree_map(
-        lambda v: jnp.broadcast_to(jnp.asarray(v, dtype=float), (B,)), coeffs_batched
+    coeffs = jax.tree_util.tree_map(
+        lambda v: np.broadcast_to(np.asarray(v, dtype=float), (B,)), coeffs_batched
     )
-    y0 = jnp.zeros(len(model.state_names))
-    return _batch(model, coeffs_batched, y0, int(n_rev), int(n_keep), method)
+    out = run_method(model, method, coeffs, n_rev=int(n_rev), n_keep=int(n_keep), y0=y0)
+    T = np.asarray(model.period(coeffs))
+    t = np.arange(n_rev - n_keep + 1, n_rev + 1)[None] * T[:, None]
+    return ClassicSolution(
+        t, out["samples"], out["status"], out["accepted"], out["rejected"]
+    )

@@ -7,7 +7,7 @@ import enum
 import jax.numpy as jnp
 from jaxtyping import Array, Int
 
-__all__ = ["Status", "first_failure"]
+__all__ = ["Status", "first_failure", "first_of"]
 
 
 class Status(enum.IntEnum):
@@ -46,3 +46,16 @@ def first_failure(codes: Int[Array, "n ..."]) -> Int[Array, "..."]:
     return jnp.take_along_axis(codes, jnp.argmax(failed, axis=0)[None], axis=0)[
         0
     ].astype(jnp.int32)
+
+
+def first_of(*codes: Int[Array, "..."]) -> Int[Array, "..."]:
+    """The first code that is not OK, elementwise, in the order given.
+
+    When several tests fire on one step (the model's failure test, the
+    controller's verdict, the step budget), the point ends with the first of
+    them: the lane engine's order of precedence.
+    """
+    out = jnp.asarray(codes[-1])
+    for c in reversed(codes[:-1]):
+        out = jnp.where(c != Status.OK, c, out)
+    return out.astype(jnp.int32)

@@ -13,12 +13,18 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from ._checks import check_int
+
 __all__ = [
     "DEFAULT_STEPS_PER_PERIOD",
     "STEP_MULTIPLE",
+    "fast_periods",
     "fixed_step_count",
     "fixed_steps_array",
     "is_traced",
+    "policy_steps",
+    "resolve_steps",
+    "steps_for_fast_periods",
 ]
 
 #: steps per period of the fastest natural mode: RK4 at 48 keeps the Poincaré
@@ -38,10 +44,25 @@ def is_traced(*values) -> bool:
     )
 
 
+def fast_periods(model, c):
+    """Periods of the fastest natural mode per forcing period, T / T_fast."""
+    return model.fastest_rate(c) * model.period(c) / (2.0 * math.pi)
+
+
 @eqx.filter_jit
 def _periods_per_fast_period(model, params, s):
-    c = model.coefficients(params, s)
-    return model.fastest_rate(c) * model.period(c) / (2.0 * math.pi)
+    return fast_periods(model, model.coefficients(params, s))
+
+
+@eqx.filter_jit
+def _fast_periods_of(model, coeffs):
+    return fast_periods(model, coeffs)
+
+
+def policy_steps(model, coeffs, steps_per_period: int = DEFAULT_STEPS_PER_PERIOD):
+    """The policy's steps per revolution from the model's coefficients (P,)."""
+    ratio = np.asarray(_fast_periods_of(model, coeffs))
+    return steps_for_fast_periods(ratio, steps_per_period)
 
 
 def fixed_steps_array(
@@ -62,9 +83,14 @@ def fixed_steps_array(
     ratio = np.asarray(
         _periods_per_fast_period(model, params, np.asarray(s, dtype=float))
     )
+    return steps_for_fast_periods(ratio, steps_per_period)
+
+
+def steps_for_fast_periods(ratio, steps_per_period: int) -> np.ndarray:
+    """The policy's count for `ratio` fast periods per revolution (NumPy)."""
     # A relative allowance, so that round-off in T / T_fast never adds a step
     # where the exact ratio is a whole number.
-    n = np.ceil(steps_per_period * ratio * (1.0 - 1e-12))
+    n = np.ceil(steps_per_period * np.asarray(ratio) * (1.0 - 1e-12))
     return (STEP_MULTIPLE * np.ceil(n / STEP_MULTIPLE)).astype(np.int64)
 
 
@@ -97,3 +123,25 @@ def fixed_step_count(
     return int(
         np.max(fixed_steps_array(make_model(model), params, s, steps_per_period))
     )
+
+
+def resolve_steps(
+    model,
+    params,
+    s,
+    steps_per_rev: int | None,
+    steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
+    *,
+    multiple_of: int | None = None,
+) -> int:
+    """The fixed step count per revolution: the caller's, or the policy's.
+
+    The policy's count (the max over `s`) is raised to a multiple of
+    `multiple_of` when given, e.g. so that orbit points fall on steps.
+    """
+    if steps_per_rev is not None:
+        return check_int("steps_per_rev", steps_per_rev, minimum=1)
+    n = int(np.max(fixed_steps_array(model, params, s, steps_per_period)))
+    if multiple_of:
+        n = multiple_of * -(-n // multiple_of)
+    return n

@@ -22,13 +22,10 @@ import math
 import sys
 import time
 
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from . import _io
-from ._adaptive import AdaptiveStep, run_adaptive
 from ._checkpoint import ChunkStore
 from ._checks import (
     check_choice,
@@ -38,20 +35,18 @@ from ._checks import (
     check_step_budget,
     unknown_name_error,
 )
-from ._classic import Classic, classic_batch
-from ._engine import make_schedule, run_schedule
+from ._methods import AbstractMethod, AdaptiveStep, FixedStep, run_method
 from ._params import Params
 from ._results import SweepResult
-from ._solve import FixedStep
 from ._status import Status
 from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from ._vector_field import make_model, model_params
+from ._vector_field import make_model, model_params, point_coefficients
 
 __all__ = [
     "CHUNK_WORK",
     "SWEEPABLE",
     "Progress",
-    "point_coefficients",
+    "run_chunk_task",
     "sweep",
     "sweepable",
 ]
@@ -59,35 +54,10 @@ __all__ = [
 #: what `over` may name: the speed ratio and every numeric field of `Params`
 SWEEPABLE = ("s", *Params.NUMERIC)
 
-#: most lanes per device: past ~32, XLA:CPU's cost per lane-step stops falling
-#: while each loop iteration keeps getting longer (benchmarks/results/designs.md)
-MAX_LANES_PER_DEVICE = 32
-
-
-#: fewest lanes per device: XLA compiles different arithmetic for a size-1 lane
-#: axis, so a lone lane would differ from every other packing in the last bits;
-#: with at least two, results are bit-identical for any chunking and device count.
-MIN_LANES_PER_DEVICE = 2
-
-
-def _lane_count(work: np.ndarray, n_dev: int) -> int:
-    """Lanes for a chunk: enough that the packed queues are as short as its
-    longest point (which bounds the run time anyway), and no more, since every
-    extra lane makes each lockstep iteration slower."""
-    balanced = int(np.ceil(np.sum(work) / max(np.max(work), 1)))
-    per_dev = min(
-        MAX_LANES_PER_DEVICE, max(1, -(-balanced // n_dev)), -(-len(work) // n_dev)
-    )
-    return n_dev * max(MIN_LANES_PER_DEVICE, per_dev)
-
-
 #: a chunk's work when `chunk_size` is not given: fixed-step point-steps, about
 #: 30 s of run time at the fixed engine's ~150-200 ns per point-step (less
 #: with the adaptive engine). A chunk is the unit of checkpoints.
 CHUNK_WORK = 2e8
-
-#: orbit points per revolution recorded for `sweep(..., dense=...)`
-DENSE_POINTS_PER_REV = 64
 
 #: the default `chunk_size`: None cuts chunks by expected work (`CHUNK_WORK`)
 DEFAULT_CHUNK = None
@@ -157,21 +127,6 @@ def _grid(over: dict, valid: tuple[str, ...]):
         names.append(name)
         values.append(check_grid(name, vals))
     return tuple(names), tuple(values)
-
-
-@eqx.filter_jit
-def _coefficients_jit(model, params, s):
-    c = model.coefficients(params, s)
-    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, s.shape), c)
-
-
-def point_coefficients(model, params, s: np.ndarray):
-    """Coefficients of every grid point, (P,) per field, as NumPy arrays.
-
-    One compiled program for all of them: computed eagerly, each of the
-    dozens of small operations would compile a program of its own.
-    """
-    return jax.device_get(_coefficients_jit(model, params, jnp.asarray(s)))
 
 
 def _n_devices(requested: int | None, n_lanes_min: int) -> int:
@@ -320,102 +275,39 @@ def _chunk_task(plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, d
     )
 
 
-def _run_fixed(task: ChunkTask, on_fraction=None):
-    """A chunk of points (or of whole continuation chains) on the fixed-step engine.
+#: tries per lane per compiled call: ~0.1-0.5 s each, so progress is
+#: reported often at little cost
+SEGMENT_TRIES = 4096
 
-    Returns `(samples, status, final)` for the task's points, in order;
-    `on_fraction(points_done, fraction_of_work)` is called between segments.
+
+def run_chunk_task(task: ChunkTask, on_fraction=None):
+    """Run one chunk on the lane engine: in this process, or on a cluster worker.
+
+    Returns `(samples, status, final, dense)` for the task's points, in order,
+    `dense` mapping the task's local indices of `dense_points` to their
+    orbits; `on_fraction(points_done, fraction_of_work)` is called between
+    segments.
     """
-    n_steps, chains = task.n_steps, task.chains
-    work = task.n_rev * n_steps
-    n_dev = _n_devices(task.devices, len(chains) if chains else len(n_steps))
-    if chains is None:
-        n_lanes = _lane_count(work, n_dev)
-    else:
-        n_lanes = n_dev * max(MIN_LANES_PER_DEVICE, -(-len(chains) // n_dev))
-    sched = make_schedule(n_steps, task.n_rev, n_lanes, chains=chains)
+    n_points = len(task.n_steps)
 
-    def on_segment(points_done, blocks_done, total):
+    def on_segment(points_done, n_total, iterations, expected):
         if on_fraction is not None:
-            on_fraction(points_done, blocks_done / max(total, 1))
+            on_fraction(points_done, min(iterations / expected, 0.999))
 
-    # About 40 progress updates per chunk, each a few thousand blocks at most.
-    seg = max(1, min(-(-sched.n_blocks // 40), 5_000))
-    return run_schedule(
-        task.model,
-        task.method.solver,
-        sched,
-        task.coeffs,
-        n_steps,
-        n_rev=task.n_rev,
-        n_keep=task.n_keep,
-        y0=np.zeros((n_lanes, task.model.n_state)),
-        carry_state=chains is not None,
-        n_devices=n_dev,
-        segment_blocks=seg,
-        on_segment=on_segment,
-    )
-
-
-def _run_classic(task: ChunkTask, on_fraction=None):
-    """A chunk under the emulated ode45: one vmapped program over its points."""
-    if task.chains is not None:
-        raise ValueError(
-            "method=Classic(...) runs every point from rest: use "
-            "mode='independent' (continuation needs FixedStep or AdaptiveStep)"
-        )
-    sol = classic_batch(task.model, task.coeffs, task.n_rev, task.n_keep, task.method)
-    samples = np.asarray(sol.state)
-    if on_fraction is not None:
-        on_fraction(len(task.n_steps), 1.0)
-    return samples, np.asarray(sol.status, dtype=np.int32), samples[:, -1].copy()
-
-
-#: loop iterations (one try on every lane) per compiled call of the adaptive
-#: engine: ~0.1-0.5 s each, so progress is reported often at little cost
-ADAPTIVE_SEGMENT_ITERS = 4096
-
-
-def _run_adaptive(task: ChunkTask, on_fraction=None):
-    """A chunk on the per-lane adaptive engine (`rubjax/_adaptive.py`).
-
-    Returns `(samples, status, final, dense)`, `dense` mapping the task's
-    local indices of `dense_points` to their orbits.
-    """
-    chains = task.chains
-    n_dev = _n_devices(task.devices, len(chains) if chains else len(task.n_steps))
-
-    def on_segment(points_done, n_points, iterations):
-        if on_fraction is not None:
-            on_fraction(points_done, points_done / max(n_points, 1))
-
-    out = run_adaptive(
+    out = run_method(
         task.model,
         task.method,
         task.coeffs,
         n_rev=task.n_rev,
         n_keep=task.n_keep,
-        chains=chains,
-        n_devices=n_dev,
+        n_steps=task.n_steps,
+        chains=task.chains,
         dense_points=task.dense_points,
-        n_sub=DENSE_POINTS_PER_REV,
-        segment_iters=ADAPTIVE_SEGMENT_ITERS,
+        n_devices=_n_devices(task.devices, len(task.chains or range(n_points))),
+        segment_tries=SEGMENT_TRIES,
         on_segment=on_segment,
     )
     return out["samples"], out["status"], out["final"], out["dense"]
-
-
-#: how each integration method runs a chunk of a sweep
-_CHUNK_RUNNERS = {
-    AdaptiveStep: _run_adaptive,
-    FixedStep: _run_fixed,
-    Classic: _run_classic,
-}
-
-
-def run_chunk_task(task: ChunkTask, on_fraction=None):
-    """Run one chunk: in this process, or as a task on a cluster worker."""
-    return _CHUNK_RUNNERS[type(task.method)](task, on_fraction)
 
 
 def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
@@ -512,6 +404,15 @@ def _cluster(client):
                 dask_client.cluster.close()
 
 
+def _lane_method(method, model) -> None:
+    """Refuse a method that does not run on the lane engine."""
+    if not isinstance(method, AbstractMethod) or method.lane_parts(model) is None:
+        raise TypeError(
+            "sweep's 'method' must be AdaptiveStep(...) or FixedStep(...) or "
+            f"Classic(...) (the methods on the lane engine), got {method!r}"
+        )
+
+
 def _check_options(mode, direction, n_rev, n_keep, chunk_size, method, progress):
     check_choice("mode", mode, ("independent", "continuation"))
     check_choice("direction", direction, ("up", "down"))
@@ -519,9 +420,7 @@ def _check_options(mode, direction, n_rev, n_keep, chunk_size, method, progress)
     n_keep = check_int("n_keep", n_keep, minimum=1, maximum=n_rev)
     if chunk_size is not None:
         chunk_size = check_int("chunk_size", chunk_size, minimum=1)
-    if type(method) not in _CHUNK_RUNNERS:
-        allowed = " or ".join(f"{t.__name__}(...)" for t in _CHUNK_RUNNERS)
-        raise TypeError(f"sweep's 'method' must be {allowed}, got {method!r}")
+    _lane_method(method, None)
     if not isinstance(progress, bool | Progress):
         raise TypeError(
             f"'progress' must be True, False or a Progress, got {progress!r}"

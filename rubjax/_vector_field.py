@@ -55,7 +55,9 @@ import json
 from typing import Any, ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int, PyTree
 
 from ._checks import check_choice
@@ -74,6 +76,7 @@ __all__ = [
     "contact_forces",
     "make_model",
     "model_params",
+    "point_coefficients",
 ]
 
 EQUATIONS = ("printed", "consistent")
@@ -406,6 +409,21 @@ def model_params(model: AbstractModel, params):
             f"got {type(params).__name__}"
         )
     return params
+
+
+@eqx.filter_jit
+def _coefficients_jit(model, params, s):
+    c = model.coefficients(params, s)
+    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, s.shape), c)
+
+
+def point_coefficients(model: AbstractModel, params, s) -> PyTree[np.ndarray]:
+    """The model's coefficients at every point, leaves shaped like `s` (NumPy).
+
+    One compiled program for all of them: computed eagerly, each of the
+    dozens of small operations would compile a program of its own.
+    """
+    return jax.device_get(_coefficients_jit(model, params, jnp.asarray(s, float)))
 
 
 class ModelKey:

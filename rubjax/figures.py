@@ -20,8 +20,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import _io
-from ._adaptive import AdaptiveStep
 from ._chaos.classify import classify
+from ._methods import AdaptiveStep
 from ._params import Params
 from ._results import SweepResult
 from ._solve import Solution, simulate

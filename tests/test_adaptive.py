@@ -1,4 +1,4 @@
-"""The lane-packed adaptive engine (`rubjax._adaptive`).
+"""The adaptive method on the lane engine (`rubjax._lanes`, `rubjax._methods`).
 
 * per-lane acceptance: a batch gives each point the bits it gets alone;
 * exact sampling instants: steps end exactly on t = m T (a clock model that
@@ -34,17 +34,14 @@ import pytest
 import rubjax
 import rubjax as rj
 from rubjax import Status
-from rubjax._adaptive import (
-    PAIRS,
-    AdaptiveStep,
-    adaptive_lane_count,
-    adaptive_step,
-    estimate_cost,
-    run_adaptive,
-    simulate_point,
-)
-from rubjax._sweep import point_coefficients
-from rubjax._vector_field import AbstractModel, make_model
+from rubjax._controller import PIController
+from rubjax._methods import AdaptiveStep, adaptive_cost, run_method, run_point_on_lanes
+from rubjax._schedule import lane_count
+from rubjax._stepper import EmbeddedPair, PairState
+from rubjax._vector_field import AbstractModel, make_model, point_coefficients
+
+#: the pairs and the diffrax solvers whose tableaux they take
+PAIRS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 
 N_KEEP = 4
 N_REV = 30
@@ -66,7 +63,7 @@ def _run(model, coeffs, **kw):
     kw.setdefault("n_keep", N_KEEP)
     kw.setdefault("n_lanes", 4)
     method = kw.pop("method", METHOD)
-    return run_adaptive(model, method, coeffs, **kw)
+    return run_method(model, method, coeffs, **kw)
 
 
 def _take(coeffs, idx):
@@ -175,8 +172,8 @@ class Clock(AbstractModel):
 def clock_runs():
     T = np.array([1.0, 0.3, 2.7])
     c = dict(T=T)
-    plain = run_adaptive(Clock(), METHOD, c, n_rev=6, n_keep=N_KEEP, n_lanes=4)
-    dense = run_adaptive(
+    plain = run_method(Clock(), METHOD, c, n_rev=6, n_keep=N_KEEP, n_lanes=4)
+    dense = run_method(
         Clock(), METHOD, c, n_rev=6, n_keep=N_KEEP, n_lanes=4, dense_points=[1], n_sub=8
     )
     return T, plain, dense
@@ -214,12 +211,12 @@ def test_results_do_not_depend_on_the_lane_count(lateral, batch):
 
 
 def test_single_point_path_matches_the_batch(lateral, batch):
-    """`simulate_point` (2 lanes, one idle) gives a sweep's bits."""
+    """`run_point_on_lanes` (2 lanes, one idle) gives a sweep's bits."""
     c, _, r = batch
     for p in (0, 2):
-        one = simulate_point(
-            lateral,
+        one = run_point_on_lanes(
             METHOD,
+            lateral,
             jax.tree_util.tree_map(lambda a, p=p: a[p], c),
             n_rev=N_REV,
             n_keep=N_KEEP,
@@ -232,7 +229,7 @@ def test_segments_give_the_same_bits(lateral, batch):
     c, y0, r = batch
     calls = []
     seg = _run(
-        lateral, c, y0=y0, segment_iters=500, on_segment=lambda *a: calls.append(a)
+        lateral, c, y0=y0, segment_tries=500, on_segment=lambda *a: calls.append(a)
     )
     _assert_same(seg, r)
     assert len(calls) > 3 and calls[-1][0] == len(y0)
@@ -244,9 +241,8 @@ def test_results_do_not_depend_on_the_device_count(tmp_path):
         f"""
         import numpy as np
         import rubjax
-        from rubjax._adaptive import AdaptiveStep, run_adaptive
-        from rubjax._sweep import point_coefficients
-        from rubjax._vector_field import make_model
+        from rubjax._methods import AdaptiveStep, run_method
+        from rubjax._vector_field import make_model, point_coefficients
         import jax
         assert len(jax.devices()) == 2
         m = make_model("lateral")
@@ -254,7 +250,7 @@ def test_results_do_not_depend_on_the_device_count(tmp_path):
         meth = AdaptiveStep(pair="tsit5", rtol=5e-7, atol=5e-7)
         out = {{}}
         for nd in (1, 2):
-            r = run_adaptive(m, meth, c, n_rev=20, n_keep=2, n_devices=nd, n_lanes=4)
+            r = run_method(m, meth, c, n_rev=20, n_keep=2, n_devices=nd, n_lanes=4)
             for k in ("samples", "status", "accepted", "rejected", "final"):
                 out[f"{{k}}{{nd}}"] = r[k]
         np.savez(r"{tmp_path / "out.npz"}", **out)
@@ -297,16 +293,21 @@ def test_continuation_chains(lateral):
     )
 
 
+def _adaptive_lane_count(cost, n_devices):
+    chains = [[p] for p in range(len(cost))]
+    return lane_count(cost, n_devices, PIController.max_lanes_per_device, chains)
+
+
 def test_lane_count_choice():
     cost = np.array([100.0] + [10.0] * 50)
-    assert adaptive_lane_count(cost, 1) == 8
-    assert adaptive_lane_count(cost, 2) % 2 == 0
-    assert adaptive_lane_count(np.ones(3), 2) == 4  # 2 points on one device
-    assert adaptive_lane_count(np.ones(1000), 1) == 64
+    assert _adaptive_lane_count(cost, 1) == 8
+    assert _adaptive_lane_count(cost, 2) % 2 == 0
+    assert _adaptive_lane_count(np.ones(3), 2) == 4  # 2 points on one device
+    assert _adaptive_lane_count(np.ones(1000), 1) == 64
 
 
 def test_cost_estimate_orders_low_speeds_first(lateral):
-    cost = estimate_cost(lateral, _coeffs(lateral, [0.04, 1.0, 4.0]), 500)
+    cost = adaptive_cost(lateral, _coeffs(lateral, [0.04, 1.0, 4.0]), 500)
     assert cost[0] > cost[1] > cost[2]
 
 
@@ -332,7 +333,8 @@ def test_stages_equal_diffrax_step(lateral, pair):
     @jax.jit
     def ours(y):
         k0 = lateral(jnp.asarray(t0), y, c)
-        return adaptive_step(lateral, pair, t0, h, y, k0, c)
+        z1, zerr, state = EmbeddedPair(pair).step(lateral, c, t0, h, y, PairState(k0))
+        return z1, state.k0, zerr
 
     z1, k1, zerr = ours(y)
     np.testing.assert_allclose(z1, y1, rtol=1e-14, atol=1e-18)
@@ -404,11 +406,11 @@ def test_method_validation():
 def test_run_validation(lateral):
     c = _coeffs(lateral, [1.0, 2.0])
     with pytest.raises(ValueError, match="'y0'"):
-        run_adaptive(lateral, METHOD, c, n_rev=2, n_keep=1, y0=np.zeros((2, 3)))
+        run_method(lateral, METHOD, c, n_rev=2, n_keep=1, y0=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="'chains'"):
-        run_adaptive(lateral, METHOD, c, n_rev=2, n_keep=1, chains=[[0]])
+        run_method(lateral, METHOD, c, n_rev=2, n_keep=1, chains=[[0]])
     with pytest.raises(TypeError, match="'method'"):
-        run_adaptive(lateral, rubjax.Adaptive(), c, n_rev=2, n_keep=1)
+        run_method(lateral, rubjax.Adaptive(), c, n_rev=2, n_keep=1)
 
 
 def test_default_keeps_the_slow_speeds_periodic():

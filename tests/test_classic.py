@@ -57,6 +57,7 @@ from rubjax._classic import (
     hermite_quartic,
     ntrp45,
 )
+from rubjax._vector_field import point_coefficients
 
 
 def _osc(t, y):
@@ -311,15 +312,9 @@ def run():
 
     def _run(model, s, method, y0=None, params=None):
         params = rubjax.Params() if params is None else params
-        key = model
-        if key not in fns:
-            mdl = rubjax.make_model(model)
-            fns[key] = jax.jit(
-                lambda c, y0, m: classic_run(mdl, c, y0, N_REV, N_KEEP, m)
-            )
-        n = 6 if model == "torsional" else 4
-        y0 = jnp.zeros(n) if y0 is None else jnp.asarray(y0, float)
-        return fns[key](params.coefficients(s), y0, method)
+        mdl = fns.setdefault(model, rubjax.make_model(model))
+        y0 = np.zeros(mdl.n_state) if y0 is None else np.asarray(y0, float)
+        return classic_run(mdl, params.coefficients(s), y0, N_REV, N_KEEP, method)
 
     return _run
 
@@ -441,21 +436,21 @@ def test_bad_options():
 def test_simulate_sweep_and_cli_run_the_classic_method(tmp_path):
     """`simulate`, `sweep` and `rubjax simulate --method classic` run the same
     emulation as `classic_run` / `classic_batch`, and the files say which
-    method made them. The paths compute the coefficients in different
-    programs (last-bit differences, which a loose ode45 amplifies to ~1e-3),
-    so they are compared at a tight tolerance, rtol 1e-10: to 1e-7 of the
-    amplitude."""
+    method made them. All of them run the lane engine's program, so given the
+    same coefficients (the sweep's program computes them; an eager
+    `Params.coefficients` can differ in the last bit, which an adaptive
+    integrator amplifies through its accept/reject decisions) they agree to
+    well within the bound, 1e-7 of the amplitude at rtol 1e-10."""
     p, m = rubjax.Params(), Classic(rtol=1e-10, atol=1e-13)
     kw = dict(n_rev=30, n_keep=4)
     sol = rubjax.simulate(p, 1.4, method=m, **kw)
-    c = p.coefficients(1.4)
+    coeffs = point_coefficients(rubjax.Torsional(), p, np.array([1.4, 2.0]))
+    c = jax.tree_util.tree_map(lambda a: a[0], coeffs)
     ref = classic_run(rubjax.Torsional(), c, np.zeros(6), 30, 4, m)
     amp = np.max(np.abs(ref.state), axis=0)
     assert np.all(np.abs(np.asarray(sol.state) - ref.state) <= 1e-7 * amp)
     res = rubjax.sweep(over={"s": [1.4, 2.0]}, method=m, progress=False, **kw)
-    batch = classic_batch(
-        rubjax.Torsional(), p.coefficients(np.array([1.4, 2.0])), 30, 4, m
-    )
+    batch = classic_batch(rubjax.Torsional(), coeffs, 30, 4, m)
     amp = np.max(np.abs(batch.state), axis=(0, 1))
     assert np.all(np.abs(res.samples - np.asarray(batch.state)) <= 1e-7 * amp)
     assert res.meta["method"]["kind"] == "classic"

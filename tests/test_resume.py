@@ -237,9 +237,10 @@ def test_repeated_runs_are_bit_identical(reference):
 def test_lane_packing_does_not_change_the_bits(reference, monkeypatch):
     """Two lanes (three points queued on each), chunks of 2 points, and
     devices=1: bit-identical to the default packing."""
-    import rubjax._sweep as sweep_module
+    from rubjax._controller import ConstantSteps, PIController
 
-    monkeypatch.setattr(sweep_module, "MAX_LANES_PER_DEVICE", 2)
+    monkeypatch.setattr(ConstantSteps, "max_lanes_per_device", 2)
+    monkeypatch.setattr(PIController, "max_lanes_per_device", 2)
     _assert_identical(sweep(over=GRID, **KW), reference)
     monkeypatch.undo()
     _assert_identical(sweep(over=GRID, chunk_size=2, **KW), reference)

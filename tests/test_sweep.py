@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._engine import UNROLL, make_schedule
+from rubjax._controller.constant import UNROLL, ConstantSteps
+from rubjax._schedule import make_layout, predicted_iterations
 from rubjax._stepper.rk4 import TableauRK4
 
 
@@ -131,14 +132,17 @@ def test_continuation_starts_from_the_previous_point():
 
 def test_schedule_balances_work_and_keeps_every_point():
     n_steps = np.array([3696, 40, 40, 40, 80, 80, 160, 1000])
-    sched = make_schedule(n_steps, 10, 3)
-    pts = sched.queue[sched.queue >= 0]
+    layout = make_layout([[p] for p in range(8)], 10 * n_steps, 1, {})
+    pts = layout.queue[layout.queue >= 0]
     assert sorted(pts.tolist()) == list(range(len(n_steps)))
     # A block is the shortest revolution: 40 steps, in iterations of UNROLL steps.
-    assert sched.block == 40 // UNROLL
-    blocks = -(-(10 * n_steps // UNROLL) // sched.block)
-    # The costliest point is alone on its lane and sets the length.
-    assert sched.n_blocks == blocks.max()
+    ctrl = ConstantSteps().for_points(n_steps, np.ones(8, int), ())
+    assert (ctrl.block, ctrl.unroll) == (40 // UNROLL, UNROLL)
+    blocks = -(-(10 * n_steps // UNROLL) // ctrl.block)
+    # The costliest point is alone on its lane and sets the length (and one
+    # more iteration finds every lane idle).
+    iters = predicted_iterations(10 * n_steps / (ctrl.block * UNROLL), layout, 3)
+    assert iters == blocks.max() + 1
 
 
 def test_results_round_trip(lateral_sweep, tmp_path):

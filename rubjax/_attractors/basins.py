@@ -3,9 +3,13 @@
 `basins(params, s, x0=(lo, hi), y0=(lo, hi), grid=N)` starts the model from
 every (x0[j], y0[i]) on an N x N grid, the rest of the state at rest and
 t = 0, runs `n_rev` periods and keeps the last `n_keep` Poincaré samples (the
-paper's protocol: 500 and 125). All N^2 runs are one compiled program
-(`_run_starts`, `jax.vmap` over `fixed_step_revs`), kept behind that one
-function so that it can move onto the lane engine later.
+paper's protocol: 500 and 125). The starts run on the lane engine
+(`rubjax._lanes`, fixed RK4 steps as in `simulate`), in chunks of
+`CHUNK_STARTS`, and keep only what identification needs (the
+`rubjax._recorder.Periods` recorder: the largest differences between samples
+k = 1 .. max_period revolutions apart, the last max_period samples and the
+largest |x|, |y|), so memory does not grow with the run's length and a map of
+any size runs in bounded memory.
 
 Identification. A start's period is the smallest k <= `max_period` for which
 its samples repeat after k periods to `tol` of the grid's response amplitude
@@ -25,58 +29,69 @@ attractor of the reference that this grid does not reach keeps its row, with
 fraction 0).
 
 Each periodic attractor's Floquet multipliers come from Newton shooting
-(`rubjax._attractors.shooting.newton_shoot`) started on its last sample, with the same
-model, contact law and step count as the runs.
+(`rubjax._attractors.shooting.newton_shoot`) started on its last sample, with
+the same model, contact law and step count as the runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._solve import FixedStep, fixed_step_revs, resolve_steps
-from .._stepper.rk4 import RK4
-from .._steps import DEFAULT_STEPS_PER_PERIOD
-from .._vector_field import make_model, model_params
+from .._lanes import run_lanes
+from .._methods import FixedStep
+from .._recorder.periods import Periods
+from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from .._vector_field import make_model, model_params, point_coefficients
 from .shooting import classify_multipliers, newton_shoot, sorted_eigvals
 
 __all__ = ["BasinResult", "basins"]
 
-_SOLVER = RK4()
+#: starts per lane-engine call: progress between chunks, and buffers of a few
+#: megabytes whatever the grid
+CHUNK_STARTS = 8192
 
 
-@eqx.filter_jit
-def _run_starts(model, c, U, n_steps: int, n_trans: int, n_keep: int):
-    """Every start of `U` (B, n_state) for n_trans + n_keep periods, batched.
+def _run_starts(
+    model, c, U, n_steps: int, n_rev: int, n_keep: int, max_period, on_chunk
+):
+    """Every start of `U` (B, n_state) on the lane engine, chunk by chunk.
 
-    Returns the kept period-end states (B, n_keep, n_state) and a `Status` per
-    start (B,). The one place where the batch runs (vmap today; the lane
-    engine later).
+    Returns the `Periods` recorder's outputs and each start's `status` and
+    `final` state, in start order (NumPy).
     """
-    T = model.period(c)
-
-    def one(u0):
-        y, ends0, _ = fixed_step_revs(model, _SOLVER, c, u0, T, n_steps, n_trans, False)
-        _, ends, _ = fixed_step_revs(model, _SOLVER, c, y, T, n_steps, n_keep, False)
-        return ends, jnp.concatenate([ends0, ends])
-
-    ends, every = jax.vmap(one)(U)
-    status = jax.vmap(lambda e: _first_failure(model, e, c))(every)
-    return ends, status
-
-
-def _first_failure(model, ends, c):
-    from .._status import first_failure
-
-    return first_failure(model.failure(ends.T, c))
+    B = U.shape[0]
+    parts = FixedStep().lane_parts(model)
+    recorder = Periods(max_period=max_period)
+    out: dict[str, list] = {}
+    for lo in range(0, B, CHUNK_STARTS):
+        hi = min(B, lo + CHUNK_STARTS)
+        coeffs = jax.tree_util.tree_map(
+            lambda a, n=hi - lo: np.broadcast_to(np.asarray(a, float), (n,)), c
+        )
+        r = run_lanes(
+            parts.model,
+            parts.stepper,
+            parts.controller,
+            coeffs,
+            n_steps=n_steps,
+            n_rev=n_rev,
+            n_keep=n_keep,
+            recorders=(recorder,),
+            y0=U[lo:hi],
+        )
+        for k in ("lag_diff", "last", "amplitude", "status", "final"):
+            out.setdefault(k, []).append(r[k])
+        on_chunk(hi, B)
+    return {k: np.concatenate(v) for k, v in out.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,13 +245,13 @@ class BasinResult:
 # identification
 
 
-def _period(xy, atol: float, max_period: int) -> int:
-    for k in range(1, max_period + 1):
-        if xy.shape[0] <= k:
-            break
-        if np.max(np.abs(xy[k:] - xy[:-k])) < atol:
-            return k
-    return 0
+def _periods(lag_diff, atol: float, n_keep: int) -> np.ndarray:
+    """Each start's period: the smallest lag k (k < n_keep) whose samples k
+    revolutions apart all agree to `atol`; 0 if none (B,)."""
+    K = lag_diff.shape[1]
+    lags = np.arange(1, K + 1)
+    ok = (lag_diff < atol) & (lags < n_keep)[None]
+    return np.where(ok.any(axis=1), lags[np.argmax(ok, axis=1)], 0)
 
 
 def _canonical(pts):
@@ -245,57 +260,80 @@ def _canonical(pts):
     return np.roll(pts, -i, axis=0)
 
 
-def _hausdorff(a, b) -> float:
-    d = np.max(np.abs(a[:, None, :] - b[None, :, :]), axis=-1)
-    return float(max(d.min(axis=1).max(), d.min(axis=0).max()))
+def _hausdorff(a, b) -> np.ndarray:
+    """Hausdorff distances in the max norm between point set `a` (k, 2) and
+    each of `b` (N, k, 2): (N,)."""
+    d = np.max(np.abs(a[None, :, None, :] - b[:, None, :, :]), axis=-1)
+    return np.maximum(d.min(axis=2).max(axis=1), d.min(axis=1).max(axis=1))
 
 
-def _classify(ends, status, tol, max_period, reference=None):
-    """Labels per start and the attractor table (period, points), canonical."""
-    B = ends.shape[0]
-    ok = status == 0
-    xy = ends[..., :2]
-    good = xy[ok]
-    amp = float(np.max(np.abs(good))) if good.size else 1.0
-    atol = tol * max(amp, 1e-300)
-    found: list[tuple[int, np.ndarray]] = []  # (period, canonical points (k, n))
-    which = np.full(B, -1)
-    for b in np.flatnonzero(ok):
-        k = _period(xy[b], atol, max_period)
-        if k == 0:
-            which[b] = -2
-            continue
-        pts = _canonical(ends[b, -k:])
-        for i, (kk, q) in enumerate(found):
-            if kk == k and _hausdorff(q[:, :2], pts[:, :2]) < atol:
-                which[b] = i
-                break
-        else:
-            found.append((k, pts))
-            which[b] = len(found) - 1
+def _found(last, periods, ok, atol):
+    """The attractors in order of their first start, and each start's index
+    into them (-1 failed, -2 not periodic).
+
+    A start reaches the first found attractor of its period within `atol`;
+    one that matches none founds the next: the starts are taken in order.
+    """
+    which = np.where(ok, np.where(periods > 0, -3, -2), -1)
+    found: list[tuple[int, np.ndarray]] = []
+    for k in np.unique(periods[ok & (periods > 0)]):
+        cands = np.flatnonzero(ok & (periods == k))
+        pts = last[cands, -int(k) :]
+        todo = np.ones(cands.size, bool)
+        while todo.any():
+            first = int(np.flatnonzero(todo)[0])
+            q = _canonical(pts[first])
+            near = todo & (_hausdorff(q[:, :2], pts[:, :, :2]) < atol)
+            which[cands[near]] = len(found)
+            found.append((int(k), q))
+            todo &= ~near
+    # the table's first-start order, as a start-by-start pass would build it
+    firsts = [int(np.flatnonzero(which == i)[0]) for i in range(len(found))]
+    order = np.argsort(firsts, kind="stable")
+    renumber = np.empty(len(found), np.int64)
+    renumber[order] = np.arange(len(found))
+    which = np.where(which >= 0, renumber[np.maximum(which, 0)], which)
+    return [found[i] for i in order], which
+
+
+def _with_reference(found, reference, atol):
+    """The table: the reference's periodic attractors first (their labels
+    kept, fraction 0 here if this grid does not reach them), then the new
+    ones in canonical order; and each found attractor's row."""
     keys = [(k, float(p[0, 0]), float(p[0, 1])) for k, p in found]
     order = sorted(range(len(found)), key=lambda i: keys[i])
     table: list[tuple[int, np.ndarray | None]] = []
-    new_index: dict[int, int] = {}
-    if reference is not None:
-        # the reference's periodic attractors keep their labels (fraction 0 here
-        # if this grid does not reach them); new ones follow in canonical order
-        for j, kr in enumerate(reference.periods):
-            if kr <= 0:
-                continue
-            q = reference.points[j, : int(kr)]
-            for i in order:
-                k, p = found[i]
-                if i not in new_index and k == kr:
-                    if _hausdorff(q[:, :2], p[:, :2]) < atol:
-                        new_index[i] = len(table)
-                        break
-            table.append((int(kr), q))
+    row: dict[int, int] = {}
+    for j, kr in enumerate([] if reference is None else reference.periods):
+        if kr <= 0:
+            continue
+        q = reference.points[j, : int(kr)]
+        for i in order:
+            k, p = found[i]
+            if (
+                i not in row
+                and k == kr
+                and _hausdorff(q[:, :2], p[None, :, :2])[0] < atol
+            ):
+                row[i] = len(table)
+                break
+        table.append((int(kr), q))
     for i in order:
-        if i not in new_index:
-            new_index[i] = len(table)
+        if i not in row:
+            row[i] = len(table)
             table.append(found[i])
-    labels = np.array([new_index.get(w, -1) if w >= 0 else w for w in which])
+    return table, row
+
+
+def _classify(runs, n_keep, tol, reference=None):
+    """Labels per start and the attractor table (period, points), canonical."""
+    ok = runs["status"] == 0
+    amp = float(np.max(runs["amplitude"][ok])) if ok.any() else 1.0
+    atol = tol * max(amp, 1e-300)
+    periods = _periods(runs["lag_diff"], atol, n_keep)
+    found, which = _found(runs["last"], periods, ok, atol)
+    table, row = _with_reference(found, reference, atol)
+    labels = np.array([row.get(w, -1) if w >= 0 else w for w in which])
     if np.any(labels == -2):
         table.append((0, None))
         labels[labels == -2] = len(table) - 1
@@ -324,6 +362,7 @@ def basins(
     max_period: int = 12,
     floquet: bool = True,
     reference: BasinResult | None = None,
+    progress: bool = False,
 ) -> BasinResult:
     """Which attractor each start on an N x N grid of displacements reaches.
 
@@ -350,6 +389,7 @@ def basins(
             Newton shooting (default True).
         reference: an earlier result whose labels to keep (same s and model);
             None (default) for canonical labels.
+        progress: print a line per chunk of starts to stderr (default False).
 
     Returns:
         A `BasinResult`: `labels` (N, N), the attractor table (`periods`,
@@ -374,10 +414,15 @@ def basins(
     U = np.zeros((grid * grid, mdl.n_state))
     U[:, 0], U[:, 1] = X.ravel(), Y.ravel()
     sv = jnp.asarray(float(s))
-    c = mdl.coefficients(params, sv)
-    ends, status = _run_starts(mdl, c, jnp.asarray(U), n_steps, n_rev - n_keep, n_keep)
-    ends, status = np.asarray(ends), np.asarray(status)
-    labels, table = _classify(ends, status, tol, max_period, reference)
+    c = point_coefficients(mdl, params, np.asarray([float(s)]))
+    c = jax.tree_util.tree_map(lambda a: a[0], c)
+
+    def on_chunk(done, total):
+        if progress:
+            print(f"basins: {done}/{total} starts", file=sys.stderr, flush=True)
+
+    runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, on_chunk)
+    labels, table = _classify(runs, n_keep, tol, reference)
     L = len(table)
     k_max = max([k for k, _ in table] + [1])
     points = np.full((L, k_max, mdl.n_state), np.nan)
@@ -425,7 +470,7 @@ def basins(
         points=points,
         max_modulus=modulus,
         stable=stable,
-        final=ends[:, -1].reshape(grid, grid, mdl.n_state),
+        final=runs["final"].reshape(grid, grid, mdl.n_state),
         s=float(s),
         state_names=tuple(mdl.state_names),
         meta=meta,

@@ -51,8 +51,8 @@ import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._solve import FixedStep, resolve_steps
-from .._steps import DEFAULT_STEPS_PER_PERIOD
+from .._methods import FixedStep
+from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import make_model, model_params
 from .shooting import (
     UNIT_TOL,

@@ -11,7 +11,7 @@ costs one k-revolution tangent (or cotangent) pass and one small linear solve,
 whatever the length of the transient was.
 
 The k-revolution map is the same fixed-step RK4 integration that `simulate`
-uses (`_solve.fixed_step_revs`), so the steady state found here is the one a
+uses (`rubjax._stepping.fixed_steps`), so the steady state found here is the one a
 long `simulate` run converges to, to the Newton tolerance.
 
 The Newton iteration runs on the scaled state `z = u / scale` (1 µm for
@@ -53,8 +53,11 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._checks import check_int, check_real
 from .._params import Params
-from .._solve import Solution, fixed_step_revs, resolve_steps
+from .._solve import Solution
 from .._stepper.rk4 import RK4
+from .._stepper.solver import SolverStepper
+from .._stepping import fixed_steps
+from .._steps import resolve_steps
 from .._vector_field import make_model, model_params
 
 __all__ = [
@@ -171,11 +174,12 @@ class PeriodicOrbit(eqx.Module):
 #: RK4, the same straight-line solver (and arithmetic) as `simulate`'s: with no
 #: stage loop it supports forward mode (Newton's and the fit's Jacobians) and
 #: reverse mode (`jax.grad` of `make_loss`) alike.
-_SOLVER = RK4()
+_STEPPER = SolverStepper(RK4())
 
 
 def _k_rev_map(model, c, u, n_steps: int, k: int, record: bool):
-    return fixed_step_revs(model, _SOLVER, c, u, model.period(c), n_steps, k, record)
+    y, _, ends, every = fixed_steps(model, _STEPPER, c, u, n_steps, k, record)
+    return y, ends, None if every is None else every[0]
 
 
 @eqx.filter_jit
@@ -394,9 +398,8 @@ def warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     (n_tail, n_state): a transient before Newton, and samples to read a
     period from.
     """
-    T = model.period(c)
-    y, _, _ = fixed_step_revs(model, _SOLVER, c, y0, T, n_steps, n_warm, False)
-    y, ends, _ = fixed_step_revs(model, _SOLVER, c, y, T, n_steps, n_tail, False)
+    y, _, _, _ = fixed_steps(model, _STEPPER, c, y0, n_steps, n_warm)
+    y, _, ends, _ = fixed_steps(model, _STEPPER, c, y, n_steps, n_tail)
     return y, ends
 
 

@@ -1,13 +1,13 @@
 """Lyapunov exponents from the tangent dynamics of the fixed-step RK4 map.
 
 The exponents are those of the map that the solvers actually iterate: the
-fixed-step RK4 step of `fixed_step_revs` (the same step count per revolution,
-the same time since the start of the revolution), differentiated in forward
-mode (`jax.jvp`, or `jax.linearize` for several tangents). The tangent
+fixed-step RK4 step of `simulate` and the fixed-step sweep (the same step
+count per revolution, the same time since the start of the revolution),
+differentiated in forward mode (`rubjax._stepper.Tangent`). The tangent
 vectors ride along with the state through every step and are renormalised
 once per revolution (period `model.period(c)`), in the scaled norm of
 `model.scales(c)` (1 µm, 1 µm * Omega2, ... for the rotor), so that metres and
-metres per second are weighed alike:
+metres per second are weighed alike (`rubjax._recorder.lyapunov`):
 
 * largest exponent: one tangent vector, lambda_1 = sum(log |v_m|) / (n_keep T)
   over the kept revolutions (the tangent runs over the transient too, which
@@ -32,34 +32,36 @@ identity, so this stage-wise derivative is the derivative of the fixed-step
 map almost everywhere, and it is the limit of the smooth law's tangent as the
 width -> 0 (docs/chaos.md measures both).
 
-Batched form. `lyapunov_points` runs many points in one compiled program in
-the component-major lane layout of the sweep engine, `(n_state, lanes)`.
-Points are packed onto the lanes longest-first (as the sweep engine packs
-them): each lane works through its queue of points, with each point's own
-step count per revolution (the policy's, as in `simulate` and `sweep`), and
-starts its next point as soon as one is done, so lanes never wait for the
-slowest point of the grid.
+Batched form. `lyapunov_points` runs many points on the lane engine
+(`rubjax._lanes`), as a sweep does: each point with its own step count per
+revolution (the policy's, as in `simulate` and `sweep`), a lane taking the
+next point as soon as it finishes one, so lanes never wait for the slowest
+point of the grid.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import heapq
 
-import diffrax
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, check_int, check_real
+from .._controller.constant import ConstantSteps
+from .._lanes import run_lanes
+from .._recorder.lyapunov import ESTIMATORS, Lyapunov
+from .._recorder.samples import Samples
+from .._schedule import lane_count
 from .._stepper.rk4 import RK4
+from .._stepper.solver import SolverStepper
+from .._stepper.tangent import Tangent
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from .._vector_field import make_model, model_params
+from .._vector_field import make_model, model_params, point_coefficients
 
-__all__ = ["LyapunovResult", "lyapunov", "lyapunov_points"]
+__all__ = ["LyapunovResult", "growth_rate", "lyapunov", "lyapunov_points"]
 
-#: lanes per chunk of `lyapunov_points` (the sweep engine's per-device optimum)
+#: most lanes of `lyapunov_points` (the fixed-step engine's per-device optimum)
 DEFAULT_LANES = 32
 
 
@@ -85,32 +87,6 @@ class LyapunovResult:
     n_steps: np.ndarray
 
 
-def _step_fn(model, solver, c, h):
-    """One fixed step from t0 = k h (time since the start of the revolution)."""
-    term = diffrax.ODETerm(model)
-
-    def step(k, y):
-        t0 = k * h
-        y1, _, _, _, _ = solver.step(term, t0, t0 + h, y, c, None, made_jump=False)
-        return y1
-
-    return step
-
-
-def _renormalise(V, scale, spectrum: bool):
-    """(V normalised, log growth) in the scaled norm; QR when `spectrum`."""
-    if not spectrum:
-        W = V / scale
-        nrm = jnp.sqrt(jnp.sum(W * W, axis=0))
-        return V / nrm, jnp.log(nrm)
-    W = V / scale[:, None]  # (n, m, *lanes)
-    Wl = jnp.moveaxis(jnp.moveaxis(W, 0, -1), 0, -1)  # (*lanes, n, m)
-    Q, R = jnp.linalg.qr(Wl)
-    logs = jnp.log(jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1)))  # (*lanes, m)
-    Q = jnp.moveaxis(jnp.moveaxis(Q, -1, 0), -1, 0)  # (n, m, *lanes)
-    return Q * scale[:, None], jnp.moveaxis(logs, -1, 0)
-
-
 def growth_rate(logs, estimator: str = "fit"):
     """Mean log growth per revolution from per-revolution logs (n, ...).
 
@@ -120,6 +96,8 @@ def growth_rate(logs, estimator: str = "fit"):
     is far less sensitive to the bounded oscillation of |v| that a
     complex or nearly degenerate pair of multipliers causes (see the module
     docstring), which dominates the end-point estimate at a periodic point.
+    The lane engine keeps the same fit as running sums
+    (`rubjax._recorder.lyapunov.fit_slope`).
     """
     n = logs.shape[0]
     if estimator == "endpoint" or n < 2:
@@ -128,191 +106,6 @@ def growth_rate(logs, estimator: str = "fit"):
     x = jnp.arange(n + 1.0) - n / 2.0
     x = x.reshape(-1, *([1] * (logs.ndim - 1)))
     return jnp.sum(x * cum, axis=0) / jnp.sum(x * x)
-
-
-def _initial_tangents(model, c, n_state: int, lanes: tuple, spectrum: bool):
-    scale = model.scales(c)
-    if spectrum:
-        eye = jnp.eye(n_state).reshape(n_state, n_state, *([1] * len(lanes)))
-        return eye * scale[:, None]
-    # A fixed, generic direction (not aligned with any coordinate axis).
-    w = jax.random.normal(jax.random.PRNGKey(0), (n_state,))
-    w = (w / jnp.linalg.norm(w)).reshape(n_state, *([1] * len(lanes)))
-    return jnp.broadcast_to(w * scale, (n_state, *lanes))
-
-
-def _lpt_queues(work: np.ndarray, n_lanes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Longest-processing-time-first packing of points onto lanes.
-
-    Returns `(queue (n_lanes, Q) point indices, -1 padded; qlen (n_lanes,))`.
-    """
-    heap = [(0, lane) for lane in range(n_lanes)]
-    lanes: list[list[int]] = [[] for _ in range(n_lanes)]
-    for p in np.argsort(-work, kind="stable"):
-        load, lane = heapq.heappop(heap)
-        lanes[lane].append(int(p))
-        heapq.heappush(heap, (load + int(work[p]), lane))
-    q = max(len(lane) for lane in lanes)
-    queue = np.full((n_lanes, q), -1, dtype=np.int64)
-    for i, lane in enumerate(lanes):
-        queue[i, : len(lane)] = lane
-    return queue, np.array([len(lane) for lane in lanes], dtype=np.int64)
-
-
-def _fit_slope(cum, S_c, S_xc, n, estimator: str):
-    """Slope per revolution from running sums of the accumulated log growth.
-
-    The points are (j, cum_j), j = 0..n, cum_0 = 0 (see `growth_rate`); `n`
-    may be traced (one count per lane).
-    """
-    n = jnp.asarray(n, dtype=float)
-    if estimator == "endpoint":
-        return cum / n
-    m = n + 1.0
-    sx = n * (n + 1) / 2.0
-    sxx = n * (n + 1) * (2 * n + 1) / 6.0
-    fit = (m * S_xc - sx * S_c) / (m * sxx - sx * sx)
-    return jnp.where(n >= 2, fit, cum / n)
-
-
-@eqx.filter_jit
-def _lyapunov_queue(
-    model,
-    solver,
-    coeffs,
-    n_steps,
-    y0s,
-    queue,
-    qlen,
-    n_revs,
-    n_keeps,
-    max_keep,
-    spectrum,
-    estimator,
-    block,
-):
-    """All points on `queue`'s lanes; each lane moves on when its point is done.
-
-    Every lane steps with its own point's step size; at its own revolution
-    ends it renormalises its tangents, records the kept samples and latches
-    its status; after `n_rev` revolutions it writes its point's results and
-    starts the next point of its queue (from that point's y0), so the lanes
-    stay busy until the queues run dry (the sweep engine's packing).
-    """
-    P = n_steps.shape[0]
-    n = model.n_state
-    L = queue.shape[0]
-    lane = jnp.arange(L)
-
-    def gather(p):
-        ps = jnp.clip(p, 0, P - 1)
-        return ps, jax.tree_util.tree_map(lambda a: a[ps], coeffs)
-
-    def fresh(p):
-        ps, c = gather(p)
-        return y0s[ps].T, _initial_tangents(model, c, n, (L,), spectrum)
-
-    p0 = jnp.where(qlen > 0, queue[:, 0], -1)
-    y, V = fresh(p0)
-    acc0 = jnp.zeros(V.shape[1:])
-    zi = jnp.zeros(L, dtype=jnp.int64)
-    carry = dict(
-        j=zi,
-        p=p0,
-        k=zi,
-        r=zi,
-        y=y,
-        V=V,
-        cum=acc0,
-        S_c=acc0,
-        S_xc=acc0,
-        st=zi.astype(jnp.int32),
-        lam=jnp.full((P, n) if spectrum else (P,), jnp.nan),
-        samples=jnp.full((P, max_keep, n), jnp.nan),
-        status=jnp.zeros(P, dtype=jnp.int32),
-        final=jnp.zeros((P, n)),
-    )
-
-    def body(ca):
-        ps, c = gather(ca["p"])
-        n_l = n_steps[ps]
-        n_rev, n_keep = n_revs[ps], n_keeps[ps]
-        n_trans = n_rev - n_keep
-        T = model.period(c)
-        step = _step_fn(model, solver, c, T / n_l)
-        active = ca["p"] >= 0
-
-        def one_step(_, inner):
-            y, V, k = inner
-            if spectrum:
-                y1, lin = jax.linearize(lambda u: step(k, u), y)
-                V1 = jax.vmap(lin, in_axes=1, out_axes=1)(V)
-            else:
-                y1, V1 = jax.jvp(lambda u: step(k, u), (y,), (V,))
-            return jnp.where(active, y1, y), jnp.where(active, V1, V), k + 1
-
-        # `block` divides every step count, so revolution ends fall on block
-        # ends and the bookkeeping below runs once per block, not per step.
-        y, V, k = jax.lax.fori_loop(0, block, one_step, (ca["y"], ca["V"], ca["k"]))
-        bnd = active & (k >= n_l)
-        scale = jax.lax.stop_gradient(model.scales(c))
-        if spectrum:
-            Vn, logs = jax.lax.cond(
-                jnp.any(bnd),
-                lambda V: _renormalise(V, scale, True),
-                lambda V: (V, jnp.zeros(V.shape[1:])),
-                V,
-            )
-        else:
-            Vn, logs = _renormalise(V, scale, False)
-        V = jnp.where(bnd, Vn, V)
-        r = jnp.where(bnd, ca["r"] + 1, ca["r"])
-        k = jnp.where(bnd, 0, k)
-        code = model.failure(y, c)
-        st = jnp.where(bnd & (ca["st"] == 0), code, ca["st"])
-        kept = bnd & (r > n_trans)
-        jj = r - n_trans  # 1 .. n_keep on kept revolution ends
-        cum = jnp.where(kept, ca["cum"] + logs, ca["cum"])
-        S_c = ca["S_c"] + jnp.where(kept, cum, 0.0)
-        S_xc = ca["S_xc"] + jnp.where(kept, jj * cum, 0.0)
-        drop = jnp.where(kept, ps, P)  # out of bounds: dropped
-        samples = (
-            ca["samples"]
-            .at[drop, jnp.clip(jj - 1, 0, max_keep - 1)]
-            .set(y.T, mode="drop")
-        )
-        done = bnd & (r >= n_rev)
-        lam_v = _fit_slope(cum, S_c, S_xc, n_keep, estimator) / T
-        lam_v = jnp.where(st == 0, lam_v, jnp.nan)
-        out = jnp.where(done, ps, P)
-        lam = ca["lam"].at[out].set(lam_v.T if spectrum else lam_v, mode="drop")
-        status = ca["status"].at[out].set(st, mode="drop")
-        final = ca["final"].at[out].set(y.T, mode="drop")
-        # Lanes that finished move on to the next point of their queue.
-        j = jnp.where(done, ca["j"] + 1, ca["j"])
-        nxt = jnp.where(j < qlen, queue[lane, jnp.clip(j, 0, queue.shape[1] - 1)], -1)
-        p = jnp.where(done, nxt, ca["p"])
-        y_new, V_new = fresh(p)
-        zero = jnp.zeros_like(cum)
-        return dict(
-            j=j,
-            p=p,
-            k=jnp.where(done, 0, k),
-            r=jnp.where(done, 0, r),
-            y=jnp.where(done, y_new, y),
-            V=jnp.where(done, V_new, V),
-            cum=jnp.where(done, zero, cum),
-            S_c=jnp.where(done, zero, S_c),
-            S_xc=jnp.where(done, zero, S_xc),
-            st=jnp.where(done, 0, st).astype(jnp.int32),
-            lam=lam,
-            samples=samples,
-            status=status,
-            final=final,
-        )
-
-    carry = jax.lax.while_loop(lambda ca: jnp.any(ca["p"] >= 0), body, carry)
-    return carry["lam"], carry["samples"], carry["status"], carry["final"]
 
 
 def lyapunov_points(
@@ -328,12 +121,12 @@ def lyapunov_points(
     lanes: int = DEFAULT_LANES,
     estimator: str = "fit",
 ) -> LyapunovResult:
-    """Lyapunov exponents of many points in one compiled program (the sweep's form).
+    """Lyapunov exponents of many points on the lane engine (the sweep's form).
 
     Args:
         model: a model instance.
         coeffs: the points' coefficients, a pytree whose leaves are (P,) arrays
-            (what `rubjax._sweep.point_coefficients` returns).
+            (what `rubjax._vector_field.point_coefficients` returns).
         n_steps: (P,) fixed steps per revolution of each point.
         n_rev, n_keep: revolutions integrated, and kept for the average and the
             samples (the tangent runs over all of them): ints, or (P,) arrays
@@ -342,7 +135,7 @@ def lyapunov_points(
         spectrum: the whole spectrum (QR) instead of the largest exponent.
         y0: (P, n_state) initial states (default rest; a continuation sweep
             passes each point's predecessor's final state).
-        solver: a stateless fixed-step diffrax solver (default `RK4()`).
+        solver: a fixed-step diffrax solver (default `RK4()`).
         lanes: most lanes (points side by side); fewer are used when the
             longest point bounds the run time anyway.
         estimator: "fit" (least-squares slope of the accumulated log growth,
@@ -352,51 +145,35 @@ def lyapunov_points(
         A `LyapunovResult` in the order of the points.
     """
     lanes = check_int("lanes", lanes, minimum=1)
-    check_choice("estimator", estimator, ("fit", "endpoint"))
-    solver = RK4() if solver is None else solver
+    check_choice("estimator", estimator, ESTIMATORS)
+    stepper = Tangent(SolverStepper(RK4() if solver is None else solver), spectrum)
     n_steps = np.asarray(n_steps, dtype=np.int64).ravel()
     P = n_steps.size
-    n_revs = np.broadcast_to(np.asarray(n_rev, dtype=np.int64), (P,))
-    n_keeps = np.broadcast_to(np.asarray(n_keep, dtype=np.int64), (P,))
-    if np.any(n_keeps < 1) or np.any(n_keeps > n_revs):
-        raise ValueError(
-            "'n_keep' must be at least 1 and at most 'n_rev' at every point, got "
-            f"n_rev={n_rev!r}, n_keep={n_keep!r}"
-        )
-    n = model.n_state
-    coeffs = jax.tree_util.tree_map(
+    coeffs = _broadcast(coeffs, P)
+    work = np.broadcast_to(np.asarray(n_rev), (P,)) * n_steps
+    n_lanes = min(lane_count(work, 1, lanes, [[p] for p in range(P)]), max(2, lanes))
+    out = run_lanes(
+        model,
+        stepper,
+        ConstantSteps(),
+        coeffs,
+        n_steps=n_steps,
+        n_rev=n_rev,
+        n_keep=n_keep,
+        recorders=(Samples(), Lyapunov(bool(spectrum), estimator)),
+        y0=y0,
+        n_lanes=n_lanes,
+    )
+    return LyapunovResult(
+        out["exponents"], out["samples"], out["status"], out["final"], n_steps.copy()
+    )
+
+
+def _broadcast(coeffs, P: int):
+    """Coefficient leaves broadcast to (P,) (NumPy)."""
+    return jax.tree_util.tree_map(
         lambda a: np.broadcast_to(np.asarray(a, dtype=float), (P,)), coeffs
     )
-    y0 = np.zeros((P, n)) if y0 is None else np.asarray(y0, dtype=float)
-    if y0.shape != (P, n):
-        raise ValueError(f"'y0' must have shape {(P, n)}, got {y0.shape}")
-    work = n_revs * n_steps
-    # Enough lanes that the queues are no longer than the longest point
-    # (which bounds the run time anyway), and no more: every lane makes each
-    # iteration slower (the sweep's rule, `_sweep._lane_count`).
-    balanced = int(np.ceil(np.sum(work) / max(int(np.max(work)), 1)))
-    lanes = max(1, min(lanes, P, balanced))
-    queue, qlen = _lpt_queues(work, lanes)
-    c = jax.tree_util.tree_map(jnp.asarray, coeffs)
-    out = _lyapunov_queue(
-        model,
-        solver,
-        c,
-        jnp.asarray(n_steps),
-        jnp.asarray(y0),
-        jnp.asarray(queue),
-        jnp.asarray(qlen),
-        jnp.asarray(n_revs),
-        jnp.asarray(n_keeps),
-        int(np.max(n_keeps)),
-        bool(spectrum),
-        estimator,
-        int(np.gcd.reduce(n_steps)),
-    )
-    lam, samples, status, final = (np.asarray(a) for a in out)
-    if spectrum:
-        lam = -np.sort(-lam, axis=-1)
-    return LyapunovResult(lam, samples, status, final, n_steps.copy())
 
 
 def lyapunov(
@@ -461,7 +238,7 @@ def lyapunov(
         n_steps = np.broadcast_to(
             fixed_steps_array(mdl, params, s_arr, steps_per_period), s_arr.shape
         )
-    coeffs = _point_coefficients(mdl, params, s_arr)
+    coeffs = point_coefficients(mdl, params, s_arr)
     if y0 is not None:
         y0 = np.broadcast_to(np.asarray(y0, dtype=float), (s_arr.size, mdl.n_state))
     res = lyapunov_points(
@@ -480,14 +257,3 @@ def lyapunov(
         return res
     out = res.exponents
     return (float(out[0]) if not spectrum else out[0]) if scalar else out
-
-
-@eqx.filter_jit
-def _coefficients_jit(model, params, s):
-    c = model.coefficients(params, s)
-    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, s.shape), c)
-
-
-def _point_coefficients(model, params, s):
-    """Coefficients of each speed, (P,) leaves (one compiled program)."""
-    return jax.device_get(_coefficients_jit(model, params, jnp.asarray(s)))

@@ -45,9 +45,11 @@ from jaxtyping import Array, Float
 
 from .. import _io
 from .._checks import check_int, check_real
+from .._methods import FixedStep
 from .._params import Coefficients, Params
-from .._solve import FixedStep, fixed_step_revs
 from .._stepper.rk4 import RK4
+from .._stepper.solver import SolverStepper
+from .._stepping import fixed_steps
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
 from .._vector_field import (
     AbstractModel,
@@ -410,18 +412,15 @@ def per_revolution(t, states):
 
 @eqx.filter_jit
 def _settle(model, c, y0, n_steps: int, n_rev: int):
-    y, _, _ = fixed_step_revs(
-        model, RK4(), c, y0, model.period(c), n_steps, n_rev, False
-    )
-    return y
+    return fixed_steps(model, SolverStepper(RK4()), c, y0, n_steps, n_rev)[0]
 
 
 @eqx.filter_jit
 def _ramp(model, c, y0, h, every: int, n_blocks: int):
     # Blocks of `every` steps of size h; the field is autonomous, so the
-    # block-relative time that fixed_step_revs passes is irrelevant.
-    _, ends, _ = fixed_step_revs(model, RK4(), c, y0, h * every, every, n_blocks, False)
-    return ends
+    # block-relative time of the steps is irrelevant.
+    stepper = SolverStepper(RK4())
+    return fixed_steps(model, stepper, c, y0, every, n_blocks, period=h * every)[2]
 
 
 def runup(

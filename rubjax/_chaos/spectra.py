@@ -13,34 +13,32 @@ a cos(2 pi f t) gives a peak of height a at f) is put on a common frequency
 grid by taking the largest amplitude in each grid cell (so peaks keep their
 height) and interpolating where the FFT bins are coarser than the grid.
 
-The batched run uses the lane layout of the sweep engine: points are sorted
-by their step counts and run in chunks of `lanes` points, each lane with its
-own step size; a chunk's revolution is as long as its slowest lane's, and
-finished lanes are masked. Chunks are grouped by step-count buckets (powers
-of two), so a sweep compiles a handful of programs at most.
+The runs are on the lane engine (`rubjax._lanes`), in two passes with the
+same fixed-step arithmetic as one run: the transient (a plain fixed-step
+sweep), then the kept revolutions from where it ended, recording x and y at
+every step (`rubjax._recorder.Dense`). The speeds are sorted by their step
+counts and run in chunks of `lanes` points, which bounds the memory the
+recorded orbits take.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
+import functools
 import sys
 import time
 from pathlib import Path
 
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._solve import FixedStep
-from .._status import first_failure
-from .._stepper.rk4 import RK4
+from .._lanes import run_lanes
+from .._methods import FixedStep
+from .._recorder.dense import Dense
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from .._vector_field import make_model
-from .lyapunov import _point_coefficients, _step_fn
+from .._vector_field import make_model, point_coefficients
 
 __all__ = ["WaterfallResult", "amplitude_spectrum", "waterfall"]
 
@@ -81,35 +79,32 @@ def _onto_grid(f, a, grid):
     return out
 
 
-@eqx.filter_jit
-def _orbit_chunk(model, solver, c, y0, n_lane, n_max: int, n_rev: int, n_keep: int):
-    """Run lanes from y0; record x, y at every step of the kept revolutions."""
-    T = model.period(c)
-    step = _step_fn(model, solver, c, T / n_lane)
+def _orbits(model, coeffs, n_steps, n_rev: int, n_keep: int):
+    """x, y at every step of the kept revolutions of each point, and a status.
 
-    def body(y, k):
-        y1 = step(k, y)
-        y = jnp.where(k < n_lane, y1, y)
-        return y, y[:2]
-
-    def quiet_rev(y, _):
-        y, _ = jax.lax.scan(body, y, jnp.arange(n_max))
-        return y, y
-
-    def kept_rev(y, _):
-        y, xy = jax.lax.scan(body, y, jnp.arange(n_max))
-        return y, (y, xy)
-
-    y, ends0 = jax.lax.scan(quiet_rev, y0, None, length=n_rev - n_keep)
-    y, (ends1, xy) = jax.lax.scan(kept_rev, y, None, length=n_keep)
-    ends = jnp.concatenate([ends0, ends1])
-    status = first_failure(model.failure(jnp.moveaxis(ends, 0, 1), c))
-    return status, xy  # xy: (n_keep, n_max, 2, lanes)
-
-
-def _bucket(n: int) -> int:
-    """Step counts are padded up to a power of two per chunk (few programs)."""
-    return 1 << max(3, math.ceil(math.log2(max(n, 1))))
+    Returns `(status (P,), {point: (n_keep * n_steps[point], 2)})`.
+    """
+    parts = FixedStep().lane_parts(model)
+    run = functools.partial(run_lanes, parts.model, parts.stepper, parts.controller)
+    status = np.zeros(len(n_steps), np.int32)
+    y = np.zeros((len(n_steps), model.n_state))
+    if n_rev > n_keep:
+        first = run(
+            coeffs, n_steps=n_steps, n_rev=n_rev - n_keep, n_keep=1, recorders=()
+        )
+        status, y = first["status"], first["final"]
+    dense = {p: int(n) for p, n in enumerate(n_steps)}
+    kept = run(
+        coeffs,
+        n_steps=n_steps,
+        n_rev=n_keep,
+        n_keep=n_keep,
+        recorders=(Dense(components=(0, 1)),),
+        y0=np.where(status[:, None] == 0, y, np.nan),
+        dense=dense,
+    )
+    status = np.where(status != 0, status, kept["status"])
+    return status, kept["dense"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,7 +201,7 @@ def waterfall(
     n_freq: int = 1024,
     pad: int = 4,
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
-    lanes: int = 8,
+    lanes: int = 32,
     progress: bool = False,
 ) -> WaterfallResult:
     """Spectra of x and y at every speed of a sweep (the waterfall's data).
@@ -226,7 +221,8 @@ def waterfall(
         pad: zero-padding factor of each FFT (default 4).
         steps_per_period: the fixed-step policy: RK4 steps per fastest
             natural period (default 48).
-        lanes: points run side by side in one compiled program (default 8).
+        lanes: points per chunk, run side by side (default 32); the recorded
+            orbits of a chunk are held at once.
         progress: print one line per chunk to stderr (default False).
 
     Returns:
@@ -246,7 +242,7 @@ def waterfall(
     n_steps = np.broadcast_to(
         fixed_steps_array(mdl, params, s, steps_per_period), s.shape
     ).astype(np.int64)
-    coeffs = _point_coefficients(mdl, params, s)
+    coeffs = point_coefficients(mdl, params, s)
     T = np.asarray(params.period(s), dtype=float)
     rot_hz = 1.0 / T
     nat = {
@@ -260,33 +256,19 @@ def waterfall(
     amp_x = np.full((s.size, n_freq), np.nan)
     amp_y = np.full((s.size, n_freq), np.nan)
     status = np.zeros(s.size, dtype=np.int32)
-    solver = RK4()
     order = np.argsort(-n_steps, kind="stable")
     t0 = time.perf_counter()
     for start in range(0, s.size, lanes):
         idx = order[start : start + lanes]
-        pad_idx = np.concatenate([idx, np.repeat(idx[-1:], lanes - idx.size)])
-        c = jax.tree_util.tree_map(lambda a, p=pad_idx: jnp.asarray(a[p]), coeffs)
-        st, xy = _orbit_chunk(
-            mdl,
-            solver,
-            c,
-            jnp.zeros((mdl.n_state, lanes)),
-            jnp.asarray(n_steps[pad_idx]),
-            _bucket(int(n_steps[idx].max())),
-            n_rev,
-            n_keep,
-        )
-        st, xy = np.asarray(st), np.asarray(xy)
+        c = jax.tree_util.tree_map(lambda a, i=idx: np.asarray(a)[i], coeffs)
+        st, orbits = _orbits(mdl, c, n_steps[idx], n_rev, n_keep)
         for j, p in enumerate(idx):
             status[p] = st[j]
             if st[j] != 0:
                 continue
-            n = int(n_steps[p])
-            dt = T[p] / n
+            dt = T[p] / n_steps[p]
             for comp, out in ((0, amp_x), (1, amp_y)):
-                series = xy[:, :n, comp, j].ravel()
-                f, a = amplitude_spectrum(series, dt, pad=pad)
+                f, a = amplitude_spectrum(orbits[j][:, comp], dt, pad=pad)
                 out[p] = _onto_grid(f, a, grid)
         if progress:
             print(

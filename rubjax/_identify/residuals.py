@@ -24,7 +24,7 @@ from .._checks import unknown_name_error
 from .._contact import Smooth
 from .._params import PARAM_RANGES, Params
 from .._program_cache import cached_jit, register_output
-from .._solve import resolve_steps
+from .._steps import resolve_steps
 from .._vector_field import AbstractModel, make_model
 
 if TYPE_CHECKING:

@@ -1,1 +1,25 @@
-"""Steppers: one step of a model on the lane layout (the lane engine's plug-ins)."""
+"""Steppers: one step of a model on the lane layout (the lane engine's plug-ins).
+
+* `SolverStepper`: any diffrax solver, its state threaded (RK4 by default);
+* `EmbeddedPair`: Tsit5, Dopri5 and ode45's pair as straight-line stages;
+* `Tangent`: any stepper with tangent vectors carried along (forward AD).
+"""
+
+from .base import AbstractStepper
+from .pair import EmbeddedPair, PairState, Tableau, stages
+from .rk4 import RK4, TableauRK4
+from .solver import SolverStepper
+from .tangent import Tangent, TangentState
+
+__all__ = [
+    "RK4",
+    "AbstractStepper",
+    "EmbeddedPair",
+    "PairState",
+    "SolverStepper",
+    "Tableau",
+    "TableauRK4",
+    "Tangent",
+    "TangentState",
+    "stages",
+]

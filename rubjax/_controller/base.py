@@ -1,0 +1,121 @@
+"""What a controller provides: how a lane advances towards its next instant.
+
+The lane engine (`rubjax._lanes`) asks every lane, once per loop iteration,
+to advance towards its next *instant*: the end of the current revolution
+(t = m T, a Poincaré sample) or, for a point whose orbit is recorded, the next
+of `nsub` equally spaced instants in the revolution. A controller decides how
+(how many steps, of what size, which tries to keep) and reports what happened
+in an `Event`; the engine does the rest (status, revolutions, samples, the
+queue). A stepper (`rubjax._stepper`) takes the steps.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+__all__ = ["AbstractController", "Event", "Target", "where_lanes"]
+
+
+class Target(eqx.Module):
+    """The instant each lane is heading for (lanes last).
+
+    The instant is the (sub + 1)-th of `nsub` equally spaced instants of
+    revolution `rev` (0-based, counted from the point's start); the last of
+    them is the revolution's end.
+    """
+
+    rev: Int[Array, " B"]
+    sub: Int[Array, " B"]
+    nsub: Int[Array, " B"]
+
+    @property
+    def last(self) -> Bool[Array, " B"]:
+        """Whether the instant is the end of the revolution."""
+        return self.sub + 1 >= self.nsub
+
+
+class Event(eqx.Module):
+    """What one advance of the lanes did (lanes last).
+
+    Attributes:
+        reached: the lane reached its target instant.
+        at: the state at that instant, `(n, B)` (valid where `reached`).
+        check: test `check_y` with the model's failure test.
+        check_y: the state to test, `(n, B)`.
+        code: the controller's own verdict (`Status`: a step that collapsed,
+            a step-size underflow); `Status.OK` otherwise.
+        accepted, rejected: tries kept and thrown away.
+    """
+
+    reached: Bool[Array, " B"]
+    at: Float[Array, "n B"]
+    check: Bool[Array, " B"]
+    check_y: Float[Array, "n B"]
+    code: Int[Array, " B"]
+    accepted: Int[Array, " B"]
+    rejected: Int[Array, " B"]
+
+
+class AbstractController(eqx.Module):
+    """How lanes step towards their instants (abstract; controllers are final).
+
+    A controller's settings are pytree leaves (arrays) where they are numbers,
+    so one compiled program serves every tolerance; what changes the program
+    (a flavour, a block length) is static.
+
+    Attributes (class variables):
+        max_lanes_per_device: most lanes per device worth running side by side.
+        check_every_step: whether the model's failure test runs on every
+            accepted state (else only at revolution ends).
+    """
+
+    max_lanes_per_device: eqx.AbstractClassVar[int]
+
+    @abc.abstractmethod
+    def init(
+        self, stepper, model, c, T, y, n_steps, n_rev
+    ) -> tuple[PyTree[Any], PyTree[Any]]:
+        """`(controller state, stepper state)` of lanes starting a point at
+        t = 0 from `y`; `T` the period, `n_steps` the fixed-step policy's
+        count per revolution and `n_rev` the revolutions of the point (B,)."""
+
+    @abc.abstractmethod
+    def advance(
+        self, stepper, model, c, T, y, state, step_state, target: Target
+    ) -> tuple[Float[Array, "n B"], PyTree[Any], PyTree[Any], Event]:
+        """Advance every lane towards `target`; `(y, state, step_state, event)`.
+
+        A lane that reaches its target at the end of a revolution restarts
+        its clock there (the field is T-periodic; controllers that keep a
+        global clock, as ode45 does, count on).
+        """
+
+    @abc.abstractmethod
+    def max_tries(self) -> Int[Array, ""]:
+        """The most tries per point (traced; beyond it `MAX_STEPS`)."""
+
+    @abc.abstractmethod
+    def tries_per_advance(self) -> int:
+        """Steps tried per lane in one advance (host int: segments, progress)."""
+
+    @abc.abstractmethod
+    def for_points(self, n_steps, nsub, recorders) -> AbstractController:
+        """The controller configured for a batch (host side, before compiling):
+        `n_steps` the policy's steps per revolution and `nsub` the instants
+        per kept revolution of each point (P,), and the recorders in use."""
+
+
+def where_lanes(mask: Bool[Array, " B"], new: PyTree, old: PyTree) -> PyTree:
+    """`new` where `mask`, else `old`, leaf by leaf; the lanes are each leaf's
+    last axis."""
+    return jax.tree_util.tree_map(
+        lambda a, b: jnp.where(mask.reshape((1,) * (jnp.ndim(a) - 1) + (-1,)), a, b),
+        new,
+        old,
+    )

@@ -1,0 +1,555 @@
+"""Integration methods: what a user picks, and what each is made of.
+
+A method is a small final class with its settings. It says which stepper and
+which controller the lane engine (`rubjax._lanes`) runs for it
+(`lane_parts`), how costly a point is expected to be (for the queue's
+order), and how it integrates one point for `simulate` (`run_point`):
+
+* `FixedStep`: a diffrax solver (RK4) under `ConstantSteps`; one point in
+  `lax.scan` (jit, vmap, grad);
+* `AdaptiveStep`: Tsit5 or Dopri5 stages under `PIController`; one point on
+  the lane engine (2 lanes);
+* `Classic` (`rubjax._classic`): ode45's Dormand-Prince under `Ode45`; one
+  point on the lane engine (2 lanes);
+* `Adaptive`: not on lanes; one point by `diffrax.diffeqsolve` (reference).
+
+`simulate(..., method=AdaptiveStep())` runs the same program as a sweep, on
+two lanes (the fewest that compile like any other packing), so it gives each
+point's samples bit for bit as a sweep does.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, ClassVar, NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import check_int, check_real
+from ._controller.base import AbstractController
+from ._controller.constant import ConstantSteps
+from ._controller.pi import PIController
+from ._lanes import run_lanes
+from ._recorder.dense import Dense
+from ._recorder.samples import Samples, StepCounts
+from ._schedule import MIN_LANES_PER_DEVICE
+from ._status import Status, first_failure
+from ._stepper.base import AbstractStepper
+from ._stepper.pair import TABLEAUX, EmbeddedPair
+from ._stepper.rk4 import RK4
+from ._stepper.solver import SolverStepper
+from ._stepping import fixed_steps
+from ._steps import DEFAULT_STEPS_PER_PERIOD, fast_periods, policy_steps
+
+__all__ = [
+    "DENSE_POINTS_PER_REV",
+    "AbstractMethod",
+    "Adaptive",
+    "AdaptiveStep",
+    "FixedStep",
+    "LaneParts",
+    "PointRun",
+    "revolution_status",
+    "run_method",
+    "run_point_on_lanes",
+]
+
+#: orbit points per revolution of `dense` runs on lanes (sweeps, `simulate`)
+DENSE_POINTS_PER_REV = 64
+
+#: the adaptive cost estimate: tries per revolution ~ COST_SCALE * sqrt(k), k
+#: the fast periods per revolution, fitted to Figure 3 (Tsit5, rtol = atol =
+#: 5e-7; both models measured 198 tries per revolution at s = 0.039 (k = 77),
+#: 161 at s = 0.14, 60 at s = 1, 21 at s = 4 (k = 0.75)). It only orders the
+#: queues and sizes the lane count: a poor estimate costs a little idling at
+#: the end, never a wrong result.
+COST_SCALE = 24.0
+
+
+class PointRun(NamedTuple):
+    """One point's run: sample times (n_keep,), states (n_keep, n), status,
+    and the orbit's times and states (None unless asked for)."""
+
+    t: Any
+    state: Any
+    status: Any
+    orbit_t: Any = None
+    orbit: Any = None
+
+
+class LaneParts(eqx.Module):
+    """What the lane engine runs for a method.
+
+    Attributes:
+        model: the vector field the lanes integrate (the model itself, or a
+            form of it, such as ode45's absolute angle).
+        stepper, controller: the plug-ins.
+        form: converts states to the lanes' form and back (`to_lanes(y,
+            coeffs)`, `from_lanes(y, t, coeffs)`), or None.
+        continuation: whether a point may start from the previous one's end.
+    """
+
+    model: eqx.Module
+    stepper: AbstractStepper
+    controller: AbstractController
+    form: Any = None
+    continuation: bool = eqx.field(default=True, static=True)
+
+    def to_lanes(self, y, coeffs):
+        return y if self.form is None else self.form.to_lanes(y, coeffs)
+
+    def from_lanes(self, y, t, coeffs):
+        return y if self.form is None else self.form.from_lanes(y, t, coeffs)
+
+
+@eqx.filter_jit
+def _fast_periods(model, coeffs):
+    return fast_periods(model, coeffs)
+
+
+def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
+    """Estimated tries per point (P,), from the fast periods per revolution."""
+    k = np.asarray(_fast_periods(model, coeffs))
+    return np.asarray(n_rev) * COST_SCALE * np.sqrt(np.maximum(k, 0.0))
+
+
+def unit_steps(coeffs) -> np.ndarray:
+    """One "step" per revolution at every point: the fixed-step count of a
+    method that takes no fixed steps (a placeholder the controllers ignore)."""
+    return np.ones(jax.tree_util.tree_leaves(coeffs)[0].shape[:1], np.int64)
+
+
+def revolution_status(model, ends, c):
+    """Status of a run from its once-per-revolution states `ends` (n_rev, n_state).
+
+    The code of the first failing revolution, as the lane engine ends a point
+    at it, so that `simulate` and `sweep` report the same status for a run.
+    """
+    return first_failure(model.failure(jnp.moveaxis(ends, 0, -1), c))
+
+
+class AbstractMethod(eqx.Module):
+    """An integration method (abstract; methods are final classes).
+
+    Attributes (class variable):
+        traceable: `run_point` can run inside `jit`/`vmap`/`grad`.
+    """
+
+    traceable: eqx.AbstractClassVar[bool]
+
+    @abc.abstractmethod
+    def to_dict(self) -> dict[str, object]:
+        """The method's settings as JSON-ready values (file metadata)."""
+
+    @abc.abstractmethod
+    def lane_parts(self, model) -> LaneParts | None:
+        """The lane engine's plug-ins for `model`; None if it does not run there."""
+
+    @abc.abstractmethod
+    def steps_per_rev(self, model, coeffs) -> np.ndarray:
+        """The fixed steps per revolution it takes at each point (P,); ones
+        for a method whose steps are not fixed (host side)."""
+
+    @abc.abstractmethod
+    def estimate_cost(self, model, coeffs, n_steps, n_rev) -> np.ndarray:
+        """Expected cost of each point (P,), in any unit: the queue's order."""
+
+    @abc.abstractmethod
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense) -> PointRun:
+        """One point from `y0` (`simulate`'s run); `n_steps` the policy's count."""
+
+
+def _times(model, coeffs, n_rev: int, n_keep: int, n_sub: int | None = None):
+    """Sample times (P, n_keep) of the kept revolutions, or with `n_sub` the
+    orbit's instants (P, n_keep n_sub), s."""
+    T = np.asarray(model.period(coeffs), dtype=float).reshape(-1, 1)
+    if n_sub is None:
+        return np.arange(n_rev - n_keep + 1, n_rev + 1)[None] * T
+    k = np.arange(1, n_keep * n_sub + 1)[None]
+    return (n_rev - n_keep) * T + k * (T / n_sub)
+
+
+def run_method(
+    model,
+    method: AbstractMethod,
+    coeffs,
+    *,
+    n_rev: int,
+    n_keep: int,
+    n_steps=None,
+    y0=None,
+    chains=None,
+    dense_points=(),
+    n_sub: int = DENSE_POINTS_PER_REV,
+    n_lanes: int | None = None,
+    n_devices: int = 1,
+    segment_tries: int | None = None,
+    on_segment=None,
+) -> dict:
+    """Every point of `coeffs` under `method` on the lane engine.
+
+    Args:
+        model, method: the model and a method that runs on lanes.
+        coeffs: the coefficients with a leading point axis (P,), NumPy leaves.
+        n_rev, n_keep: the protocol.
+        n_steps: fixed steps per revolution (P,); default
+            `method.steps_per_rev` (only `FixedStep` takes fixed steps).
+        y0: initial states (P, n_state), rest by default.
+        chains: continuation chains (see `rubjax._lanes.run_lanes`).
+        dense_points: points whose orbits are recorded at `n_sub` instants
+            per kept revolution.
+        n_lanes, n_devices, segment_tries, on_segment: as for `run_lanes`.
+
+    Returns:
+        dict with `samples (P, n_keep, n)`, `status (P,)`, `final (P, n)`,
+        `accepted (P,)`, `rejected (P,)`, `dense {point: (n_keep n_sub, n)}`,
+        `iterations`, `n_lanes`, `n_devices`; states in the model's own form.
+    """
+    parts = method.lane_parts(model) if isinstance(method, AbstractMethod) else None
+    if parts is None:
+        raise TypeError(
+            f"'method' must run on the lane engine (AdaptiveStep, FixedStep, "
+            f"Classic), got {method!r}"
+        )
+    if chains is not None and not parts.continuation:
+        raise ValueError(
+            f"method={type(method).__name__}(...) runs every point from rest: "
+            "use mode='independent'"
+        )
+    n_points = int(jax.tree_util.tree_leaves(coeffs)[0].shape[0])
+    if n_steps is None:
+        n_steps = method.steps_per_rev(model, coeffs)
+    y0 = np.zeros((n_points, model.n_state)) if y0 is None else np.asarray(y0, float)
+    if y0.shape != (n_points, model.n_state):
+        raise ValueError(
+            f"'y0' must have shape ({n_points}, {model.n_state}), got {y0.shape}"
+        )
+    dense = {int(p): int(n_sub) for p in dense_points}
+    out = run_lanes(
+        parts.model,
+        parts.stepper,
+        parts.controller,
+        coeffs,
+        n_steps=n_steps,
+        n_rev=n_rev,
+        n_keep=n_keep,
+        recorders=(Samples(), StepCounts(), Dense())
+        if dense
+        else (Samples(), StepCounts()),
+        y0=parts.to_lanes(y0, coeffs),
+        chains=chains,
+        cost=method.estimate_cost(model, coeffs, np.asarray(n_steps), n_rev),
+        n_lanes=n_lanes,
+        n_devices=n_devices,
+        dense=dense,
+        segment_tries=segment_tries,
+        on_segment=on_segment,
+    )
+    out["samples"] = parts.from_lanes(
+        out["samples"], _times(model, coeffs, n_rev, n_keep), coeffs
+    )
+    T = np.asarray(model.period(coeffs), dtype=float)
+    out["final"] = parts.from_lanes(out["final"], n_rev * T, coeffs)
+    orbits = {}
+    for p, orbit in out.get("dense", {}).items():
+        c_p = jax.tree_util.tree_map(lambda a, p=p: np.asarray(a)[p : p + 1], coeffs)
+        t = _times(model, c_p, n_rev, n_keep, n_sub)
+        orbits[p] = parts.from_lanes(orbit[None], t, c_p)[0]
+    out["dense"] = orbits
+    return out
+
+
+def run_point_on_lanes(
+    method, model, c, y0=None, *, n_rev, n_keep, dense=False, n_sub=DENSE_POINTS_PER_REV
+):
+    """One point on the lane engine, for `simulate`: the same bits as in a sweep.
+
+    Runs on 2 lanes (the second idle): a 1-lane XLA program can differ from
+    the vectorised one in the last bits (measured: up to 6e-3 of the
+    amplitude after 500 revolutions at s = 0.497, a point near a
+    bifurcation), while 2 lanes reproduce a many-lane, many-device sweep
+    sample for sample.
+
+    Returns:
+        dict with `samples (n_keep, n)`, `status`, `final (n,)`, `accepted`,
+        `rejected` and, if `dense`, `orbit (n_keep * n_sub, n)`.
+    """
+    coeffs = jax.tree_util.tree_map(lambda a: np.reshape(np.asarray(a, float), (1,)), c)
+    y = None if y0 is None else np.reshape(np.asarray(y0, float), (1, model.n_state))
+    r = run_method(
+        model,
+        method,
+        coeffs,
+        n_rev=n_rev,
+        n_keep=n_keep,
+        y0=y,
+        n_lanes=MIN_LANES_PER_DEVICE,
+        dense_points=(0,) if dense else (),
+        n_sub=n_sub,
+    )
+    out = {k: r[k][0] for k in ("samples", "status", "final", "accepted", "rejected")}
+    if dense:
+        out["orbit"] = r["dense"][0]
+    return out
+
+
+def _lane_point_run(method, model, c, y0, n_rev, n_keep, dense) -> PointRun:
+    """`run_point` of the methods that run on lanes."""
+    r = run_point_on_lanes(
+        method, model, c, y0, n_rev=n_rev, n_keep=n_keep, dense=dense
+    )
+    coeffs = jax.tree_util.tree_map(lambda a: np.reshape(np.asarray(a, float), (1,)), c)
+    t = _times(model, coeffs, n_rev, n_keep)[0]
+    if not dense:
+        return PointRun(t, r["samples"], r["status"])
+    orbit_t = _times(model, coeffs, n_rev, n_keep, DENSE_POINTS_PER_REV)[0]
+    return PointRun(t, r["samples"], r["status"], orbit_t, r["orbit"])
+
+
+class FixedStep(AbstractMethod):
+    """A diffrax solver with a fixed whole number of steps per revolution.
+
+    The step count per revolution is `ceil(steps_per_period * T / T_fast)`,
+    rounded up to a multiple of `STEP_MULTIPLE`, with T the revolution period
+    and T_fast = 2 pi / max(Omega2, sqrt(Kt/J)) the period of the fastest
+    natural mode (contact, or torsion for very stiff shafts). The default,
+    classic RK4 at 48 steps per fast period, keeps the Poincaré samples within
+    1e-3 of the response amplitude of a converged reference in periodic
+    regimes (measured at most 3e-4 at s = 1.4, 2.85, 3.85; docs/model.md,
+    tests/test_convergence.py). The stiffness jump of the switched law limits
+    the convergence order, so finer steps help irregularly.
+
+    Attributes:
+        solver: the diffrax solver (default `RK4()`), its state threaded.
+        steps_per_period: steps per period of the fastest natural mode.
+    """
+
+    solver: diffrax.AbstractSolver = RK4()
+    steps_per_period: int = eqx.field(default=DEFAULT_STEPS_PER_PERIOD, static=True)
+
+    traceable: ClassVar[bool] = True
+
+    def __check_init__(self):
+        check_int("steps_per_period", self.steps_per_period, minimum=4)
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "kind": "fixed_step",
+            "solver": type(self.solver).__name__,
+            "steps_per_period": self.steps_per_period,
+        }
+
+    def lane_parts(self, model) -> LaneParts:
+        return LaneParts(model, SolverStepper(self.solver), ConstantSteps())
+
+    def steps_per_rev(self, model, coeffs):
+        return policy_steps(model, coeffs, self.steps_per_period)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del model, coeffs
+        return np.asarray(n_rev) * np.asarray(n_steps)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        stepper = SolverStepper(self.solver)
+        n_trans = n_rev - n_keep
+        y, st, ends0, _ = fixed_steps(model, stepper, c, y0, n_steps, n_trans)
+        _, _, ends1, every = fixed_steps(
+            model, stepper, c, y, n_steps, n_keep, record=dense, state=st
+        )
+        T = model.period(c)
+        m = jnp.arange(n_rev - n_keep + 1, n_rev + 1)
+        status = revolution_status(model, jnp.concatenate([ends0, ends1]), c)
+        if not dense:
+            return PointRun(m * T, ends1, status)
+        k = jnp.arange(1, n_keep * n_steps + 1)
+        orbit_t = (n_trans * n_steps + k) * (T / n_steps)
+        return PointRun(m * T, ends1, status, orbit_t, every[0])
+
+
+def _positive(name, value, hi, *, lo_inclusive=False):
+    check_real(name, value, lo=0.0, hi=hi, lo_inclusive=lo_inclusive, hi_inclusive=True)
+
+
+class AdaptiveStep(AbstractMethod):
+    """Per-lane error-controlled steps of an embedded 5(4) pair (sweeps and runs).
+
+    The defaults (Tsit5, rtol 5e-7, atol 5e-10, PI 0.4/0.3): rtol 5e-7 is the
+    cheapest measured setting that meets the 1e-3 accuracy gate at all six
+    periodic points of Figure 3 for both models with a margin (worst 4.4e-4);
+    atol 5e-10 (5e-16 m on the 1 µm displacement scale) keeps the sub-
+    nanometre responses below s ~ 0.25 periodic where they are: at atol 5e-7
+    the step sequence, which differs from revolution to revolution, blurred
+    them into spurious scatter (16 extra non-periodic speeds in Figure 3;
+    docs/model.md). It costs about twice the tries at the low speeds.
+
+    Steps are clipped to end exactly on t = m T (and on the orbit's instants
+    of a recorded point), so the samples carry no interpolation error.
+
+    Attributes:
+        pair: "tsit5" (Tsitouras 5(4)) or "dopri5" (Dormand-Prince 5(4)).
+        rtol: relative tolerance, in (0, 0.1].
+        atol: absolute tolerance, dimensionless: it multiplies the model's
+            natural scales (`model.scales(c)`), as `Adaptive` does; in (0, 0.1].
+        max_steps: most tries (accepted + rejected) per point; beyond it the
+            point ends with `Status.MAX_STEPS`.
+        pcoeff, icoeff: PI coefficients of diffrax's `PIDController` rule:
+            `factor = safety * e^-(p+i)/k * e_prev^(p/k)` with k = 5 the error
+            order, e the RMS scaled error; accepted if e < 1.
+        safety, factormin, factormax: diffrax's clip of the step factor
+            (accepted: [1, factormax], rejected: [factormin, safety]).
+        h0_fraction: first trial step as a fraction of the fastest natural
+            period `2 pi / model.fastest_rate(c)`.
+    """
+
+    pair: str = eqx.field(default="tsit5", static=True)
+    rtol: float = eqx.field(default=5e-7, static=True)
+    atol: float = eqx.field(default=5e-10, static=True)
+    max_steps: int = eqx.field(default=10_000_000, static=True)
+    pcoeff: float = eqx.field(default=0.4, static=True)
+    icoeff: float = eqx.field(default=0.3, static=True)
+    safety: float = eqx.field(default=0.9, static=True)
+    factormin: float = eqx.field(default=0.2, static=True)
+    factormax: float = eqx.field(default=10.0, static=True)
+    h0_fraction: float = eqx.field(default=1 / 64, static=True)
+
+    traceable: ClassVar[bool] = False
+
+    #: the embedded pairs this method offers
+    PAIRS: ClassVar[tuple[str, ...]] = ("tsit5", "dopri5")
+
+    def __check_init__(self):
+        if self.pair not in self.PAIRS:
+            raise ValueError(f"'pair' must be one of {self.PAIRS}, got {self.pair!r}")
+        _positive("rtol", self.rtol, 0.1)
+        _positive("atol", self.atol, 0.1)
+        check_int("max_steps", self.max_steps, minimum=1, maximum=2**31 - 1)
+        _positive("pcoeff", self.pcoeff, 1.0, lo_inclusive=True)
+        _positive("icoeff", self.icoeff, 1.0)
+        _positive("safety", self.safety, 1.0)
+        _positive("factormin", self.factormin, 1.0)
+        check_real(
+            "factormax", self.factormax, lo=1.0, hi=100.0, lo_inclusive=True,
+            hi_inclusive=True,
+        )  # fmt: skip
+        _positive("h0_fraction", self.h0_fraction, 1.0)
+
+    def to_dict(self) -> dict[str, object]:
+        return dict(
+            kind="adaptive_step",
+            pair=self.pair,
+            rtol=self.rtol,
+            atol=self.atol,
+            max_steps=self.max_steps,
+            controller=dict(
+                rule="diffrax PIDController (PI)",
+                pcoeff=self.pcoeff,
+                icoeff=self.icoeff,
+                error_order=5,
+                safety=self.safety,
+                factormin=self.factormin,
+                factormax=self.factormax,
+            ),
+            h0_fraction=self.h0_fraction,
+            norm="rms(err / (atol * scales + rtol * max(|y0|, |y1|)))",
+            sampling="steps clipped to end exactly on t = m T",
+        )
+
+    def lane_parts(self, model) -> LaneParts:
+        controller = PIController.from_settings(
+            rtol=self.rtol,
+            atol=self.atol,
+            pcoeff=self.pcoeff,
+            icoeff=self.icoeff,
+            safety=self.safety,
+            factormin=self.factormin,
+            factormax=self.factormax,
+            h0_fraction=self.h0_fraction,
+            max_steps=self.max_steps,
+        )
+        return LaneParts(model, EmbeddedPair(self.pair), controller)
+
+    def steps_per_rev(self, model, coeffs):
+        return unit_steps(coeffs)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del n_steps
+        return adaptive_cost(model, coeffs, n_rev)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        del n_steps
+        return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
+
+
+assert set(AdaptiveStep.PAIRS) <= set(TABLEAUX)
+
+
+class Adaptive(AbstractMethod):
+    """`diffrax.diffeqsolve` with a PID step controller (reference solutions).
+
+    `atol` is dimensionless: it multiplies natural scales of the state (1 µm
+    for displacements, 1 µm * Omega2 for velocities, 1 µm / a for the twist,
+    and that * Omega2 for its rate), since the components differ by orders of
+    magnitude in SI units. It does not run on lanes (sweeps refuse it).
+    """
+
+    solver: diffrax.AbstractSolver = diffrax.Dopri8()
+    rtol: float = eqx.field(default=1e-9, static=True)
+    atol: float = eqx.field(default=1e-9, static=True)
+    max_steps: int = eqx.field(default=10_000_000, static=True)
+
+    traceable: ClassVar[bool] = True
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "kind": "adaptive",
+            "solver": type(self.solver).__name__,
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "max_steps": self.max_steps,
+        }
+
+    def lane_parts(self, model) -> None:
+        del model
+
+    def steps_per_rev(self, model, coeffs):
+        return unit_steps(coeffs)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del model, coeffs
+        return np.asarray(n_rev) * np.asarray(n_steps)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        T = model.period(c)
+        ts = jnp.arange(n_rev - n_keep + 1, n_rev + 1) * T
+        orbit_t, ts_all = None, ts
+        if dense:
+            k = jnp.arange(1, n_keep * n_steps + 1)
+            orbit_t = (n_rev - n_keep) * T + k * (T / n_steps)
+            ts_all = jnp.concatenate([ts, orbit_t])
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(model),
+            self.solver,
+            t0=0.0,
+            t1=n_rev * T,
+            dt0=T / n_steps,
+            y0=y0,
+            args=c,
+            saveat=diffrax.SaveAt(ts=ts_all),
+            stepsize_controller=diffrax.PIDController(
+                rtol=self.rtol, atol=self.atol * model.scales(c)
+            ),
+            max_steps=self.max_steps,
+            throw=False,
+        )
+        ys = sol.ys
+        status = jnp.where(
+            sol.result == diffrax.RESULTS.successful,
+            revolution_status(model, ys[:n_keep], c),
+            Status.MAX_STEPS,
+        )
+        orbit = ys[n_keep:] if dense else None
+        return PointRun(ts, ys[:n_keep], status, orbit_t, orbit)

@@ -1,0 +1,131 @@
+"""What a recorder provides: what the lane engine keeps of each point's run.
+
+A recorder owns some per-point output buffers and, if it needs one, a
+per-lane state. The engine calls `start` for the lanes that take a new point,
+and `record` in every iteration where some lane reached an instant or
+finished its point (under one `lax.cond`, so iterations without either pay
+nothing). `gather` puts its buffers back in point order on the host.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+__all__ = [
+    "AbstractRecorder",
+    "AbstractStatelessRecorder",
+    "Moment",
+    "Sizes",
+    "drop_index",
+    "gather_points",
+]
+
+
+class Sizes(eqx.Module):
+    """The shapes a recorder sizes its buffers by (host integers, static)."""
+
+    n_devices: int = eqx.field(static=True)
+    lanes: int = eqx.field(static=True)  # per device
+    points: int = eqx.field(static=True)  # padded points per device
+    dense: int = eqx.field(static=True)  # padded dense points per device
+    max_keep: int = eqx.field(static=True)  # the most kept revolutions of a point
+    max_nsub: int = eqx.field(static=True)  # the most dense instants per revolution
+    n_state: int = eqx.field(static=True)
+
+
+class Moment(eqx.Module):
+    """One iteration's news for the recorders (lanes last, B lanes).
+
+    Attributes:
+        pt: each lane's point (local index on its device), -1 when idle.
+        slot: the point's dense-orbit slot, -1 when its orbit is not recorded.
+        at: the state at the instant reached, or the failing state, `(n, B)`.
+        instant: the lane reached an instant (and did not fail there).
+        rev_end: ... and it is the end of a revolution.
+        kept: ... of a kept revolution; `sample` is its index among them.
+        dense: ... an instant of a recorded orbit; `dense_index` its index.
+        done: the lane finished its point (`code` its status).
+        T: the point's period, s; n_keep: its kept revolutions.
+        accepted, rejected: the point's tries so far.
+    """
+
+    pt: Int[Array, " B"]
+    slot: Int[Array, " B"]
+    at: Float[Array, "n B"]
+    instant: Bool[Array, " B"]
+    rev_end: Bool[Array, " B"]
+    kept: Bool[Array, " B"]
+    sample: Int[Array, " B"]
+    dense: Bool[Array, " B"]
+    dense_index: Int[Array, " B"]
+    done: Bool[Array, " B"]
+    code: Int[Array, " B"]
+    T: Float[Array, " B"]
+    n_keep: Int[Array, " B"]
+    accepted: Int[Array, " B"]
+    rejected: Int[Array, " B"]
+
+
+def drop_index(mask, index, size: int):
+    """`index` where `mask`, else out of bounds (`size`): a scatter with
+    `mode="drop"` then writes only the masked lanes."""
+    return jnp.where(mask, index, size)
+
+
+class AbstractRecorder(eqx.Module):
+    """Keeps part of each point's run (abstract; recorders are final).
+
+    Attributes (class variable):
+        needs_aligned_instants: the recorder changes the stepper's state at
+            instants (the Lyapunov tangents' renormalisation), so every
+            instant must fall on the end of an advance.
+    """
+
+    needs_aligned_instants: ClassVar[bool] = False
+
+    @abc.abstractmethod
+    def buffers(self, sizes: Sizes) -> dict[str, np.ndarray]:
+        """Initial output buffers, each with a leading device axis (host)."""
+
+    @abc.abstractmethod
+    def lane_state(self, sizes: Sizes) -> PyTree[Any]:
+        """Initial per-lane state (host arrays, leading device axis, lanes
+        last), or None."""
+
+    @abc.abstractmethod
+    def start(self, state, need, model, c, y, step_state):
+        """`(state, step_state)` for lanes taking a new point (`need`)."""
+
+    @abc.abstractmethod
+    def record(self, state, bufs: dict, m: Moment, step_state, model, c):
+        """`(state, bufs, step_state)` after an iteration's instants and ends."""
+
+    @abc.abstractmethod
+    def gather(self, bufs: dict, layout) -> dict[str, Any]:
+        """This recorder's outputs in point order (host arrays)."""
+
+
+def gather_points(buf: np.ndarray, layout, n_points: int) -> np.ndarray:
+    """A per-point buffer `(n_devices, Pd, ...)` back in point order `(P, ...)`."""
+    gidx = layout.gidx
+    mask = gidx >= 0
+    out = np.empty((n_points, *buf.shape[2:]), dtype=buf.dtype)
+    out[gidx[mask]] = np.asarray(buf)[mask]
+    return out
+
+
+class AbstractStatelessRecorder(AbstractRecorder):
+    """A recorder that keeps no per-lane state, only its output buffers."""
+
+    def lane_state(self, sizes):
+        del sizes
+
+    def start(self, state, need, model, c, y, step_state):
+        del need, model, c, y
+        return state, step_state

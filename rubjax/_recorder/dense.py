@@ -1,0 +1,42 @@
+"""Whole orbits of flagged points at `nsub` equally spaced instants per kept
+revolution (the steps end on them, or, for ode45, are interpolated there)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import numpy as np
+
+from .base import AbstractStatelessRecorder, drop_index
+
+__all__ = ["Dense"]
+
+
+class Dense(AbstractStatelessRecorder):
+    """The state at (n_rev - n_keep) T + k T / nsub, k = 1 .. n_keep nsub, of
+    each flagged point (`dense_points` of the engine), NaN where not reached.
+
+    Attributes:
+        components: the state components kept (None: all of them).
+    """
+
+    components: tuple[int, ...] | None = eqx.field(default=None, static=True)
+
+    def buffers(self, sizes):
+        width = sizes.n_state if self.components is None else len(self.components)
+        shape = (sizes.n_devices, sizes.dense, sizes.max_keep * sizes.max_nsub, width)
+        return {"dense": np.full(shape, np.nan)}
+
+    def record(self, state, bufs, m, step_state, model, c):
+        del model, c
+        at = m.at if self.components is None else m.at[np.asarray(self.components)]
+        slot = drop_index(m.dense, m.slot, bufs["dense"].shape[0])
+        new = bufs["dense"].at[slot, m.dense_index].set(at.T, mode="drop")
+        return state, {**bufs, "dense": new}, step_state
+
+    def gather(self, bufs, layout):
+        return {
+            "dense": {
+                p: np.asarray(bufs["dense"][d, f, : layout.dense_len[p]])
+                for p, (d, f) in layout.dense_where.items()
+            }
+        }

@@ -1,0 +1,58 @@
+"""Tangent vectors carried along a stepper's steps (forward-mode AD of a step).
+
+Lyapunov exponents and shooting sensitivities need the derivative of the
+discrete map that the engine iterates, not of the exact flow: each step is
+differentiated where it is taken (`jax.jvp`; `jax.linearize` with a `vmap`
+over several tangents), so the tangents are exactly those of the computed
+trajectory.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .base import AbstractStepper
+
+__all__ = ["Tangent", "TangentState"]
+
+
+class TangentState(eqx.Module):
+    """The wrapped stepper's state and the tangents, `(n, *lanes)` for one
+    vector or `(n, m, *lanes)` for m."""
+
+    inner: Any
+    V: jnp.ndarray
+
+
+class Tangent(AbstractStepper):
+    """`stepper` with tangent vectors riding along (the state's derivative).
+
+    Attributes:
+        stepper: the stepper differentiated (its own state is not).
+        spectrum: carry `(n, m, *lanes)` tangents (several directions) rather
+            than one `(n, *lanes)` vector.
+    """
+
+    stepper: AbstractStepper
+    spectrum: bool = eqx.field(default=False, static=True)
+
+    def init(self, model, c, t, h, y):
+        # The tangents themselves are set by whoever starts them (a recorder).
+        shape = (y.shape[0], *y.shape) if self.spectrum else y.shape
+        return TangentState(self.stepper.init(model, c, t, h, y), jnp.zeros(shape))
+
+    def step(self, model, c, t, h, y, state):
+        def f(u):
+            y1, err, inner = self.stepper.step(model, c, t, h, u, state.inner)
+            return y1, (err, inner)
+
+        if self.spectrum:
+            y1, lin, (err, inner) = jax.linearize(f, y, has_aux=True)
+            V1 = jax.vmap(lin, in_axes=1, out_axes=1)(state.V)
+        else:
+            y1, V1, (err, inner) = jax.jvp(f, (y,), (state.V,), has_aux=True)
+        return y1, err, TangentState(inner, V1)
