@@ -40,81 +40,55 @@ serialize it (`rubjax._program_cache`).
 
 from __future__ import annotations
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from .._stepper.rk4 import RK4
+from .._stepper import RK4, SolverStepper, Tangent, TangentState
+from .._stepping import fixed_steps
 
 __all__ = ["LaneOrbits", "lane_steps", "lane_warmup", "shoot_lanes"]
 
-_SOLVER = RK4()
+#: RK4 with tangents in (state, coefficients) riding along
+_STEPPER = SolverStepper(RK4())
 
 
-def lane_steps(model, c, y0, n_steps: int, n_total: int, record: bool, tangents=None):
-    """`n_total` fixed RK4 steps of `n_steps` per revolution, on lanes.
+def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=None):
+    """`n_revs` revolutions of `n_steps` fixed RK4 steps, on lanes.
 
     Args:
         model: the vector field; c: its coefficients, leaves broadcasting
             against (lanes,); y0: the state, (n_state, lanes).
-        n_steps: steps per revolution (static); n_total: steps in all (static).
+        n_steps: steps per revolution (static); n_revs: revolutions (static).
         record: also return the states after every step.
         tangents: None, or `(dy0, dc)`: D tangent directions of the start
             (D, n_state, lanes) and of the coefficients (the pytree of `c`
-            with a leading axis D, or None for none), carried along step by
-            step (the forward derivative of each step, batched over the D
-            directions, so JAX transforms one step rather than the loop).
+            with a leading axis D), carried along step by step
+            (`rubjax._stepper.Tangent`: the forward derivative of each step,
+            batched over the D directions, so JAX transforms one step rather
+            than the loop).
 
     Returns:
         `(y, dy, ys, dys)`: the final state (n_state, lanes) and its tangents
         (D, n_state, lanes); if `record`, the states after every step
-        (n_total, n_state, lanes) and their tangents (n_total, D, n_state,
-        lanes). Entries that were not asked for are None.
+        (n_revs * n_steps, n_state, lanes) and their tangents (.., D,
+        n_state, lanes). Entries that were not asked for are None.
     """
-    term = diffrax.ODETerm(model)
-
-    def step(i, y, c):
-        h = model.period(c) / n_steps
-        # Time since the start of the revolution keeps the phase Omega t exact.
-        t0 = (i % n_steps) * h
-        return _SOLVER.step(term, t0, t0 + h, y, c, None, made_jump=False)[0]
-
     if tangents is None:
-
-        def advance(i, carry):
-            return step(i, carry[0], c), None
-
-        carry = (y0, None)
-    else:
-        dy0, dc = tangents
-
-        def along(i, y, d, d_c):
-            if d_c is None:
-                return jax.jvp(lambda v: step(i, v, c), (y,), (d,))
-            return jax.jvp(lambda v, cc: step(i, v, cc), (y, c), (d, d_c))
-
-        def advance(i, carry):
-            y, dy = carry
-            return jax.vmap(
-                lambda d, d_c: along(i, y, d, d_c),
-                in_axes=(0, None if dc is None else 0),
-                out_axes=(None, 0),
-            )(dy, dc)
-
-        carry = (y0, dy0)
-
-    if record:
-
-        def body(carry, i):
-            carry = advance(i, carry)
-            return carry, carry
-
-        (y, dy), (ys, dys) = jax.lax.scan(body, carry, jnp.arange(n_total))
-        return y, dy, ys, dys
-    y, dy = jax.lax.fori_loop(0, n_total, advance, carry)
-    return y, dy, None, None
+        y, _, _, every = fixed_steps(model, _STEPPER, c, y0, n_steps, n_revs, record)
+        return y, None, None if every is None else every[0], None
+    dy0, dc = tangents
+    stepper = Tangent(_STEPPER, spectrum=True)
+    state = TangentState(None, jnp.moveaxis(dy0, 0, 1), dc)
+    y, state, _, every = fixed_steps(
+        model, stepper, c, y0, n_steps, n_revs, record, state=state
+    )
+    dy = jnp.moveaxis(state.V, 1, 0)
+    if not record:
+        return y, dy, None, None
+    ys, states = every
+    return y, dy, ys, jnp.moveaxis(states.V, 2, 1)
 
 
 @eqx.filter_jit
@@ -124,9 +98,9 @@ def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     Returns the final state (n_state, lanes) and the tail's revolution-end
     states (n_tail, n_state, lanes).
     """
-    y, _, _, _ = lane_steps(model, c, y0, n_steps, n_warm * n_steps, False)
-    y, _, ys, _ = lane_steps(model, c, y, n_steps, n_tail * n_steps, True)
-    return y, ys[n_steps - 1 :: n_steps]
+    y, _, _, _ = fixed_steps(model, _STEPPER, c, y0, n_steps, n_warm)
+    y, _, ends, _ = fixed_steps(model, _STEPPER, c, y, n_steps, n_tail)
+    return y, ends
 
 
 class LaneOrbits(eqx.Module):
@@ -273,7 +247,7 @@ def shoot_lanes(
 
     def evaluate(z):
         _, _, orbit, d_orbit = lane_steps(
-            model, c, z * scale, n_steps, n_total, True, (u_dirs, c_dirs)
+            model, c, z * scale, n_steps, k, True, (u_dirs, c_dirs)
         )
         return orbit[-1] / scale, d_orbit[-1, :n] / scale, (orbit, d_orbit)
 

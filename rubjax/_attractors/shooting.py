@@ -59,6 +59,7 @@ from .._stepper.solver import SolverStepper
 from .._stepping import fixed_steps
 from .._steps import resolve_steps
 from .._vector_field import make_model, model_params
+from .lanes import shoot_lanes
 
 __all__ = [
     "UNIT_TOL",
@@ -281,17 +282,17 @@ def newton_shoot(
     n_steps: int,
     k: int,
     *,
-    scale=None,
     rtol: float = 1e-10,
     atol: float = 1e-10,
     max_steps: int = 40,
 ):
-    """Concrete Newton shooting (a Python loop around `map_and_jacobian`).
+    """Concrete Newton shooting: one orbit on the lanes' Newton (`shoot_lanes`).
 
-    The same Newton iteration as `periodic_core` (full Newton on the scaled
-    state, step test |dz| <= atol + rtol |z|), but concrete and sharing its one
-    compiled program with continuation and the basin analysis, whose Jacobian
-    also gives the Floquet multipliers at the solution.
+    The same Newton iteration and forward tangents as the fit's orbits
+    (`rubjax._attractors.lanes`): full Newton on the scaled state with
+    optimistix's Cauchy test, the monodromy from the state tangents of the
+    last pass along the orbit (so the Floquet multipliers come at no extra
+    cost).
 
     Returns:
         `(u, ends, mono, residual, steps, ok)`: the state (SI, n), the k
@@ -299,36 +300,20 @@ def newton_shoot(
         max-norm residual |Phi_k(u) - u| / scale, the Newton steps taken and
         whether the iteration converged to a finite point with residual < 1e-6.
     """
-    if scale is None:
-        c = model.coefficients(params, jnp.asarray(s, dtype=float))
-        scale = model.scales(c)
-    scale = jnp.asarray(scale, dtype=float)
-    s = jnp.asarray(s, dtype=float)
-    z = jnp.asarray(u_guess, dtype=float) / scale
-    n = z.shape[0]
-    eye = np.eye(n)
-    done = False
-    steps = 0
-    while steps < max_steps:
-        steps += 1
-        phi, jac, _ = map_and_jacobian(model, params, s, "s", z, s, scale, n_steps, k)
-        r = np.asarray(phi - z)
-        a = np.asarray(jac)[:, :n] - eye
-        try:
-            dz = np.linalg.solve(a, -r)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(dz)):
-            break
-        z = z + dz
-        if np.max(np.abs(dz)) <= atol + rtol * float(np.max(np.abs(z))):
-            done = True
-            break
-    phi, jac, ends = map_and_jacobian(model, params, s, "s", z, s, scale, n_steps, k)
-    residual = float(np.max(np.abs(np.asarray(phi - z))))
-    u = np.asarray(z * scale)
-    ok = bool(done and residual < 1e-6 and np.all(np.isfinite(u)))
-    return u, np.asarray(ends), np.asarray(jac)[:, :n], residual, steps, ok
+    c = model.coefficients(params, jnp.asarray(s, dtype=float))
+    c = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (1,)), c)
+    u = jnp.asarray(u_guess, dtype=float)[:, None]
+    shot = shoot_lanes(
+        model, c, None, u, n_steps, k, rtol=rtol, atol=atol, max_steps=max_steps
+    )
+    return (
+        np.asarray(shot.state[:, 0]),
+        np.asarray(shot.samples[..., 0]),
+        np.asarray(shot.monodromy[0]),
+        float(shot.residual[0]),
+        int(shot.newton_steps[0]),
+        bool(shot.ok[0]),
+    )
 
 
 def periodic_core(

@@ -21,15 +21,22 @@ __all__ = ["Tangent", "TangentState"]
 
 
 class TangentState(eqx.Module):
-    """The wrapped stepper's state and the tangents, `(n, *lanes)` for one
-    vector or `(n, m, *lanes)` for m."""
+    """The wrapped stepper's state and the tangents: `V` is `(n, *lanes)` for
+    one vector or `(n, m, *lanes)` for m; `dc`, the coefficients' derivative
+    along each of the m directions (the pytree of `c` with a leading axis m),
+    or None when the coefficients are held fixed."""
 
     inner: Any
     V: jnp.ndarray
+    dc: Any = None
 
 
 class Tangent(AbstractStepper):
     """`stepper` with tangent vectors riding along (the state's derivative).
+
+    With coefficient directions (`TangentState.dc`) each tangent is the
+    derivative along a direction in (state, coefficients): a parameter's
+    sensitivity, carried step by step with the state's.
 
     Attributes:
         stepper: the stepper differentiated (its own state is not).
@@ -46,13 +53,23 @@ class Tangent(AbstractStepper):
         return TangentState(self.stepper.init(model, c, t, h, y), jnp.zeros(shape))
 
     def step(self, model, c, t, h, y, state):
-        def f(u):
-            y1, err, inner = self.stepper.step(model, c, t, h, u, state.inner)
+        def f(u, cc):
+            y1, err, inner = self.stepper.step(model, cc, t, h, u, state.inner)
             return y1, (err, inner)
 
-        if self.spectrum:
-            y1, lin, (err, inner) = jax.linearize(f, y, has_aux=True)
+        if state.dc is not None:
+            # One forward pass per direction in (state, coefficients).
+            def along(v, d):
+                return jax.jvp(f, (y, c), (v, d), has_aux=True)
+
+            y1, V1, (err, inner) = jax.vmap(
+                along, in_axes=(1, 0), out_axes=(None, 1, None)
+            )(state.V, state.dc)
+        elif self.spectrum:
+            y1, lin, (err, inner) = jax.linearize(lambda u: f(u, c), y, has_aux=True)
             V1 = jax.vmap(lin, in_axes=1, out_axes=1)(state.V)
         else:
-            y1, V1, (err, inner) = jax.jvp(f, (y,), (state.V,), has_aux=True)
-        return y1, err, TangentState(inner, V1)
+            y1, V1, (err, inner) = jax.jvp(
+                lambda u: f(u, c), (y,), (state.V,), has_aux=True
+            )
+        return y1, err, TangentState(inner, V1, state.dc)
