@@ -56,13 +56,10 @@ from ._controller.ode45 import (  # _B4: Octave's 4th-order weights, for the tes
     octave_try,
 )
 from ._methods import (
-    AbstractMethod,
+    AbstractStepControlMethod,
     LaneParts,
-    _lane_point_run,
-    adaptive_cost,
     run_method,
     run_point_on_lanes,
-    unit_steps,
 )
 from ._params import Coefficients, Params
 from ._status import Status
@@ -165,7 +162,7 @@ def classic_field(model: AbstractModel, method: Classic) -> AbstractModel:
     return model
 
 
-class Classic(AbstractMethod):
+class Classic(AbstractStepControlMethod):
     """MATLAB's (or Octave's) `ode45` at given tolerances, emulated in JAX.
 
     Attributes:
@@ -191,8 +188,6 @@ class Classic(AbstractMethod):
     flavor: str = eqx.field(default="matlab", static=True)
     max_steps: int = eqx.field(default=20_000_000, static=True)
     max_step: float | None = eqx.field(default=None, static=True)
-
-    traceable: ClassVar[bool] = False
 
     def __check_init__(self):
         check_choice("state_form", self.state_form, STATE_FORMS)
@@ -238,17 +233,6 @@ class Classic(AbstractMethod):
             # a phi-form state at the end of a run is not a start at t = 0
             continuation=False,
         )
-
-    def steps_per_rev(self, model, coeffs):
-        return unit_steps(coeffs)
-
-    def estimate_cost(self, model, coeffs, n_steps, n_rev):
-        del n_steps
-        return adaptive_cost(model, coeffs, n_rev)
-
-    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
-        del n_steps
-        return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
 
 
 # ---------------------------------------------------------------------------

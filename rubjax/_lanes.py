@@ -33,6 +33,7 @@ device: XLA compiles a lone lane differently).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Sequence
 
@@ -44,7 +45,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._controller.base import AbstractController, Target, where_lanes
-from ._recorder.base import AbstractRecorder, Moment, Sizes, drop_index, gather_points
+from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
 from ._schedule import Layout, lane_count, make_layout, predicted_iterations
 from ._status import Status, first_of
@@ -64,19 +65,43 @@ class Program(eqx.Module):
     recorders: tuple[AbstractRecorder, ...]
 
 
+class PointData(eqx.Module):
+    """A point's protocol, per point (Pd,) on a device or per lane (B,).
+
+    Attributes:
+        n_steps: the fixed-step policy's steps per revolution.
+        n_rev, n_trans: revolutions integrated, and before the kept ones.
+        nsub: instants per kept revolution (1: only its end).
+        slot: the dense-orbit slot, -1 when the orbit is not recorded.
+    """
+
+    n_steps: Int[Array, "..."]
+    n_rev: Int[Array, "..."]
+    n_trans: Int[Array, "..."]
+    nsub: Int[Array, "..."]
+    slot: Int[Array, "..."]
+
+
 class LaneData(eqx.Module):
     """One device's read-only inputs: its points and queue (Pd points, Qd chains)."""
 
     coeffs: PyTree[Float[Array, " Pd"]]
     y0: Float[Array, "Pd n"]
-    n_steps: Int[Array, " Pd"]
-    n_rev: Int[Array, " Pd"]
-    n_trans: Int[Array, " Pd"]
-    nsub: Int[Array, " Pd"]
-    dense_slot: Int[Array, " Pd"]
+    points: PointData
     next: Int[Array, " Pd"]
     queue: Int[Array, " Qd"]
     qlen: Int[Array, ""]
+
+
+class Counts(eqx.Module):
+    """Per lane, for its current point: revolutions done, instants done in
+    this revolution, this iteration's status, tries accepted and rejected."""
+
+    rev: Int[Array, " B"]
+    sub: Int[Array, " B"]
+    code: Int[Array, " B"]
+    acc: Int[Array, " B"]
+    rej: Int[Array, " B"]
 
 
 class Lanes(eqx.Module):
@@ -85,11 +110,9 @@ class Lanes(eqx.Module):
     Attributes:
         pt: the lane's point (local index), -1 when idle; need: it wants one.
         head: the next chain of the device's queue.
-        c, T: the point's coefficients and period.
+        c, T: the point's coefficients and period; point: its protocol.
         y: the state; y_end: the state at the end of the lane's last point.
-        n_rev, n_trans, nsub, slot: the point's protocol and dense slot.
-        rev, sub: revolutions done, instants done in this revolution.
-        code: this iteration's status; acc, rej: tries so far.
+        count: revolutions, instants, status and tries of the point.
         ctrl, step, rec: the controller's, stepper's and recorders' states.
     """
 
@@ -98,17 +121,10 @@ class Lanes(eqx.Module):
     head: Int[Array, ""]
     c: PyTree[Float[Array, " B"]]
     T: Float[Array, " B"]
+    point: PointData
     y: Float[Array, "n B"]
     y_end: Float[Array, "n B"]
-    n_rev: Int[Array, " B"]
-    n_trans: Int[Array, " B"]
-    nsub: Int[Array, " B"]
-    slot: Int[Array, " B"]
-    rev: Int[Array, " B"]
-    sub: Int[Array, " B"]
-    code: Int[Array, " B"]
-    acc: Int[Array, " B"]
-    rej: Int[Array, " B"]
+    count: Counts
     ctrl: PyTree
     step: PyTree
     rec: tuple
@@ -119,58 +135,56 @@ def _like(new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.asarray(a).astype(b.dtype), new, old)
 
 
-def _assign(prog: Program, data: LaneData, lanes: Lanes) -> Lanes:
-    """Lanes whose point ended take their next one (chain, then queue)."""
+def _next_points(data: LaneData, lanes: Lanes):
+    """The point each lane in need takes, its start, and the queue's head.
+
+    The next point of the lane's chain, else the next chain of the device's
+    queue (several lanes in need take distinct chains); -1 when none is left.
+    A chain goes on from the previous point's end, unless that point failed.
+    """
     need = lanes.need
     n_q = data.queue.shape[0]
     nxt = jnp.where(lanes.pt >= 0, data.next[jnp.maximum(lanes.pt, 0)], -1)
     from_chain = need & (lanes.pt >= 0) & (nxt >= 0)
     take = need & ~from_chain
-    # Several lanes finishing together take distinct chains.
     idx = lanes.head + jnp.cumsum(take) - 1
     queued = jnp.where(
         take & (idx < data.qlen), data.queue[jnp.minimum(idx, n_q - 1)], -1
     )
     pt = jnp.where(need, jnp.where(from_chain, nxt, queued), lanes.pt)
-    p = jnp.maximum(pt, 0)
-    # A chain goes on from the previous point's end, unless that point failed.
-    cont = from_chain & (lanes.code == Status.OK)
-    y_start = jnp.where(cont[None], lanes.y_end, data.y0[p].T)
-    c = jax.tree_util.tree_map(lambda a: a[p], data.coeffs)
+    cont = from_chain & (lanes.count.code == Status.OK)
+    y_start = jnp.where(cont[None], lanes.y_end, data.y0[jnp.maximum(pt, 0)].T)
+    return pt, y_start, lanes.head + jnp.sum(take)
+
+
+def _assign(prog: Program, data: LaneData, lanes: Lanes) -> Lanes:
+    """Lanes whose point ended take their next one and start it."""
+    need = lanes.need
+    pt, y_start, head = _next_points(data, lanes)
+    gather = functools.partial(jax.tree_util.tree_map, lambda a: a[jnp.maximum(pt, 0)])
+    c, point = gather(data.coeffs), gather(data.points)
     T = prog.model.period(c)
     ctrl, step = prog.controller.init(
-        prog.stepper, prog.model, c, T, y_start, data.n_steps[p], data.n_rev[p]
+        prog.stepper, prog.model, c, T, y_start, point.n_steps, point.n_rev
     )
     rec = []
     for r, s in zip(prog.recorders, lanes.rec, strict=True):
         s, step = r.start(s, need, prog.model, c, y_start, step)
         rec.append(s)
-    fresh = (c, T, y_start, ctrl, step, tuple(rec))
-    kept = (lanes.c, lanes.T, lanes.y, lanes.ctrl, lanes.step, lanes.rec)
-    c, T, y, ctrl, step, rec = where_lanes(need, fresh, kept)
-    zero = jnp.zeros_like(lanes.rev)
-    point = (data.n_rev[p], data.n_trans[p], data.nsub[p], data.dense_slot[p])
-    was = (lanes.n_rev, lanes.n_trans, lanes.nsub, lanes.slot)
-    n_rev, n_trans, nsub, slot = (
-        jnp.where(need, a, b) for a, b in zip(point, was, strict=True)
-    )
+    fresh = (c, T, point, y_start, ctrl, step, tuple(rec))
+    kept = (lanes.c, lanes.T, lanes.point, lanes.y, lanes.ctrl, lanes.step, lanes.rec)
+    c, T, point, y, ctrl, step, rec = where_lanes(need, fresh, kept)
+    zero = jax.tree_util.tree_map(jnp.zeros_like, lanes.count)
     out = Lanes(
         pt=pt,
         need=jnp.zeros_like(need),
-        head=lanes.head + jnp.sum(take),
+        head=head,
         c=c,
         T=T,
+        point=point,
         y=y,
         y_end=lanes.y_end,
-        n_rev=n_rev,
-        n_trans=n_trans,
-        nsub=nsub,
-        slot=slot,
-        rev=jnp.where(need, zero, lanes.rev),
-        sub=jnp.where(need, zero, lanes.sub),
-        code=jnp.where(need, Status.OK, lanes.code),
-        acc=jnp.where(need, zero, lanes.acc),
-        rej=jnp.where(need, zero, lanes.rej),
+        count=where_lanes(need, zero, lanes.count),  # Status.OK is 0
         ctrl=ctrl,
         step=step,
         rec=rec,
@@ -178,79 +192,84 @@ def _assign(prog: Program, data: LaneData, lanes: Lanes) -> Lanes:
     return _like(out, lanes)
 
 
-def _iterate(prog: Program, lanes: Lanes, bufs: dict) -> tuple[Lanes, dict]:
-    """One advance of every lane, then the bookkeeping."""
-    model, controller = prog.model, prog.controller
+def _moment(lanes: Lanes, ev, target, count: Counts, y) -> Moment:
+    """The iteration's news for the recorders, from the controller's event."""
     active = lanes.pt >= 0
-    nsub = jnp.where(lanes.rev >= lanes.n_trans, lanes.nsub, 1)
-    target = Target(lanes.rev, lanes.sub, nsub)
-    y, ctrl, step, ev = controller.advance(
-        prog.stepper, model, lanes.c, lanes.T, lanes.y, lanes.ctrl, lanes.step, target
+    pd, old = lanes.point, lanes.count
+    failed = active & (count.code != Status.OK)
+    instant = active & ev.reached & ~failed
+    rev_end = instant & target.last
+    return Moment(
+        pt=lanes.pt,
+        slot=pd.slot,
+        at=jnp.where(ev.reached[None], ev.at, y),
+        instant=instant,
+        rev_end=rev_end,
+        kept=rev_end & (count.rev > pd.n_trans),
+        sample=count.rev - pd.n_trans - 1,
+        dense=instant & (pd.slot >= 0) & (old.rev >= pd.n_trans),
+        dense_index=(old.rev - pd.n_trans) * pd.nsub + old.sub,
+        done=active & (failed | (rev_end & (count.rev >= pd.n_rev))),
+        code=count.code,
+        T=lanes.T,
+        n_keep=pd.n_rev - pd.n_trans,
+        accepted=count.acc,
+        rejected=count.rej,
     )
-    acc = lanes.acc + jnp.where(active, ev.accepted, 0)
-    rej = lanes.rej + jnp.where(active, ev.rejected, 0)
+
+
+def _counts(lanes: Lanes, ev, target, model, controller) -> Counts:
+    """Status (the first failure of the iteration, by precedence), tries and
+    revolutions after the controller's event."""
+    active = lanes.pt >= 0
+    old = lanes.count
+    acc = old.acc + jnp.where(active, ev.accepted, 0)
+    rej = old.rej + jnp.where(active, ev.rejected, 0)
     code = first_of(
         jnp.where(ev.check, model.failure(ev.check_y, lanes.c), Status.OK),
         ev.code,
         jnp.where(acc + rej >= controller.max_tries(), Status.MAX_STEPS, Status.OK),
     )
-    failed = active & (code != Status.OK)
-    instant = active & ev.reached & ~failed
-    rev_end = instant & target.last
-    rev = lanes.rev + rev_end
-    done = active & (failed | (rev_end & (rev >= lanes.n_rev)))
-    at = jnp.where(ev.reached[None], ev.at, y)
-    m = Moment(
-        pt=lanes.pt,
-        slot=lanes.slot,
-        at=at,
-        instant=instant,
-        rev_end=rev_end,
-        kept=rev_end & (rev > lanes.n_trans),
-        sample=rev - lanes.n_trans - 1,
-        dense=instant & (lanes.slot >= 0) & (lanes.rev >= lanes.n_trans),
-        dense_index=(lanes.rev - lanes.n_trans) * lanes.nsub + lanes.sub,
-        done=done,
-        code=code,
-        T=lanes.T,
-        n_keep=lanes.n_rev - lanes.n_trans,
-        accepted=acc,
-        rejected=rej,
-    )
+    rev_end = active & ev.reached & (code == Status.OK) & target.last
+    return Counts(old.rev + rev_end, old.sub, code, acc, rej)
 
-    def write(args):
-        bufs, rec, step = args
-        pt = drop_index(done, lanes.pt, bufs["status"].shape[0])
-        bufs = {
-            **bufs,
-            "status": bufs["status"].at[pt].set(code, mode="drop"),
-            "final": bufs["final"].at[pt].set(at.T, mode="drop"),
-        }
-        new = []
-        for r, s in zip(prog.recorders, rec, strict=True):
-            s, bufs, step = r.record(s, bufs, m, step, model, lanes.c)
-            new.append(s)
-        return _like(bufs, args[0]), tuple(new), step
 
+def _record(prog: Program, lanes: Lanes, m: Moment, bufs: dict, rec, step):
+    """The loop's own buffers (status, final state) and the recorders'."""
+    out = put(bufs, m.done, lanes.pt, {"status": m.code, "final": m.at.T})
+    new = []
+    for r, s in zip(prog.recorders, rec, strict=True):
+        s, out, step = r.record(s, out, m, step, prog.model, lanes.c)
+        new.append(s)
+    return _like(out, bufs), tuple(new), step
+
+
+def _iterate(prog: Program, lanes: Lanes, bufs: dict) -> tuple[Lanes, dict]:
+    """One advance of every lane, then the bookkeeping."""
+    pd, old = lanes.point, lanes.count
+    nsub = jnp.where(old.rev >= pd.n_trans, pd.nsub, 1)
+    target = Target(old.rev, old.sub, nsub)
+    y, ctrl, step, ev = prog.controller.advance(
+        prog.stepper, prog.model, lanes.c, lanes.T, lanes.y, lanes.ctrl, lanes.step,
+        target,
+    )  # fmt: skip
+    count = _counts(lanes, ev, target, prog.model, prog.controller)
+    m = _moment(lanes, ev, target, count, y)
     # The scatters only in the iterations where some lane has news.
     bufs, rec, step = jax.lax.cond(
-        jnp.any(instant | done), write, lambda a: a, (bufs, lanes.rec, step)
+        jnp.any(m.instant | m.done),
+        lambda a: _record(prog, lanes, m, *a),
+        lambda a: a,
+        (bufs, lanes.rec, step),
+    )
+    count = eqx.tree_at(
+        lambda k: k.sub, count, jnp.where(m.rev_end, 0, old.sub + m.instant)
     )
     out = eqx.tree_at(
-        lambda ln: (ln.y, ln.y_end, ln.rev, ln.sub, ln.code, ln.acc, ln.rej, ln.need),
+        lambda ln: (ln.y, ln.y_end, ln.count, ln.need, ln.ctrl, ln.step, ln.rec),
         lanes,
-        (
-            y,
-            jnp.where(done[None], at, lanes.y_end),
-            rev,
-            jnp.where(rev_end, 0, lanes.sub + instant),
-            code,
-            acc,
-            rej,
-            done,
-        ),
+        (y, jnp.where(m.done[None], m.at, lanes.y_end), count, m.done, ctrl, step, rec),
     )
-    out = eqx.tree_at(lambda ln: (ln.ctrl, ln.step, ln.rec), out, (ctrl, step, rec))
     return _like(out, lanes), bufs
 
 
@@ -313,18 +332,21 @@ def _point_array(v, n_points: int, name: str) -> np.ndarray:
     return a
 
 
-def _lane_data(layout: Layout, coeffs, y0, n_steps, n_rev, n_keep, nsub) -> LaneData:
+def _lane_data(layout: Layout, coeffs, batch, nsub) -> LaneData:
     """The loop's read-only inputs per device (NumPy, leading device axis)."""
     safe = np.maximum(layout.gidx, 0)
     i32 = functools.partial(np.asarray, dtype=np.int32)
+    points = PointData(
+        n_steps=i32(batch.n_steps[safe]),
+        n_rev=i32(batch.n_rev[safe]),
+        n_trans=i32((batch.n_rev - batch.n_keep)[safe]),
+        nsub=i32(nsub[safe]),
+        slot=layout.dense_slot,
+    )
     return LaneData(
         coeffs=jax.tree_util.tree_map(lambda a: a[safe], coeffs),
-        y0=y0[safe],
-        n_steps=i32(n_steps[safe]),
-        n_rev=i32(n_rev[safe]),
-        n_trans=i32((n_rev - n_keep)[safe]),
-        nsub=i32(nsub[safe]),
-        dense_slot=layout.dense_slot,
+        y0=batch.y0[safe],
+        points=points,
         next=layout.next,
         queue=layout.queue,
         qlen=layout.qlen,
@@ -340,17 +362,16 @@ def _zeros_like_struct(struct, n_devices: int):
 def _initial_lanes(prog: Program, coeffs, sizes: Sizes) -> Lanes:
     """Every lane idle (it takes a point in the first iteration)."""
     d, B, n = sizes.n_devices, sizes.lanes, sizes.n_state
-    lane = jax.ShapeDtypeStruct((B,), jnp.float64)
-    c = jax.tree_util.tree_map(lambda _: lane, coeffs)
-    y = jax.ShapeDtypeStruct((n, B), jnp.float64)
-    count = jax.ShapeDtypeStruct((B,), jnp.int32)
+    c = jax.tree_util.tree_map(lambda _: jax.ShapeDtypeStruct((B,), float), coeffs)
+    y = jax.ShapeDtypeStruct((n, B), float)
+    k = jax.ShapeDtypeStruct((B,), jnp.int32)
     ctrl, step = jax.eval_shape(
         lambda c, y, k: prog.controller.init(
             prog.stepper, prog.model, c, prog.model.period(c), y, k, k
         ),
         c,
         y,
-        count,
+        k,
     )
     ints = functools.partial(np.zeros, (d, B), np.int32)
     return Lanes(
@@ -359,17 +380,10 @@ def _initial_lanes(prog: Program, coeffs, sizes: Sizes) -> Lanes:
         head=np.zeros((d,), np.int32),
         c=jax.tree_util.tree_map(lambda _: np.ones((d, B)), coeffs),
         T=np.ones((d, B)),
+        point=PointData(ints(), ints(), ints(), ints() + 1, ints() - 1),
         y=np.zeros((d, n, B)),
         y_end=np.zeros((d, n, B)),
-        n_rev=ints(),
-        n_trans=ints(),
-        nsub=ints() + 1,
-        slot=ints() - 1,
-        rev=ints(),
-        sub=ints(),
-        code=ints(),
-        acc=ints(),
-        rej=ints(),
+        count=Counts(ints(), ints(), ints(), ints(), ints()),
         ctrl=_zeros_like_struct(ctrl, d),
         step=_zeros_like_struct(step, d),
         rec=tuple(r.lane_state(sizes) for r in prog.recorders),
@@ -471,7 +485,59 @@ def run_lanes(
     """
     coeffs = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype=float), coeffs)
     n_points = int(jax.tree_util.tree_leaves(coeffs)[0].shape[0])
-    n = model.n_state
+    batch = _batch(n_points, model.n_state, n_steps, n_rev, n_keep, y0, chains, cost)
+    nsub = np.ones(n_points, np.int64)
+    dense = {int(p): int(k) for p, k in (dense or {}).items()}
+    nsub[list(dense)] = list(dense.values())
+    n_devices, n_lanes = _lanes_and_devices(batch, controller, n_devices, n_lanes)
+    recorders = tuple(recorders)
+    controller = controller.for_points(batch.n_steps, nsub, recorders)
+    prog = Program(model, stepper, controller, recorders)
+    dense_len = {p: int(batch.n_keep[p] * k) for p, k in dense.items()}
+    layout = make_layout(batch.chains, batch.cost, n_devices, dense_len)
+    sizes = Sizes(
+        n_devices=n_devices,
+        lanes=n_lanes // n_devices,
+        points=layout.Pd,
+        dense=layout.Fd,
+        max_keep=int(batch.n_keep.max()),
+        max_nsub=int(nsub.max()),
+        n_state=model.n_state,
+    )
+    data, lanes, bufs = _place(
+        n_devices,
+        _lane_data(layout, coeffs, batch, nsub),
+        _initial_lanes(prog, coeffs, sizes),
+        _initial_buffers(prog, sizes),
+    )
+    per_advance = controller.tries_per_advance()
+    seg = 2**31 - 1 if segment_tries is None else max(1, segment_tries // per_advance)
+    expected = predicted_iterations(batch.cost / per_advance, layout, sizes.lanes)
+    lanes, bufs, iters = _run_segments(
+        _compiled(n_devices), prog, data, lanes, bufs, n_points, seg, expected,
+        on_segment,
+    )  # fmt: skip
+    bufs = jax.device_get(bufs)
+    out = {k: gather_points(bufs[k], layout, n_points) for k in ("status", "final")}
+    for r in recorders:
+        out.update(r.gather(bufs, layout))
+    out.update(iterations=iters, n_lanes=n_lanes, n_devices=n_devices, layout=layout)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Batch:
+    """A batch's per-point protocol, checked (NumPy, P points)."""
+
+    n_steps: np.ndarray
+    n_rev: np.ndarray
+    n_keep: np.ndarray
+    y0: np.ndarray
+    chains: list[list[int]]
+    cost: np.ndarray
+
+
+def _batch(n_points: int, n: int, n_steps, n_rev, n_keep, y0, chains, cost) -> _Batch:
     n_steps = _point_array(n_steps, n_points, "n_steps")
     n_rev = _point_array(n_rev, n_points, "n_rev")
     n_keep = _point_array(n_keep, n_points, "n_keep")
@@ -483,62 +549,28 @@ def run_lanes(
     y0 = np.zeros((n_points, n)) if y0 is None else np.asarray(y0, dtype=float)
     if y0.shape != (n_points, n):
         raise ValueError(f"'y0' must have shape ({n_points}, {n}), got {y0.shape}")
-    chains = _chains(n_points, chains)
-    dense = {int(p): int(k) for p, k in (dense or {}).items()}
-    nsub = np.ones(n_points, np.int64)
-    for p, k in dense.items():
-        nsub[p] = k
     cost = n_rev * n_steps if cost is None else cost
     cost = np.broadcast_to(np.asarray(cost, dtype=float), (n_points,))
-    n_devices = max(1, min(int(n_devices), len(chains)))
+    return _Batch(n_steps, n_rev, n_keep, y0, _chains(n_points, chains), cost)
+
+
+def _lanes_and_devices(batch: _Batch, controller, n_devices: int, n_lanes):
+    """The devices (no more than chains) and the lanes over them."""
+    n_devices = max(1, min(int(n_devices), len(batch.chains)))
     if not 1 <= n_devices <= len(jax.devices()):
         raise ValueError(f"'n_devices' must be in [1, {len(jax.devices())}]")
     if n_lanes is None:
-        n_lanes = lane_count(cost, n_devices, controller.max_lanes_per_device, chains)
+        per_device = controller.max_lanes_per_device
+        n_lanes = lane_count(batch.cost, n_devices, per_device, batch.chains)
     if n_lanes % n_devices:
         raise ValueError(f"'n_lanes' ({n_lanes}) must be a multiple of n_devices")
-    recorders = tuple(recorders)
-    controller = controller.for_points(n_steps, nsub, recorders)
-    prog = Program(model, stepper, controller, recorders)
-    layout = make_layout(
-        chains, cost, n_devices, {p: int(n_keep[p] * k) for p, k in dense.items()}
-    )
-    sizes = Sizes(
-        n_devices=n_devices,
-        lanes=n_lanes // n_devices,
-        points=layout.Pd,
-        dense=layout.Fd,
-        max_keep=int(n_keep.max()),
-        max_nsub=int(nsub.max()),
-        n_state=n,
-    )
-    data = _lane_data(layout, coeffs, y0, n_steps, n_rev, n_keep, nsub)
-    lanes = _initial_lanes(prog, coeffs, sizes)
-    bufs = _initial_buffers(prog, sizes)
-    if n_devices > 1:
-        sh = NamedSharding(
-            Mesh(np.array(jax.devices()[:n_devices]), ("d",)), PartitionSpec("d")
-        )
-        data, lanes, bufs = jax.device_put((data, lanes, bufs), sh)
-    else:
-        lanes, bufs = jax.device_put((lanes, bufs))  # device buffers: donated
-    per_advance = controller.tries_per_advance()
-    seg = 2**31 - 1 if segment_tries is None else max(1, segment_tries // per_advance)
-    expected = predicted_iterations(cost / per_advance, layout, sizes.lanes)
-    fn = _compiled(n_devices)
-    lanes, bufs, iters = _run_segments(
-        fn, prog, data, lanes, bufs, n_points, seg, expected, on_segment
-    )
-    bufs = jax.device_get(bufs)
-    out = {
-        "status": _gather(bufs["status"], layout),
-        "final": _gather(bufs["final"], layout),
-    }
-    for r in recorders:
-        out.update(r.gather(bufs, layout))
-    out.update(iterations=iters, n_lanes=n_lanes, n_devices=n_devices, layout=layout)
-    return out
+    return n_devices, n_lanes
 
 
-def _gather(buf, layout: Layout) -> np.ndarray:
-    return gather_points(buf, layout, layout.n_points)
+def _place(n_devices: int, data, lanes, bufs):
+    """On the devices, split along the leading device axis (the carry's
+    buffers are donated to the loop)."""
+    if n_devices == 1:
+        return (data, *jax.device_put((lanes, bufs)))
+    mesh = Mesh(np.array(jax.devices()[:n_devices]), ("d",))
+    return jax.device_put((data, lanes, bufs), NamedSharding(mesh, PartitionSpec("d")))

@@ -48,6 +48,7 @@ from ._steps import DEFAULT_STEPS_PER_PERIOD, fast_periods, policy_steps
 __all__ = [
     "DENSE_POINTS_PER_REV",
     "AbstractMethod",
+    "AbstractStepControlMethod",
     "Adaptive",
     "AdaptiveStep",
     "FixedStep",
@@ -98,6 +99,11 @@ class LaneParts(eqx.Module):
     controller: AbstractController
     form: Any = None
     continuation: bool = eqx.field(default=True, static=True)
+
+    def run(self, coeffs, **kw) -> dict:
+        """`rubjax._lanes.run_lanes` with these plug-ins (states in the lanes'
+        form: see `to_lanes`, `from_lanes`)."""
+        return run_lanes(self.model, self.stepper, self.controller, coeffs, **kw)
 
     def to_lanes(self, y, coeffs):
         return y if self.form is None else self.form.to_lanes(y, coeffs)
@@ -229,10 +235,7 @@ def run_method(
             f"'y0' must have shape ({n_points}, {model.n_state}), got {y0.shape}"
         )
     dense = {int(p): int(n_sub) for p in dense_points}
-    out = run_lanes(
-        parts.model,
-        parts.stepper,
-        parts.controller,
+    out = parts.run(
         coeffs,
         n_steps=n_steps,
         n_rev=n_rev,
@@ -310,6 +313,25 @@ def _lane_point_run(method, model, c, y0, n_rev, n_keep, dense) -> PointRun:
     return PointRun(t, r["samples"], r["status"], orbit_t, r["orbit"])
 
 
+class AbstractStepControlMethod(AbstractMethod):
+    """A method with error-controlled steps (abstract): it takes no fixed
+    steps, its cost follows the fast periods per revolution, and one point
+    runs on the lane engine (`AdaptiveStep`, `Classic`)."""
+
+    traceable: ClassVar[bool] = False
+
+    def steps_per_rev(self, model, coeffs):
+        return unit_steps(coeffs)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del n_steps
+        return adaptive_cost(model, coeffs, n_rev)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        del n_steps
+        return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
+
+
 class FixedStep(AbstractMethod):
     """A diffrax solver with a fixed whole number of steps per revolution.
 
@@ -374,7 +396,7 @@ def _positive(name, value, hi, *, lo_inclusive=False):
     check_real(name, value, lo=0.0, hi=hi, lo_inclusive=lo_inclusive, hi_inclusive=True)
 
 
-class AdaptiveStep(AbstractMethod):
+class AdaptiveStep(AbstractStepControlMethod):
     """Per-lane error-controlled steps of an embedded 5(4) pair (sweeps and runs).
 
     The defaults (Tsit5, rtol 5e-7, atol 5e-10, PI 0.4/0.3): rtol 5e-7 is the
@@ -415,8 +437,6 @@ class AdaptiveStep(AbstractMethod):
     factormin: float = eqx.field(default=0.2, static=True)
     factormax: float = eqx.field(default=10.0, static=True)
     h0_fraction: float = eqx.field(default=1 / 64, static=True)
-
-    traceable: ClassVar[bool] = False
 
     #: the embedded pairs this method offers
     PAIRS: ClassVar[tuple[str, ...]] = ("tsit5", "dopri5")
@@ -471,17 +491,6 @@ class AdaptiveStep(AbstractMethod):
             max_steps=self.max_steps,
         )
         return LaneParts(model, EmbeddedPair(self.pair), controller)
-
-    def steps_per_rev(self, model, coeffs):
-        return unit_steps(coeffs)
-
-    def estimate_cost(self, model, coeffs, n_steps, n_rev):
-        del n_steps
-        return adaptive_cost(model, coeffs, n_rev)
-
-    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
-        del n_steps
-        return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
 
 
 assert set(AdaptiveStep.PAIRS) <= set(TABLEAUX)

@@ -19,7 +19,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
-__all__ = ["AbstractController", "Event", "Target", "where_lanes"]
+__all__ = [
+    "AbstractController",
+    "AbstractTryController",
+    "Event",
+    "Target",
+    "where_lanes",
+]
 
 
 class Target(eqx.Module):
@@ -119,3 +125,20 @@ def where_lanes(mask: Bool[Array, " B"], new: PyTree, old: PyTree) -> PyTree:
         new,
         old,
     )
+
+
+class AbstractTryController(AbstractController):
+    """A controller that tries one step per lane per advance, with a budget of
+    tries per point (abstract; `PIController`, `Ode45`)."""
+
+    max_steps: eqx.AbstractVar[Int[Array, ""]]
+
+    def max_tries(self):
+        return self.max_steps
+
+    def tries_per_advance(self):
+        return 1
+
+    def for_points(self, n_steps, nsub, recorders):
+        del n_steps, nsub, recorders
+        return self

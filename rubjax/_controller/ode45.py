@@ -61,7 +61,7 @@ from jaxtyping import Array, Float, Int
 
 from .._status import Status
 from .._stepper.pair import TABLEAUX, PairState, _combo, stages
-from .base import AbstractController, Event, where_lanes
+from .base import AbstractTryController, Event, where_lanes
 
 __all__ = [
     "FLAVORS",
@@ -310,7 +310,7 @@ class Ode45State(eqx.Module):
     y_prev: Float[Array, "n B"]
 
 
-class Ode45(AbstractController):
+class Ode45(AbstractTryController):
     """ode45's rules on lanes (global time; outputs interpolated).
 
     Attributes:
@@ -327,16 +327,6 @@ class Ode45(AbstractController):
     flavor: str = eqx.field(default="matlab", static=True)
 
     max_lanes_per_device: ClassVar[int] = 64
-
-    def max_tries(self):
-        return self.max_steps
-
-    def tries_per_advance(self):
-        return 1
-
-    def for_points(self, n_steps, nsub, recorders):
-        del n_steps, nsub, recorders
-        return self
 
     def _rtol(self):
         if self.flavor == "matlab":

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._status import Status
-from .base import AbstractController, Event, where_lanes
+from .base import AbstractTryController, Event, where_lanes
 
 __all__ = ["ERROR_ORDER", "H_MIN_FRACTION", "PIController", "PIState"]
 
@@ -50,7 +50,7 @@ def _leaf(v):
     return jnp.asarray(v, dtype=float)
 
 
-class PIController(AbstractController):
+class PIController(AbstractTryController):
     """diffrax's PI step-size rule per lane (the numbers are traced leaves).
 
     Build it with `PIController.from_settings`, which turns the PI
@@ -88,16 +88,6 @@ class PIController(AbstractController):
             h0_fraction=_leaf(h0_fraction),
             max_steps=jnp.asarray(max_steps, jnp.int32),
         )
-
-    def max_tries(self):
-        return self.max_steps
-
-    def tries_per_advance(self):
-        return 1
-
-    def for_points(self, n_steps, nsub, recorders):
-        del n_steps, nsub, recorders
-        return self
 
     def init(self, stepper, model, c, T, y, n_steps, n_rev):
         del n_steps, n_rev

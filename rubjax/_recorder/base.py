@@ -22,8 +22,9 @@ __all__ = [
     "AbstractStatelessRecorder",
     "Moment",
     "Sizes",
-    "drop_index",
+    "components",
     "gather_points",
+    "put",
 ]
 
 
@@ -72,10 +73,22 @@ class Moment(eqx.Module):
     rejected: Int[Array, " B"]
 
 
-def drop_index(mask, index, size: int):
-    """`index` where `mask`, else out of bounds (`size`): a scatter with
-    `mode="drop"` then writes only the masked lanes."""
-    return jnp.where(mask, index, size)
+def put(bufs: dict, mask, rows, values: dict, *index) -> dict:
+    """`bufs[k][rows, *index] = values[k]` for the masked lanes only.
+
+    The other lanes' row is out of bounds, so the scatter (`mode="drop"`)
+    leaves it alone. `values` are per lane, lanes first.
+    """
+    out = dict(bufs)
+    for k, v in values.items():
+        row = jnp.where(mask, rows, bufs[k].shape[0])
+        out[k] = bufs[k].at[(row, *index)].set(v, mode="drop")
+    return out
+
+
+def components(at, which: tuple[int, ...] | None):
+    """The rows `which` of a state `(n, B)` (all of them for None)."""
+    return at if which is None else at[np.asarray(which)]
 
 
 class AbstractRecorder(eqx.Module):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import equinox as eqx
 import numpy as np
 
-from .base import AbstractStatelessRecorder, drop_index
+from .base import AbstractStatelessRecorder, components, put
 
 __all__ = ["Dense"]
 
@@ -28,10 +28,12 @@ class Dense(AbstractStatelessRecorder):
 
     def record(self, state, bufs, m, step_state, model, c):
         del model, c
-        at = m.at if self.components is None else m.at[np.asarray(self.components)]
-        slot = drop_index(m.dense, m.slot, bufs["dense"].shape[0])
-        new = bufs["dense"].at[slot, m.dense_index].set(at.T, mode="drop")
-        return state, {**bufs, "dense": new}, step_state
+        at = components(m.at, self.components).T
+        return (
+            state,
+            put(bufs, m.dense, m.slot, {"dense": at}, m.dense_index),
+            step_state,
+        )
 
     def gather(self, bufs, layout):
         return {

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._status import Status
-from .base import AbstractRecorder, drop_index, gather_points
+from .base import AbstractRecorder, gather_points, put
 
 __all__ = ["ESTIMATORS", "Lyapunov", "fit_slope", "initial_tangents", "renormalise"]
 
@@ -133,10 +133,9 @@ class Lyapunov(AbstractRecorder):
         S_xc = state.S_xc + jnp.where(m.kept, jj * cum, 0.0)
         lam = fit_slope(cum, S_c, S_xc, m.n_keep, self.estimator) / m.T
         lam = jnp.where(m.code == Status.OK, lam, jnp.nan)
-        pt = drop_index(m.done, m.pt, bufs["exponents"].shape[0])
-        out = bufs["exponents"].at[pt].set(lam.T if self.spectrum else lam, mode="drop")
+        bufs = put(bufs, m.done, m.pt, {"exponents": lam.T if self.spectrum else lam})
         step_state = eqx.tree_at(lambda s: s.V, step_state, V)
-        return Sums(cum, S_c, S_xc), {**bufs, "exponents": out}, step_state
+        return Sums(cum, S_c, S_xc), bufs, step_state
 
     def gather(self, bufs, layout):
         lam = gather_points(bufs["exponents"], layout, layout.n_points)

@@ -16,7 +16,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .base import AbstractRecorder, drop_index, gather_points
+from .base import AbstractRecorder, gather_points, put
 
 __all__ = ["Periods"]
 
@@ -83,14 +83,9 @@ class Periods(AbstractRecorder):
         last = jnp.where(m.kept, last, state.last)
         size = jnp.max(jnp.abs(m.at[comps]), axis=0)
         amp = jnp.where(m.kept, jnp.maximum(state.amp, size), state.amp)
-        pt = drop_index(m.done, m.pt, bufs["lag_diff"].shape[0])
         oldest_first = jnp.moveaxis(last[::-1], -1, 0)
-        new = {
-            "lag_diff": bufs["lag_diff"].at[pt].set(d.T, mode="drop"),
-            "last": bufs["last"].at[pt].set(oldest_first, mode="drop"),
-            "amplitude": bufs["amplitude"].at[pt].set(amp, mode="drop"),
-        }
-        return Ring(last, d, amp), {**bufs, **new}, step_state
+        new = {"lag_diff": d.T, "last": oldest_first, "amplitude": amp}
+        return Ring(last, d, amp), put(bufs, m.done, m.pt, new), step_state
 
     def gather(self, bufs, layout):
         return {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 import numpy as np
 
-from .base import AbstractStatelessRecorder, drop_index, gather_points
+from .base import AbstractStatelessRecorder, components, gather_points, put
 
 __all__ = ["Samples", "StepCounts"]
 
@@ -28,10 +28,8 @@ class Samples(AbstractStatelessRecorder):
 
     def record(self, state, bufs, m, step_state, model, c):
         del model, c
-        at = m.at if self.components is None else m.at[np.asarray(self.components)]
-        pt = drop_index(m.kept, m.pt, bufs["samples"].shape[0])
-        new = bufs["samples"].at[pt, m.sample].set(at.T, mode="drop")
-        return state, {**bufs, "samples": new}, step_state
+        at = components(m.at, self.components).T
+        return state, put(bufs, m.kept, m.pt, {"samples": at}, m.sample), step_state
 
     def gather(self, bufs, layout):
         return {"samples": gather_points(bufs["samples"], layout, layout.n_points)}
@@ -49,10 +47,8 @@ class StepCounts(AbstractStatelessRecorder):
 
     def record(self, state, bufs, m, step_state, model, c):
         del model, c
-        pt = drop_index(m.done, m.pt, bufs["accepted"].shape[0])
-        acc = bufs["accepted"].at[pt].set(m.accepted, mode="drop")
-        rej = bufs["rejected"].at[pt].set(m.rejected, mode="drop")
-        return state, {**bufs, "accepted": acc, "rejected": rej}, step_state
+        tries = {"accepted": m.accepted, "rejected": m.rejected}
+        return state, put(bufs, m.done, m.pt, tries), step_state
 
     def gather(self, bufs, layout):
         return {
