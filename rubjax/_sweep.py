@@ -413,6 +413,48 @@ def _lane_method(method, model) -> None:
         )
 
 
+def _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s):
+    """The results file's metadata: parameters, model, method, protocol, grid."""
+    return _io.metadata(
+        params,
+        model=mdl,
+        method=method,
+        protocol=dict(
+            n_rev=n_rev,
+            n_keep=n_keep,
+            mode=mode,
+            direction=direction,
+            start="rest" if mode == "independent" else "previous point",
+            sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
+            s=None if s is None else float(s),
+        ),
+        swept=list(plan.names),
+    )
+
+
+def _store(checkpoint, meta, plan, resume, chunk_size) -> ChunkStore | None:
+    """The checkpoint folder's chunk store, or None without one."""
+    if checkpoint is None:
+        return None
+    return ChunkStore(
+        checkpoint,
+        meta,
+        grid=dict(zip(plan.names, plan.axes, strict=True)),
+        resume=resume,
+        chunk_size=chunk_size if chunk_size is not None else f"work:{CHUNK_WORK:g}",
+    )
+
+
+def _dense_points(dense, method, n_points: int) -> tuple[int, ...]:
+    """The flat indices of the points whose orbits are recorded, checked."""
+    dense = tuple(int(i) for i in dense)
+    if dense and not isinstance(method, AdaptiveStep):
+        raise ValueError("'dense' orbits need method=AdaptiveStep(...)")
+    if any(not 0 <= i < n_points for i in dense):
+        raise ValueError(f"'dense' indices must lie in [0, {n_points})")
+    return dense
+
+
 def _check_options(mode, direction, n_rev, n_keep, chunk_size, method, progress):
     check_choice("mode", mode, ("independent", "continuation"))
     check_choice("direction", direction, ("up", "down"))
@@ -504,21 +546,7 @@ def sweep(
     if resume and checkpoint is None:
         raise ValueError("'resume=True' needs a checkpoint folder: pass checkpoint=...")
     plan = _plan(mdl, params, over, s, method, mode, direction, n_rev)
-    meta = _io.metadata(
-        params,
-        model=mdl,
-        method=method,
-        protocol=dict(
-            n_rev=n_rev,
-            n_keep=n_keep,
-            mode=mode,
-            direction=direction,
-            start="rest" if mode == "independent" else "previous point",
-            sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
-            s=None if s is None else float(s),
-        ),
-        swept=list(plan.names),
-    )
+    meta = _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s)
     prog = (
         progress
         if isinstance(progress, Progress)
@@ -528,20 +556,8 @@ def sweep(
     prog.total_work = float(np.sum(work))
     groups = plan.chains or [[p] for p in range(plan.n_points)]
     chunks = _chunks(groups, work, chunk_size)
-    store = None
-    if checkpoint is not None:
-        store = ChunkStore(
-            checkpoint,
-            meta,
-            grid=dict(zip(plan.names, plan.axes, strict=True)),
-            resume=resume,
-            chunk_size=chunk_size if chunk_size is not None else f"work:{CHUNK_WORK:g}",
-        )
-    dense = tuple(int(i) for i in dense)
-    if dense and not isinstance(method, AdaptiveStep):
-        raise ValueError("'dense' orbits need method=AdaptiveStep(...)")
-    if any(not 0 <= i < plan.n_points for i in dense):
-        raise ValueError(f"'dense' indices must lie in [0, {plan.n_points})")
+    store = _store(checkpoint, meta, plan, resume, chunk_size)
+    dense = _dense_points(dense, method, plan.n_points)
     with _cluster(client) as dask_client:
         samples, status, final, orbits = _run_chunks(
             mdl,

@@ -226,31 +226,14 @@ def shoot_lanes(
         u_guess.shape,
     )
     n = u_guess.shape[0]
-    n_total = k * n_steps
     p = 0 if c_tangents is None else jax.tree_util.tree_leaves(c_tangents)[0].shape[0]
-
-    # Each pass along the orbit carries n + p tangents: the state directions
-    # (in SI, one scale unit each), which give Newton's Jacobian and at the
-    # solution the monodromy, and the parameter directions. Newton's passes
-    # carry the parameter directions too, so that one loop body serves both
-    # (half the code to trace and compile for p extra tangents per step).
-    u_dirs = jnp.concatenate(
-        [_unit_tangents(n, u_guess.shape) * scale, jnp.zeros((p, *u_guess.shape))]
-    )
-    c_dirs = None
-    if p:
-        c_dirs = jax.tree_util.tree_map(
-            lambda x, tc: jnp.concatenate([jnp.zeros((n, *jnp.shape(x))), tc]),
-            c,
-            c_tangents,
-        )
+    dirs = _directions(c, c_tangents, scale, n, p)
 
     def evaluate(z):
-        _, _, orbit, d_orbit = lane_steps(
-            model, c, z * scale, n_steps, k, True, (u_dirs, c_dirs)
-        )
+        _, _, orbit, d_orbit = lane_steps(model, c, z * scale, n_steps, k, True, dirs)
         return orbit[-1] / scale, d_orbit[-1, :n] / scale, (orbit, d_orbit)
 
+    n_total = k * n_steps
     shapes = (
         jnp.zeros((n_total, *u_guess.shape)),
         jnp.zeros((n_total, n + p, *u_guess.shape)),
@@ -258,6 +241,33 @@ def shoot_lanes(
     z, dz_last, (orbit, d_orbit), steps, converged = _newton(
         evaluate, u_guess / scale, shapes, rtol, atol, max_steps
     )
+    return _orbits(z, dz_last, orbit, d_orbit, scale, n_steps, steps, converged)
+
+
+def _directions(c, c_tangents, scale, n: int, p: int):
+    """The n + p tangent directions each pass along the orbit carries.
+
+    The state directions (in SI, one scale unit each) give Newton's Jacobian
+    and at the solution the monodromy; the parameter directions give the
+    map's derivative in the parameters. Newton's passes carry the parameter
+    directions too, so that one loop body serves both (half the code to trace
+    and compile for p extra tangents per step).
+    """
+    shape = scale.shape
+    u_dirs = jnp.concatenate([_unit_tangents(n, shape) * scale, jnp.zeros((p, *shape))])
+    if not p:
+        return u_dirs, None
+    c_dirs = jax.tree_util.tree_map(
+        lambda x, tc: jnp.concatenate([jnp.zeros((n, *jnp.shape(x))), tc]),
+        c,
+        c_tangents,
+    )
+    return u_dirs, c_dirs
+
+
+def _orbits(z, dz_last, orbit, d_orbit, scale, n_steps, steps, converged):
+    """The orbits at Newton's answer, their monodromy and sensitivities."""
+    n = z.shape[0]
     d_orbit = jnp.moveaxis(d_orbit, 1, 0)  # (n + p, K, n, lanes)
     # The pass was made at z; the answer is Newton's last step from it, and
     # the orbit moves with it to first order (its state tangents are per
@@ -268,22 +278,20 @@ def shoot_lanes(
     ends = d_orbit[:, n_steps - 1 :: n_steps]  # (n + p, k, n, lanes)
     # Scaled monodromy and parameter derivative of the k-revolution map.
     mono = jnp.moveaxis(ends[:n, -1] / scale, (0, 1), (2, 1))  # (lanes, n, n)
-    eye = jnp.eye(n)
-    if p:
+    if d_orbit.shape[0] > n:
         b = jnp.moveaxis(ends[n:, -1] / scale, (0, 1), (2, 1))  # (lanes, n, p)
-        dz = jnp.linalg.solve(eye - mono, b)  # (lanes, n, p): d(u*/scale)/dp
+        dz = jnp.linalg.solve(jnp.eye(n) - mono, b)  # (lanes, n, p): d(u*/scale)/dp
         # d orbit / dp_i = sum_j (d orbit / d z_j) dz_j/dp_i + d orbit / dp_i|_u
         d_orbit = jnp.einsum("jKnl,lji->iKnl", d_orbit[:n], dz) + d_orbit[n:]
     else:
         d_orbit = d_orbit[:0]
-    samples = orbit[n_steps - 1 :: n_steps]
     # `residual` is that of the evaluated point z, from its own pass along the
     # orbit. 1e-6 of the scale: far below any measurement, far above the
     # Newton tolerance.
     ok = converged & (residual < 1e-6) & jnp.all(jnp.isfinite(u), axis=0)
     return LaneOrbits(
         state=u,
-        samples=samples,
+        samples=orbit[n_steps - 1 :: n_steps],
         orbit=orbit,
         d_samples=d_orbit[:, n_steps - 1 :: n_steps],
         d_orbit=d_orbit,
