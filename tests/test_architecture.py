@@ -1,0 +1,142 @@
+"""The layout the code promises in docs/architecture.md.
+
+* every module under `rubjax/` is named on that page;
+* the library's imports (module-level and deferred ones alike) have no cycles;
+* there is exactly one lane loop: every batched entry point reaches
+  `rubjax._lanes` (shown by making the loop's compiled program raise before
+  anything is compiled, so the check costs no compilation), and no other
+  module runs a `lax.while_loop` but the two single-problem loops documented
+  there (`dopri_solve`'s steps of one ODE, the lanes' Newton).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rubjax as rj
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "rubjax"
+DOC = (ROOT / "docs" / "architecture.md").read_text()
+
+
+def _modules():
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(PKG)
+        yield path, rel
+
+
+def _named(rel: Path) -> bool:
+    if rel.name == "__init__.py":
+        pkg = rel.parent.as_posix()
+        return (pkg == "." and "rubjax/__init__.py" in DOC) or f"{pkg}/" in DOC
+    return rel.as_posix() in DOC
+
+
+def test_every_module_is_named_in_the_architecture_page():
+    missing = [str(rel) for _, rel in _modules() if not _named(rel)]
+    assert not missing, f"docs/architecture.md does not name: {missing}"
+
+
+def _module_name(rel: Path) -> str:
+    parts = ["rubjax", *rel.with_suffix("").parts]
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path, name: str, known: set[str]) -> set[str]:
+    """The rubjax modules `path` imports, anywhere in the file."""
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name in known}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                out.add(sub if sub in known else base)
+    return {m for m in out if m in known and m != name}
+
+
+def test_no_import_cycles():
+    mods = {_module_name(rel): path for path, rel in _modules()}
+    # A package's __init__ re-exports its modules; an import of a package
+    # name from inside it is an import of the module it names (resolved above).
+    inits = {m for m, p in mods.items() if p.name == "__init__.py"}
+    graph = {m: _imports(p, m, set(mods)) - inits for m, p in mods.items()}
+    state: dict[str, int] = {}
+
+    def visit(m, trail):
+        state[m] = 1
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                raise AssertionError(f"import cycle: {' -> '.join([*trail, m, d])}")
+            if d not in state:
+                visit(d, [*trail, m])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [])
+
+
+def test_only_the_documented_loops_use_while_loop():
+    found = {
+        rel.as_posix()
+        for path, rel in _modules()
+        if "lax.while_loop(" in path.read_text()
+    }
+    assert found == {"_lanes.py", "_classic.py", "_attractors/lanes.py"}
+
+
+class Reached(Exception):
+    """Raised where the lane loop would be compiled."""
+
+
+@pytest.fixture
+def lane_loop_raises(monkeypatch):
+    import rubjax._lanes as lanes
+
+    def compiled(n_devices):
+        raise Reached
+
+    monkeypatch.setattr(lanes, "_compiled", compiled)
+
+
+def _entry_points():
+    from rubjax._classic import classic_batch, classic_run
+
+    p = rj.Params()
+    kw = dict(n_rev=2, n_keep=1)
+    s2 = {"s": [1.0, 1.4]}
+    return {
+        "sweep fixed": lambda: rj.sweep(p, s2, method=rj.FixedStep(), **kw),
+        "sweep adaptive": lambda: rj.sweep(p, s2, progress=False, **kw),
+        "sweep classic": lambda: rj.sweep(p, s2, method=rj.Classic(), **kw),
+        "sweep continuation": lambda: rj.sweep(p, s2, mode="continuation", **kw),
+        "simulate adaptive": lambda: rj.simulate(p, 1.0, method=rj.AdaptiveStep()),
+        "simulate classic": lambda: rj.simulate(p, 1.0, method=rj.Classic()),
+        "lyapunov": lambda: rj.lyapunov(p, [1.0, 1.4], model="lateral", **kw),
+        "basins": lambda: rj.basins(p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2),
+        "waterfall": lambda: rj.waterfall(p, [1.0, 1.4], n_rev=8, n_keep=4),
+        "classic batch": lambda: classic_batch(
+            rj.Torsional(), p.coefficients(np.array([1.0, 1.4])), 2, 1
+        ),
+        "classic run": lambda: classic_run(
+            rj.Torsional(), p.coefficients(1.0), np.zeros(6), 2, 1
+        ),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_entry_points()))
+def test_every_batched_entry_point_reaches_the_lane_loop(lane_loop_raises, name):
+    with pytest.raises(Reached):
+        _entry_points()[name]()
