@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._checks import check_choice, check_int
+from ._checks import check_choice, check_int, check_real
 from ._controller.ode45 import (  # _B4: Octave's 4th-order weights, for the tests
     _B4,  # noqa: F401
     FLAVORS,
@@ -193,14 +193,10 @@ class Classic(AbstractStepControlMethod):
         check_choice("state_form", self.state_form, STATE_FORMS)
         check_choice("flavor", self.flavor, FLAVORS)
         check_int("max_steps", self.max_steps, minimum=1)
-        for name in ("rtol", "atol"):
-            v = getattr(self, name)
-            if not isinstance(v, jax.core.Tracer):
-                a = np.asarray(v)
-                if not (np.all(np.isfinite(a)) and np.all(a > 0)):
-                    raise ValueError(f"{name!r} must be positive and finite, got {v!r}")
-        if self.max_step is not None and not self.max_step > 0:
-            raise ValueError(f"'max_step' must be positive, got {self.max_step!r}")
+        check_real("rtol", self.rtol, lo=0.0)
+        check_real("atol", self.atol, lo=0.0)
+        if self.max_step is not None:
+            check_real("max_step", self.max_step, lo=0.0, unit="s")
 
     def to_dict(self) -> dict[str, object]:
         return {

@@ -44,6 +44,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
+from ._checks import check_int, check_real
 from ._controller.base import AbstractController, Target, where_lanes
 from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
@@ -326,10 +327,10 @@ def _compiled(n_devices: int):
 
 
 def _point_array(v, n_points: int, name: str) -> np.ndarray:
-    a = np.broadcast_to(np.asarray(v), (n_points,)).astype(np.int64)
-    if np.any(a < 0):
-        raise ValueError(f"'{name}' must be non-negative at every point, got {v!r}")
-    return a
+    """A per-point count (P,), checked to be a whole number >= 0."""
+    a = np.broadcast_to(np.asarray(v), (n_points,))
+    check_real(name, a, lo=0.0, lo_inclusive=True)
+    return a.astype(np.int64)
 
 
 def _lane_data(layout: Layout, coeffs, batch, nsub) -> LaneData:
@@ -556,9 +557,8 @@ def _batch(n_points: int, n: int, n_steps, n_rev, n_keep, y0, chains, cost) -> _
 
 def _lanes_and_devices(batch: _Batch, controller, n_devices: int, n_lanes):
     """The devices (no more than chains) and the lanes over them."""
-    n_devices = max(1, min(int(n_devices), len(batch.chains)))
-    if not 1 <= n_devices <= len(jax.devices()):
-        raise ValueError(f"'n_devices' must be in [1, {len(jax.devices())}]")
+    check_int("n_devices", n_devices, minimum=1, maximum=len(jax.devices()))
+    n_devices = min(int(n_devices), len(batch.chains))
     if n_lanes is None:
         per_device = controller.max_lanes_per_device
         n_lanes = lane_count(batch.cost, n_devices, per_device, batch.chains)
