@@ -444,7 +444,7 @@ def run_lanes(
     chains: Sequence[Sequence[int]] | None = None,
     cost=None,
     n_lanes: int | None = None,
-    n_devices: int = 1,
+    n_devices: int | None = None,
     dense: dict[int, int] | None = None,
     segment_tries: int | None = None,
     on_segment: Callable[[int, int, int, int], None] | None = None,
@@ -470,7 +470,8 @@ def run_lanes(
         cost: estimated tries per point (P,), for the costliest-first order,
             the lane count and progress; default `n_rev * n_steps`.
         n_lanes: total lanes (a multiple of n_devices); default `lane_count`.
-        n_devices: JAX devices to split the lanes (and the queues) over.
+        n_devices: JAX devices to split the lanes (and the queues) over
+            (default: all of them; no more are used than there are chains).
         dense: point index -> instants per kept revolution, for the points
             whose orbits a `Dense` recorder keeps.
         segment_tries: tries per lane per compiled call (the loop's
@@ -557,6 +558,8 @@ def _batch(n_points: int, n: int, n_steps, n_rev, n_keep, y0, chains, cost) -> _
 
 def _lanes_and_devices(batch: _Batch, controller, n_devices: int, n_lanes):
     """The devices (no more than chains) and the lanes over them."""
+    if n_devices is None:
+        n_devices = len(jax.devices())
     check_int("n_devices", n_devices, minimum=1, maximum=len(jax.devices()))
     n_devices = min(int(n_devices), len(batch.chains))
     if n_lanes is None:

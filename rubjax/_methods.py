@@ -192,7 +192,7 @@ def run_method(
     dense_points=(),
     n_sub: int = DENSE_POINTS_PER_REV,
     n_lanes: int | None = None,
-    n_devices: int = 1,
+    n_devices: int | None = None,
     segment_tries: int | None = None,
     on_segment=None,
 ) -> dict:
@@ -291,6 +291,7 @@ def run_point_on_lanes(
         n_keep=n_keep,
         y0=y,
         n_lanes=MIN_LANES_PER_DEVICE,
+        n_devices=1,
         dense_points=(0,) if dense else (),
         n_sub=n_sub,
     )

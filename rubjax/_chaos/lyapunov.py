@@ -136,8 +136,8 @@ def lyapunov_points(
         y0: (P, n_state) initial states (default rest; a continuation sweep
             passes each point's predecessor's final state).
         solver: a fixed-step diffrax solver (default `RK4()`).
-        lanes: most lanes (points side by side); fewer are used when the
-            longest point bounds the run time anyway.
+        lanes: most lanes (points side by side, over all devices); fewer are
+            used when the longest point bounds the run time anyway.
         estimator: "fit" (least-squares slope of the accumulated log growth,
             the default) or "endpoint" (its plain average); see `growth_rate`.
 
@@ -151,7 +151,9 @@ def lyapunov_points(
     P = n_steps.size
     coeffs = _broadcast(coeffs, P)
     work = np.broadcast_to(np.asarray(n_rev), (P,)) * n_steps
-    n_lanes = min(lane_count(work, 1, lanes, [[p] for p in range(P)]), max(2, lanes))
+    n_dev = min(len(jax.devices()), P)
+    chains = [[p] for p in range(P)]
+    n_lanes = lane_count(work, n_dev, max(2, lanes // n_dev), chains)
     out = run_lanes(
         model,
         stepper,
@@ -163,6 +165,7 @@ def lyapunov_points(
         recorders=(Samples(), Lyapunov(bool(spectrum), estimator)),
         y0=y0,
         n_lanes=n_lanes,
+        n_devices=n_dev,
     )
     return LyapunovResult(
         out["exponents"], out["samples"], out["status"], out["final"], n_steps.copy()
