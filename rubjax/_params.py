@@ -26,26 +26,37 @@ __all__ = ["PARAM_RANGES", "Coefficients", "Params"]
 
 _PI = math.pi
 
+
+def _positive(unit: str, meaning: str):
+    """The range (0, inf) of a parameter, in `PARAM_RANGES`' layout."""
+    return (0.0, False, math.inf, False, unit, meaning)
+
+
+def _non_negative(unit: str, meaning: str):
+    """The range [0, inf) of a parameter, in `PARAM_RANGES`' layout."""
+    return (0.0, True, math.inf, False, unit, meaning)
+
+
 # name: (lower bound, lower inclusive, upper bound, upper inclusive, unit, meaning)
 # The bounds are physical: what the model needs to make sense, not what is typical.
 PARAM_RANGES: dict[str, tuple[float, bool, float, bool, str, str]] = {
-    "E": (0.0, False, math.inf, False, "Pa", "Young's modulus of the shaft"),
-    "G": (0.0, False, math.inf, False, "Pa", "shear modulus of the shaft"),
-    "L": (0.0, False, math.inf, False, "m", "shaft length (simply supported)"),
-    "R0": (0.0, False, math.inf, False, "m", "radial clearance in the stator"),
-    "d": (0.0, False, math.inf, False, "m", "shaft diameter"),
-    "a": (0.0, False, math.inf, False, "m", "disk radius (friction lever arm)"),
-    "h": (0.0, False, math.inf, False, "m", "disk thickness"),
-    "me": (0.0, True, math.inf, False, "kg m", "unbalance magnitude m*e"),
+    "E": _positive("Pa", "Young's modulus of the shaft"),
+    "G": _positive("Pa", "shear modulus of the shaft"),
+    "L": _positive("m", "shaft length (simply supported)"),
+    "R0": _positive("m", "radial clearance in the stator"),
+    "d": _positive("m", "shaft diameter"),
+    "a": _positive("m", "disk radius (friction lever arm)"),
+    "h": _positive("m", "disk thickness"),
+    "me": _non_negative("kg m", "unbalance magnitude m*e"),
     "alpha": (-math.inf, False, math.inf, False, "deg", "unbalance phase angle"),
     "beta": (0.0, False, 1.0, True, "-", "stiffness ratio K1/K2"),
-    "delta": (0.0, True, math.inf, False, "m", "vertical offset of the rotor at rest"),
-    "rho": (0.0, False, math.inf, False, "kg/m^3", "disk density"),
-    "mu": (0.0, True, math.inf, False, "-", "Coulomb friction coefficient"),
-    "zeta_t": (0.0, True, math.inf, False, "-", "torsional damping ratio"),
-    "zeta_l": (0.0, True, math.inf, False, "-", "lateral damping ratio (on K2)"),
-    "rts": (0.0, False, math.inf, False, "-", "relative torsional stiffness"),
-    "Kt_ref": (0.0, False, math.inf, False, "N m/rad", "torsional stiffness at RTS=1"),
+    "delta": _non_negative("m", "vertical offset of the rotor at rest"),
+    "rho": _positive("kg/m^3", "disk density"),
+    "mu": _non_negative("-", "Coulomb friction coefficient"),
+    "zeta_t": _non_negative("-", "torsional damping ratio"),
+    "zeta_l": _non_negative("-", "lateral damping ratio (on K2)"),
+    "rts": _positive("-", "relative torsional stiffness"),
+    "Kt_ref": _positive("N m/rad", "torsional stiffness at RTS=1"),
 }
 
 KT_LENGTHS = ("shaft", "half")

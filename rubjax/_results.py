@@ -1,5 +1,9 @@
 """`SweepResult`: the samples of a sweep, with its grid and metadata, and its files.
 
+Also the file helpers every result class shares (`save_result`, `load_result`,
+`check_shapes`): one `.npz` of arrays plus a JSON `meta` (which names the
+file's `kind`), written atomically and read without unpickling.
+
 Files are `.npz` (always) or NetCDF (through xarray, if installed). The npz
 layout, format version 1:
 
@@ -20,13 +24,94 @@ layout, format version 1:
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 
 from . import _io
+from ._status import Status
 
-__all__ = ["SweepResult"]
+__all__ = ["SweepResult", "check_shapes", "load_result", "save_result"]
+
+
+# -- the files of every result class ---------------------------------------------
+
+
+def save_result(
+    path,
+    meta: dict,
+    arrays: dict[str, np.ndarray],
+    *,
+    kind: str | None = None,
+    folder_file: str | None = None,
+    strings: bool = False,
+) -> Path:
+    """Write a results file: `arrays` and the JSON `meta`, atomically, never pickling.
+
+    Args:
+        path: the file to write (str or `Path`).
+        meta: the metadata (JSON-ready dict).
+        arrays: name -> array, stored in this order.
+        kind: the file's kind ("branches", "basins", ...), stored as
+            `meta["kind"]` for `load_result` to check; None stores none.
+        folder_file: with a name (e.g. "runup.npz"), a `path` that does not
+            end in `.npz` is a folder to write that file into.
+        strings: also admit unicode string arrays (numbers and strings only,
+            never objects); the file is then written under exactly `path`.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    if folder_file is not None and path.suffix != ".npz":
+        path = path / folder_file
+    if kind is not None:
+        meta = {**meta, "kind": kind}
+    if not strings:
+        return _io.save_npz(path, meta, **arrays)
+    # `_io.save_npz` stores numbers only; this is its writer with "U" admitted.
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    for k, v in payload.items():
+        if v.dtype.kind not in "biufU":
+            raise TypeError(f"array {k!r} has dtype {v.dtype}; not storable safely")
+    payload["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
+    with _io.atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **payload)
+    return path
+
+
+def load_result(
+    path, required: tuple[str, ...], *, kind: str | None = None
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Read a file written by `save_result`: `(arrays, meta)`; never unpickles.
+
+    Args:
+        path: the `.npz` file.
+        required: the arrays it must hold.
+        kind: the `meta["kind"]` it must have; None checks none.
+
+    Raises:
+        ValueError: naming the file, for anything but a complete rubjax file
+            of this format version and kind (see `rubjax._io.load_npz`).
+    """
+    arrays, meta = _io.load_npz(path, required=required)
+    if kind is not None and meta.get("kind") != kind:
+        raise ValueError(f"{str(path)!r} is not a rubjax {kind} file")
+    return arrays, meta
+
+
+def check_shapes(where: str, arrays: dict, shapes: dict[str, tuple]) -> None:
+    """Raise `ValueError` (naming the file `where`) unless each array has its shape."""
+    for key, shape in shapes.items():
+        if arrays[key].shape != shape:
+            raise ValueError(
+                f"{where!r}: {key!r} has shape {arrays[key].shape}, expected {shape}"
+            )
+
+
+# -- sweeps ----------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +126,7 @@ class SweepResult:
             is `tuple(len(a) for a in axes)`.
         samples: (*grid, n_keep, n_state) states at t = m T, SI units (m,
             m/s, rad, rad/s), for the last n_keep revolutions.
-        status: (*grid,) `Status` codes; 0 is a good run.
+        status: (*grid,) `Status` codes; `Status.OK` (0) is a good run.
         final: (*grid, n_state) state at the end of each run.
         n_steps: (*grid,) fixed steps per revolution used.
         state_names: names of the state components.
@@ -108,7 +193,7 @@ class SweepResult:
     @property
     def ok(self) -> np.ndarray:
         """Boolean mask of the grid points whose runs succeeded, (*grid,)."""
-        return self.status == 0
+        return self.status == Status.OK
 
     # -- files -----------------------------------------------------------------
 
@@ -162,7 +247,7 @@ class SweepResult:
             with _io.atomic_path(path) as tmp:
                 ds.to_netcdf(tmp, engine=_netcdf_engine())
             return path
-        return _io.save_npz(path, self._meta(), **self.arrays())
+        return save_result(path, self._meta(), self.arrays())
 
     @classmethod
     def load(cls, path) -> SweepResult:
@@ -176,8 +261,8 @@ class SweepResult:
         path = Path(path)
         if path.suffix == ".nc":
             return cls._from_xarray(path)
-        arrays, meta = _io.load_npz(
-            path, required=("values", "state", "status", "final", "n_steps")
+        arrays, meta = load_result(
+            path, ("values", "state", "status", "final", "n_steps")
         )
         return cls._checked(str(path), meta, arrays, arrays["state"], arrays["final"])
 
@@ -210,11 +295,7 @@ class SweepResult:
                 "which "
                 f"does not match the grid {shape} and state {state_names}"
             )
-        if final.shape != (*shape, n_state):
-            raise ValueError(
-                f"{where!r}: 'final' has shape {final.shape}, "
-                f"expected {(*shape, n_state)}"
-            )
+        check_shapes(where, {"final": final}, {"final": (*shape, n_state)})
         for key in ("status", "n_steps"):
             a = np.asarray(arrays[key])
             if a.shape != shape or a.dtype.kind not in "iu":
@@ -254,8 +335,6 @@ class SweepResult:
             `lyapunov` (when computed; extra dim "exponent" for a spectrum),
             and the metadata as a JSON string in `attrs["meta"]`.
         """
-        import json
-
         import xarray as xr
 
         dims = (*self.names, "revolution")
@@ -280,8 +359,6 @@ class SweepResult:
 
     @classmethod
     def _from_xarray(cls, path):
-        import json
-
         import xarray as xr
 
         path = Path(path)

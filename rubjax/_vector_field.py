@@ -58,12 +58,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int, PyTree
+from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._checks import check_choice
 from ._contact import AbstractContact, Switched, make_contact
 from ._params import Coefficients, Params
-from ._status import Status
+from ._status import Status, first_of
 
 __all__ = [
     "EQUATIONS",
@@ -159,6 +159,15 @@ def nonfinite_code(u: Float[Array, "n_state ..."]) -> Int[Array, "..."]:
     return jnp.where(finite, Status.OK, Status.NONFINITE).astype(jnp.int32)
 
 
+def failure_code(
+    u: Float[Array, "n_state ..."], blown_up: Bool[Array, "..."]
+) -> Int[Array, "..."]:
+    """A model's `failure`: `Status.NONFINITE` where any component is NaN/inf,
+    else `Status.DIVERGED` where the model's divergence test `blown_up` fired,
+    else `Status.OK` (per lane)."""
+    return first_of(nonfinite_code(u), jnp.where(blown_up, Status.DIVERGED, Status.OK))
+
+
 def _safe_norm(x, y):
     """sqrt(x^2 + y^2) whose gradient stays finite at the origin (0 there)."""
     r2 = x * x + y * y
@@ -236,9 +245,7 @@ class AbstractRotorModel(AbstractModel):
 
     def failure(self, u, c: Coefficients):
         r = jnp.sqrt(u[0] ** 2 + (u[1] - c.delta) ** 2)
-        diverged = jnp.where(r > DIVERGENCE_RADII * c.R0, Status.DIVERGED, Status.OK)
-        code = nonfinite_code(u)
-        return jnp.where(code != Status.OK, code, diverged).astype(jnp.int32)
+        return failure_code(u, r > DIVERGENCE_RADII * c.R0)
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -321,10 +328,7 @@ class Torsional(AbstractRotorModel):
     `c = model.coefficients(params, s)`.
 
     Args:
-        contact: the contact law, an `AbstractContact` instance; default
-            `Switched()` (use `make_model` to build one from a name).
-        equations: "printed" (default, as in the paper) or "consistent"
-            (sign-corrected; see the module docstring).
+        contact, equations: as in `Lateral`.
 
     Attributes:
         name: "torsional" (class variable).
@@ -336,10 +340,7 @@ class Torsional(AbstractRotorModel):
 
     name: ClassVar[str] = "torsional"
     state_names: ClassVar[tuple[str, ...]] = (
-        "x",
-        "y",
-        "vx",
-        "vy",
+        *Lateral.state_names,
         "theta",
         "theta_dot",
     )

@@ -25,8 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._checks import check_real
-from ._status import Status
-from ._vector_field import AbstractModel, nonfinite_code
+from ._vector_field import AbstractModel, failure_code
 
 __all__ = ["Lorenz", "LorenzParams", "Mathieu", "MathieuParams"]
 
@@ -109,11 +108,7 @@ class Mathieu(AbstractModel):
         return jnp.stack([one, one])
 
     def failure(self, u, c):
-        code = nonfinite_code(u)
-        big = jnp.abs(u[0]) > self.divergence
-        return jnp.where(
-            code != Status.OK, code, jnp.where(big, Status.DIVERGED, Status.OK)
-        ).astype(jnp.int32)
+        return failure_code(u, jnp.abs(u[0]) > self.divergence)
 
     def to_dict(self) -> dict[str, object]:
         return {"name": self.name}
@@ -188,11 +183,7 @@ class Lorenz(AbstractModel):
         return jnp.stack([ten, ten, ten])
 
     def failure(self, u, c):
-        code = nonfinite_code(u)
-        big = jnp.max(jnp.abs(u), axis=0) > 1e6
-        return jnp.where(
-            code != Status.OK, code, jnp.where(big, Status.DIVERGED, Status.OK)
-        ).astype(jnp.int32)
+        return failure_code(u, jnp.max(jnp.abs(u), axis=0) > 1e6)
 
     def to_dict(self) -> dict[str, object]:
         return {"name": self.name}

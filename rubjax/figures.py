@@ -33,11 +33,19 @@ __all__ = ["ORBIT_SPEEDS", "figure3", "figure3_speeds", "figure4", "figure4_rts"
 
 ORBIT_SPEEDS = (1.4, 2.5, 2.85, 3.85)
 
+#: Figure 3's models, panel (a) then panel (b)
+_MODELS = ("lateral", "torsional")
+_PANELS = ("(a) without torsion", "(b) with torsion")
+
+
+def _figure3_hz(reduced: bool) -> np.ndarray:
+    """Figure 3's drive speeds, Hz (ints): 4..410 in 1 Hz steps (10 if reduced)."""
+    return np.arange(4, 411, 10 if reduced else 1)
+
 
 def figure3_speeds(params: Params, reduced: bool = False) -> np.ndarray:
     """Speed ratios of 4..410 Hz in 1 Hz steps (every 10th Hz if reduced)."""
-    hz = np.arange(4, 411, 10 if reduced else 1, dtype=float)
-    return np.asarray(params.speed_ratio(hz))
+    return np.asarray(params.speed_ratio(_figure3_hz(reduced).astype(float)))
 
 
 def figure4_rts(reduced: bool = False) -> np.ndarray:
@@ -95,13 +103,42 @@ def figure3(
     params = Params() if params is None else params
     method = AdaptiveStep() if method is None else method
     s = figure3_speeds(params, reduced)
-    # On the adaptive engine the orbit speeds ride along in the same compiled
-    # sweep, their lanes recording the dense orbit: one program per model.
+    lat, tor, orbits = _figure3_sweeps(
+        params,
+        s,
+        method,
+        checkpoint,
+        n_rev=n_rev,
+        n_keep=n_keep,
+        progress=progress,
+        resume=resume,
+        client=client,
+        lyapunov=lyapunov,
+    )
+    _save_figure3_npz(out / "figure3.npz", s, lat, tor, reduced)
+    _save_fig(_figure3_panels(lat, tor, params), out / "figure3.png")
+    _save_fig(_figure3_panels(lat, tor, params, lyapunov), out / "figure3_classes.png")
+    _missing_orbits(orbits, params, n_rev, n_keep, method, progress)
+    _save_fig(_orbits_figure(orbits), out / "orbits.png")
+    return {"lateral": lat, "torsional": tor, "orbits": orbits}
+
+
+def _figure3_sweeps(params, s, method, checkpoint, *, n_rev, n_keep, **kw):
+    """Both models' sweeps over `s`, and the orbits recorded on the way.
+
+    On the adaptive engine the orbit speeds ride along in the same compiled
+    sweep, their lanes recording the dense orbit: one program per model.
+    Other methods record none (`_missing_orbits` runs them).
+
+    Returns:
+        `(lateral, torsional, orbits)`: the two `SweepResult`s over `s`, and
+        {(model, s): `Solution`} of the orbits recorded.
+    """
     ride_along = isinstance(method, AdaptiveStep)
     s_run = np.concatenate([s, ORBIT_SPEEDS]) if ride_along else s
     dense = range(len(s), len(s_run)) if ride_along else ()
     results, orbits = {}, {}
-    for name in ("lateral", "torsional"):
+    for name in _MODELS:
         ck = None if checkpoint is None else Path(checkpoint) / f"figure3_{name}"
         res = sweep(
             params,
@@ -110,60 +147,77 @@ def figure3(
             n_rev=n_rev,
             n_keep=n_keep,
             method=method,
-            progress=progress,
             checkpoint=ck,
-            resume=resume,
-            client=client,
             dense=dense,
-            lyapunov=lyapunov,
+            **kw,
         )
         results[name] = _take(res, slice(0, len(s)))
         if ride_along:
             for i, sv in zip(dense, ORBIT_SPEEDS, strict=True):
                 orbits[(name, sv)] = _orbit_solution(res, i, n_rev, n_keep)
-    lat, tor = results["lateral"], results["torsional"]
+    return results["lateral"], results["torsional"], orbits
+
+
+def _save_figure3_npz(path: Path, s, lat: SweepResult, tor: SweepResult, reduced):
+    """figure3.npz: `s`, then x, y (and theta) and the status of both models."""
     meta = {
         **tor.meta,
         "figure": 3,
-        "models": ["lateral", "torsional"],
+        "models": list(_MODELS),
         "reduced": reduced,
-        "hz": (np.arange(4, 411, 10 if reduced else 1)).tolist(),
+        "hz": _figure3_hz(reduced).tolist(),
     }
     meta.pop("model", None)
-    _io.save_npz_safely(
-        out / "figure3.npz",
-        meta,
-        s=s,
-        y_lateral=lat.y,
-        y_torsional=tor.y,
-        x_lateral=lat.x,
-        x_torsional=tor.x,
-        theta_torsional=tor.theta,
-        status_lateral=lat.status,
-        status_torsional=tor.status,
-    )
+    runs = dict(zip(_MODELS, (lat, tor), strict=True))
+    arrays = {"s": s}
+    for comp in ("y", "x"):
+        arrays.update({f"{comp}_{name}": r.component(comp) for name, r in runs.items()})
+    arrays["theta_torsional"] = tor.theta
+    arrays.update({f"status_{name}": r.status for name, r in runs.items()})
+    _io.save_npz_safely(path, meta, **arrays)
 
+
+def _figure3_panels(lat: SweepResult, tor: SweepResult, params, lyapunov=None):
+    """Figure 3: the lateral (a) and torsional (b) diagrams, one above the other.
+
+    With `lyapunov` None the samples are drawn in black; with True or False
+    every speed is coloured by its class (`rubjax.classify`), from the
+    Lyapunov exponents and the samples, or from the samples alone.
+    """
     fig = Figure(figsize=(7.0, 7.0), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True, sharey=True)
-    for ax, r, label in zip(
-        axes, (lat, tor), ("(a) without torsion", "(b) with torsion"), strict=True
-    ):
+    for ax, r, label in zip(axes, (lat, tor), _PANELS, strict=True):
+        classes, title = None, label
+        if lyapunov is not None:
+            period = np.asarray(params.period(r.values))
+            classes = classify(r.samples, r.lyapunov, period=period, status=r.status)
+            title = f"{label}; classes from {_CLASSES_FROM[bool(lyapunov)]}"
         bifurcation(
             r.values,
             r.y,
             r.status,
             ax=ax,
-            title=label,
+            title=title,
+            classes=classes,
             hz_per_s=float(params.Omega_s1) / (2 * np.pi),
         )
     axes[0].set_xlabel("")
-    _save_fig(fig, out / "figure3.png")
-    _save_fig(_classes_figure(lat, tor, params, lyapunov), out / "figure3_classes.png")
-    _missing_orbits(orbits, params, n_rev, n_keep, method, progress)
+    return fig
+
+
+#: what the classes figure's classes come from, with Lyapunov exponents or without
+_CLASSES_FROM = {
+    True: "Lyapunov exponents and samples",
+    False: "samples (non-periodic: 0-1 test)",
+}
+
+
+def _orbits_figure(orbits) -> Figure:
+    """The orbits at `ORBIT_SPEEDS` (columns): lateral above, torsional below."""
     fig = Figure(figsize=(12.0, 6.0), layout="constrained")
     axes = fig.subplots(2, len(ORBIT_SPEEDS))
     for j, sv in enumerate(ORBIT_SPEEDS):
-        for i, name in enumerate(("lateral", "torsional")):
+        for i, name in enumerate(_MODELS):
             sol = orbits[(name, sv)]
             orbit(
                 sol.orbit[:, 0],
@@ -171,38 +225,6 @@ def figure3(
                 ax=axes[i, j],
                 title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}",
             )
-    _save_fig(fig, out / "orbits.png")
-    return {"lateral": lat, "torsional": tor, "orbits": orbits}
-
-
-def _classes_figure(lat: SweepResult, tor: SweepResult, params, lyapunov: bool):
-    """Figure 3 again, every speed coloured by its class (`rubjax.classify`)."""
-    fig = Figure(figsize=(7.0, 7.0), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True, sharey=True)
-    how = (
-        "Lyapunov exponents and samples"
-        if lyapunov
-        else "samples (non-periodic: 0-1 test)"
-    )
-    for ax, r, label in zip(
-        axes, (lat, tor), ("(a) without torsion", "(b) with torsion"), strict=True
-    ):
-        cls = classify(
-            r.samples,
-            r.lyapunov,
-            period=np.asarray(params.period(r.values)),
-            status=r.status,
-        )
-        bifurcation(
-            r.values,
-            r.y,
-            r.status,
-            ax=ax,
-            title=f"{label}; classes from {how}",
-            classes=cls,
-            hz_per_s=float(params.Omega_s1) / (2 * np.pi),
-        )
-    axes[0].set_xlabel("")
     return fig
 
 
@@ -246,7 +268,7 @@ def _missing_orbits(orbits, params, n_rev, n_keep, method, progress) -> None:
     cases = [
         (name, sv)
         for sv in ORBIT_SPEEDS
-        for name in ("lateral", "torsional")
+        for name in _MODELS
         if orbits.get((name, sv)) is None
     ]
     if not cases:

@@ -6,15 +6,16 @@ every rubjax result holds them) and drawn in µm. Without an `ax`,
 `bifurcation` and `orbit` open a new pyplot figure (6 x 4 in); the chaos,
 spectra and attractor plots (`lyapunov`, `waterfall`, `runup`, `basins`,
 `branches`) make a new `matplotlib.figure.Figure` (never pyplot's global
-state). Grid points whose
-runs failed (status != 0) are left out of the data and marked along the
-bottom axis with red crosses, so a gap in a diagram is never mistaken for a
-quiet speed.
+state). Grid points whose runs failed (a status other than `Status.OK`) are
+left out of the data and marked along the bottom axis with red crosses, so a
+gap in a diagram is never mistaken for a quiet speed.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ._status import Status
 
 __all__ = [
     "CLASS_COLORS",
@@ -65,6 +66,11 @@ LABELS = {
     "y": "$y$ (µm)",
     "theta": r"$\theta$ (rad)",
 }
+
+
+def _ok(status) -> np.ndarray:
+    """Which runs succeeded: a status of `Status.OK`."""
+    return np.asarray(status) == Status.OK
 
 
 def _axes(ax):
@@ -132,7 +138,7 @@ def bifurcation(
         raise ValueError(
             f"'status' must have shape {values.shape}, got {np.shape(status)}"
         )
-    good = np.ones(values.shape, bool) if status is None else np.asarray(status) == 0
+    good = np.ones(values.shape, bool) if status is None else _ok(status)
     # A run that reports OK yet holds NaN/inf would vanish silently from the
     # scatter; mark it with the failed runs instead.
     good &= np.all(np.isfinite(samples), axis=-1)
@@ -267,7 +273,7 @@ def lyapunov(
         raise ValueError(f"'exponents' must have shape {values.shape}, got {lam.shape}")
     good = np.isfinite(lam)
     if status is not None:
-        good &= np.asarray(status) == 0
+        good &= _ok(status)
     ax = _new_axes(ax)
     groups = [(None, "k", good)] if classes is None else _class_groups(classes, good)
     ax.plot(values[good], lam[good], "-", color="0.75", lw=0.6, zorder=1)

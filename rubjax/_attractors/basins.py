@@ -46,18 +46,25 @@ import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._lanes import run_lanes
 from .._methods import FixedStep
 from .._recorder.periods import Periods
+from .._results import check_shapes, load_result, save_result
+from .._status import Status
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import make_model, model_params, point_coefficients
-from .shooting import classify_multipliers, newton_shoot, sorted_eigvals
+from .shooting import STABILITY_CODES, newton_shoot, sorted_eigvals, stability_code
 
 __all__ = ["BasinResult", "basins"]
 
 #: starts per lane-engine call: progress between chunks, and buffers of a few
 #: megabytes whatever the grid
 CHUNK_STARTS = 8192
+
+#: the stability code of an attractor whose multipliers were not computed
+NOT_COMPUTED = -2
+
+#: what `_run_starts` keeps of each start
+_KEPT = ("lag_diff", "last", "amplitude", "status", "final")
 
 
 def _run_starts(
@@ -77,10 +84,7 @@ def _run_starts(
         coeffs = jax.tree_util.tree_map(
             lambda a, n=hi - lo: np.broadcast_to(np.asarray(a, float), (n,)), c
         )
-        r = run_lanes(
-            parts.model,
-            parts.stepper,
-            parts.controller,
+        r = parts.run(
             coeffs,
             n_steps=n_steps,
             n_rev=n_rev,
@@ -88,7 +92,7 @@ def _run_starts(
             recorders=(recorder,),
             y0=U[lo:hi],
         )
-        for k in ("lag_diff", "last", "amplitude", "status", "final"):
+        for k in _KEPT:
             out.setdefault(k, []).append(r[k])
         on_chunk(hi, B)
     return {k: np.concatenate(v) for k, v in out.items()}
@@ -146,13 +150,12 @@ class BasinResult:
             (k [x, y] pairs, m), `max_modulus` (None if not computed) and
             `stability` ("stable", "neutral", "unstable" or None).
         """
+        names = {code: name for name, code in STABILITY_CODES.items()}
         out = []
         for i in range(self.n_attractors):
             k = int(self.periods[i])
             pts = self.points[i, :k, :2] if k else np.zeros((0, 2))
-            stab = {1: "stable", 0: "neutral", -1: "unstable"}.get(
-                int(self.stable[i]), None
-            )
+            stab = names.get(int(self.stable[i]))
             mod = float(self.max_modulus[i])
             out.append(
                 {
@@ -190,13 +193,8 @@ class BasinResult:
         Returns:
             The path written.
         """
-        meta = {
-            **self.meta,
-            "kind": "basins",
-            "s": float(self.s),
-            "state_names": list(self.state_names),
-        }
-        return _io.save_npz(Path(path), meta, **self.arrays())
+        meta = {**self.meta, "s": float(self.s), "state_names": list(self.state_names)}
+        return save_result(path, meta, self.arrays(), kind="basins")
 
     @classmethod
     def load(cls, path) -> BasinResult:
@@ -206,11 +204,8 @@ class BasinResult:
             path: an `.npz` written by `BasinResult.save`; anything else raises
                 `ValueError`.
         """
-        need = ("x0", "y0", "labels", "periods", "fractions", "points", "stable")
-        arrays, meta = _io.load_npz(path, required=need)
+        arrays, meta = load_result(path, _FILE_ARRAYS, kind="basins")
         where = str(path)
-        if meta.get("kind") != "basins":
-            raise ValueError(f"{where!r} is not a rubjax basins file")
         nx, ny = arrays["x0"].shape[0], arrays["y0"].shape[0]
         if (
             arrays["labels"].shape != (ny, nx)
@@ -221,24 +216,20 @@ class BasinResult:
                 f"expected {(ny, nx)} integers"
             )
         n_lab = arrays["periods"].shape[0]
-        for key in ("fractions", "stable"):
-            if arrays[key].shape != (n_lab,):
-                raise ValueError(f"{where!r}: {key!r} has shape {arrays[key].shape}")
+        check_shapes(where, arrays, dict.fromkeys(("fractions", "stable"), (n_lab,)))
         names = tuple(meta.get("state_names", ()))
         return cls(
-            x0=arrays["x0"],
-            y0=arrays["y0"],
-            labels=arrays["labels"],
-            periods=arrays["periods"],
-            fractions=arrays["fractions"],
-            points=arrays["points"],
+            **{k: arrays[k] for k in _FILE_ARRAYS},
             max_modulus=arrays.get("max_modulus", np.full(n_lab, np.nan)),
-            stable=arrays["stable"],
             final=arrays.get("final", np.zeros((ny, nx, len(names)))),
             s=float(meta.get("s", np.nan)),
             state_names=names,
             meta=meta,
         )
+
+
+#: the arrays every basins file holds (`max_modulus` and `final` are optional)
+_FILE_ARRAYS = ("x0", "y0", "labels", "periods", "fractions", "points", "stable")
 
 
 # ---------------------------------------------------------------------------
@@ -327,7 +318,7 @@ def _with_reference(found, reference, atol):
 
 def _classify(runs, n_keep, tol, reference=None):
     """Labels per start and the attractor table (period, points), canonical."""
-    ok = runs["status"] == 0
+    ok = runs["status"] == Status.OK
     amp = float(np.max(runs["amplitude"][ok])) if ok.any() else 1.0
     atol = tol * max(amp, 1e-300)
     periods = _periods(runs["lag_diff"], atol, n_keep)
@@ -395,25 +386,13 @@ def basins(
         A `BasinResult`: `labels` (N, N), the attractor table (`periods`,
         `fractions`, `points`, `stable`, `max_modulus`), `x0`, `y0`.
     """
-    check_real("s", s, lo=0.0)
-    grid = check_int("grid", grid, minimum=1)
-    n_rev = check_int("n_rev", n_rev, minimum=2)
-    n_keep = check_int("n_keep", n_keep, minimum=2, maximum=n_rev)
-    max_period = check_int("max_period", max_period, minimum=1)
-    for name, rng in (("x0", x0), ("y0", y0)):
-        if len(rng) != 2:
-            raise ValueError(f"'{name}' must be (min, max), got {rng!r}")
-        check_real(f"{name} min", rng[0])
-        check_real(f"{name} max", rng[1])
+    grid, n_rev, n_keep, max_period = _checked(
+        s, x0, y0, grid, n_rev, n_keep, max_period
+    )
     mdl = make_model(model, contact, equations)
     params = model_params(mdl, params)
     n_steps = resolve_steps(mdl, params, s, steps_per_rev, steps_per_period)
-    xs = np.linspace(float(x0[0]), float(x0[1]), grid)
-    ys = np.linspace(float(y0[0]), float(y0[1]), grid)
-    X, Y = np.meshgrid(xs, ys)  # [i, j] = (xs[j], ys[i])
-    U = np.zeros((grid * grid, mdl.n_state))
-    U[:, 0], U[:, 1] = X.ravel(), Y.ravel()
-    sv = jnp.asarray(float(s))
+    xs, ys, U = _starts(mdl.n_state, x0, y0, grid)
     c = point_coefficients(mdl, params, np.asarray([float(s)]))
     c = jax.tree_util.tree_map(lambda a: a[0], c)
 
@@ -423,42 +402,28 @@ def basins(
 
     runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, on_chunk)
     labels, table = _classify(runs, n_keep, tol, reference)
-    L = len(table)
-    k_max = max([k for k, _ in table] + [1])
-    points = np.full((L, k_max, mdl.n_state), np.nan)
-    periods = np.zeros(L, dtype=np.int64)
-    fractions = np.array([np.mean(labels == i) for i in range(L)], dtype=float)
-    modulus = np.full(L, np.nan)
-    stable = np.full(L, -2, dtype=np.int64)
-    codes = {"stable": 1, "neutral": 0, "unstable": -1}
-    for i, (k, pts) in enumerate(table):
-        periods[i] = k
-        if not k:
-            continue
-        points[i, :k] = pts
-        if floquet:
-            _, _, mono, _, _, ok = newton_shoot(mdl, params, sv, pts[-1], n_steps, k)
-            if ok:
-                mult = sorted_eigvals(mono)
-                modulus[i] = float(np.abs(mult[0]))
-                stable[i] = codes[classify_multipliers(mult)]
+    fractions = np.array([np.mean(labels == i) for i in range(len(table))], float)
+    periods, points, modulus, stable = _attractors(
+        mdl, params, s, table, n_steps, floquet
+    )
+    protocol = {
+        "kind": "basins",
+        "s": float(s),
+        "grid": grid,
+        "x0": [float(x0[0]), float(x0[1])],
+        "y0": [float(y0[0]), float(y0[1])],
+        "n_rev": n_rev,
+        "n_keep": n_keep,
+        "steps_per_rev": int(n_steps),
+        "tol": float(tol),
+        "max_period": max_period,
+        "labels": "labels[i, j] is the start (x0[j], y0[i])",
+    }
     meta = _io.metadata(
         params,
         model=mdl,
         method=FixedStep(steps_per_period=steps_per_period),
-        protocol={
-            "kind": "basins",
-            "s": float(s),
-            "grid": grid,
-            "x0": [float(x0[0]), float(x0[1])],
-            "y0": [float(y0[0]), float(y0[1])],
-            "n_rev": n_rev,
-            "n_keep": n_keep,
-            "steps_per_rev": int(n_steps),
-            "tol": float(tol),
-            "max_period": max_period,
-            "labels": "labels[i, j] is the start (x0[j], y0[i])",
-        },
+        protocol=protocol,
         table=json.loads(json.dumps(_table_meta(periods, fractions))),
     )
     return BasinResult(
@@ -475,6 +440,64 @@ def basins(
         state_names=tuple(mdl.state_names),
         meta=meta,
     )
+
+
+def _checked(s, x0, y0, grid, n_rev, n_keep, max_period) -> tuple[int, ...]:
+    """Check `basins`' inputs; returns `(grid, n_rev, n_keep, max_period)` as ints."""
+    check_real("s", s, lo=0.0)
+    grid = check_int("grid", grid, minimum=1)
+    n_rev = check_int("n_rev", n_rev, minimum=2)
+    n_keep = check_int("n_keep", n_keep, minimum=2, maximum=n_rev)
+    max_period = check_int("max_period", max_period, minimum=1)
+    for name, rng in (("x0", x0), ("y0", y0)):
+        if len(rng) != 2:
+            raise ValueError(f"'{name}' must be (min, max), got {rng!r}")
+        check_real(f"{name} min", rng[0])
+        check_real(f"{name} max", rng[1])
+    return grid, n_rev, n_keep, max_period
+
+
+def _starts(n_state: int, x0, y0, grid: int):
+    """The grid's axes `xs`, `ys` (grid,), m, and its starts (grid * grid, n_state).
+
+    Start `i * grid + j` is (xs[j], ys[i]), the rest of the state at rest.
+    """
+    xs = np.linspace(float(x0[0]), float(x0[1]), grid)
+    ys = np.linspace(float(y0[0]), float(y0[1]), grid)
+    X, Y = np.meshgrid(xs, ys)  # [i, j] = (xs[j], ys[i])
+    U = np.zeros((grid * grid, n_state))
+    U[:, 0], U[:, 1] = X.ravel(), Y.ravel()
+    return xs, ys, U
+
+
+def _attractors(mdl, params, s, table, n_steps: int, floquet: bool):
+    """The table's columns: periods (L,), points (L, k_max, n_state), the
+    largest multiplier modulus (L,) and the stability code (L,) of each row."""
+    L = len(table)
+    k_max = max([k for k, _ in table] + [1])
+    points = np.full((L, k_max, mdl.n_state), np.nan)
+    periods = np.zeros(L, dtype=np.int64)
+    modulus = np.full(L, np.nan)
+    stable = np.full(L, NOT_COMPUTED, dtype=np.int64)
+    sv = jnp.asarray(float(s))
+    for i, (k, pts) in enumerate(table):
+        periods[i] = k
+        if not k:
+            continue
+        points[i, :k] = pts
+        if floquet:
+            modulus[i], stable[i] = _stability(mdl, params, sv, pts[-1], n_steps, k)
+    return periods, points, modulus, stable
+
+
+def _stability(mdl, params, sv, u, n_steps: int, k: int) -> tuple[float, int]:
+    """(largest multiplier modulus, stability code) of the period-k orbit that
+    Newton shooting finds from `u`; (NaN, `NOT_COMPUTED`) if it fails."""
+    _, _, mono, _, _, ok = newton_shoot(mdl, params, sv, u, n_steps, k)
+    if not ok:
+        return np.nan, NOT_COMPUTED
+    mult = sorted_eigvals(mono)
+    return float(np.abs(mult[0])), stability_code(mult)
 
 
 def _table_meta(periods, fractions):

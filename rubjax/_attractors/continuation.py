@@ -43,6 +43,7 @@ compiled Jacobian: each iteration is one forward-mode pass through k periods
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 
@@ -52,26 +53,24 @@ import numpy as np
 from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
+from .._results import check_shapes, load_result, save_result
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import make_model, model_params
 from .shooting import (
+    STABLE,
     UNIT_TOL,
     ShootingError,
     check_param_name,
-    classify_multipliers,
     map_and_jacobian,
     periodic_orbit,
     sorted_eigvals,
+    stability_code,
     with_param,
 )
 
 __all__ = ["BIFURCATION_TYPES", "BranchResult", "continuation"]
 
 BIFURCATION_TYPES = ("fold", "period-doubling", "neimark-sacker")
-
-#: stability codes stored per point
-STABLE, NEUTRAL, UNSTABLE = 1, 0, -1
-_CODES = {"stable": STABLE, "neutral": NEUTRAL, "unstable": UNSTABLE}
 
 #: a branch ends where its scaled state exceeds this (10 mm for the rotor)
 MAX_NORM = 1e4
@@ -255,13 +254,8 @@ class BranchResult:
         Returns:
             The path written.
         """
-        meta = {
-            **self.meta,
-            "kind": "branches",
-            "param": self.param,
-            "state_names": list(self.state_names),
-        }
-        return _save_npz(Path(path), meta, self.arrays())
+        meta = {**self.meta, "param": self.param, "state_names": list(self.state_names)}
+        return save_result(path, meta, self.arrays(), kind="branches", strings=True)
 
     @classmethod
     def load(cls, path) -> BranchResult:
@@ -271,59 +265,15 @@ class BranchResult:
             path: an `.npz` written by `BranchResult.save`; anything else
                 raises `ValueError`.
         """
-        path = Path(path)
-        need = (
-            "values",
-            "state",
-            "points",
-            "multipliers_re",
-            "multipliers_im",
-            "stability",
-            "branch",
-            "period",
-            "bif_param",
-            "bif_type",
-            "bif_branch",
-            "bif_state",
-            "bif_multiplier_re",
-            "bif_multiplier_im",
-        )
-        arrays, meta = _io.load_npz(path, required=need)
-        where = str(path)
-        if meta.get("kind") != "branches":
-            raise ValueError(f"{where!r} is not a rubjax branches file")
+        arrays, meta = load_result(path, _FILE_ARRAYS, kind="branches")
         names = tuple(meta.get("state_names", ()))
-        n = arrays["values"].shape[0] if arrays["values"].ndim == 1 else -1
-        ns = len(names)
-        shapes = {
-            "values": (n,),
-            "state": (n, ns),
-            "multipliers_re": (n, ns),
-            "multipliers_im": (n, ns),
-            "stability": (n,),
-            "branch": (n,),
-            "period": (n,),
-        }
-        for key, shape in shapes.items():
-            if n < 0 or arrays[key].shape != shape:
-                raise ValueError(
-                    f"{where!r}: {key!r} has shape {arrays[key].shape}, "
-                    f"expected {shape}"
-                )
-        pts = arrays["points"]
-        if pts.ndim != 3 or pts.shape[0] != n or pts.shape[2] != ns:
-            raise ValueError(f"{where!r}: 'points' has shape {pts.shape}")
+        _check_file_shapes(str(path), arrays, len(names))
         m = arrays["bif_param"].shape[0]
-        if arrays["bif_type"].dtype.kind != "U":
-            raise ValueError(f"{where!r}: 'bif_type' is not a string array")
-        for key in ("bif_type", "bif_branch", "bif_multiplier_re", "bif_multiplier_im"):
-            if arrays[key].shape != (m,):
-                raise ValueError(f"{where!r}: {key!r} has shape {arrays[key].shape}")
         return cls(
             param=str(meta.get("param", "s")),
             values=arrays["values"],
             state=arrays["state"],
-            points=pts,
+            points=arrays["points"],
             multipliers=arrays["multipliers_re"] + 1j * arrays["multipliers_im"],
             stability=arrays["stability"].astype(np.int64),
             branch=arrays["branch"],
@@ -331,28 +281,55 @@ class BranchResult:
             bif_param=arrays["bif_param"],
             bif_type=arrays["bif_type"],
             bif_branch=arrays["bif_branch"],
-            bif_state=arrays["bif_state"].reshape(m, ns),
+            bif_state=arrays["bif_state"].reshape(m, len(names)),
             bif_multiplier=arrays["bif_multiplier_re"]
             + 1j * arrays["bif_multiplier_im"],
             state_names=names,
             meta=meta,
-            bif_smooth=arrays["bif_smooth"] if "bif_smooth" in arrays else None,
+            bif_smooth=arrays.get("bif_smooth"),
         )
 
 
-def _save_npz(path: Path, meta: dict, arrays: dict) -> Path:
-    """`_io.save_npz`, also admitting unicode string arrays (never objects)."""
-    import json
+#: the arrays every branches file holds (`bif_smooth` is optional)
+_FILE_ARRAYS = (
+    "values",
+    "state",
+    "points",
+    "multipliers_re",
+    "multipliers_im",
+    "stability",
+    "branch",
+    "period",
+    "bif_param",
+    "bif_type",
+    "bif_branch",
+    "bif_state",
+    "bif_multiplier_re",
+    "bif_multiplier_im",
+)
 
-    payload = {k: np.asarray(v) for k, v in arrays.items()}
-    for k, v in payload.items():
-        if v.dtype.kind not in "biufU":
-            raise TypeError(f"array {k!r} has dtype {v.dtype}; not storable safely")
-    payload["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
-    with _io.atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **payload)
-    return path
+
+def _check_file_shapes(where: str, arrays: dict, ns: int) -> None:
+    """Refuse a branches file whose arrays do not fit n points, m bifurcations."""
+    n = arrays["values"].shape[0] if arrays["values"].ndim == 1 else -1
+    per_point = {
+        "values": (n,),
+        "state": (n, ns),
+        "multipliers_re": (n, ns),
+        "multipliers_im": (n, ns),
+        "stability": (n,),
+        "branch": (n,),
+        "period": (n,),
+    }
+    check_shapes(where, arrays, per_point)
+    pts = arrays["points"]
+    if pts.ndim != 3 or pts.shape[0] != n or pts.shape[2] != ns:
+        raise ValueError(f"{where!r}: 'points' has shape {pts.shape}")
+    if arrays["bif_type"].dtype.kind != "U":
+        raise ValueError(f"{where!r}: 'bif_type' is not a string array")
+    m = (arrays["bif_param"].shape[0],)
+    keys = ("bif_type", "bif_branch", "bif_multiplier_re", "bif_multiplier_im")
+    check_shapes(where, arrays, dict.fromkeys(keys, m))
 
 
 # ---------------------------------------------------------------------------
@@ -433,8 +410,14 @@ class _Problem:
         return float(X[-1] * self.p_scale)
 
 
+def _complex(mult) -> np.ndarray:
+    """Which multipliers are complex (imaginary part beyond round-off)."""
+    return np.abs(mult.imag) > 1e-9 * np.maximum(1.0, np.abs(mult))
+
+
 def _complex_outside(mult, tol=UNIT_TOL):
-    cplx = np.abs(mult.imag) > 1e-9 * np.maximum(1.0, np.abs(mult))
+    """(complex multipliers outside the unit circle, complex multipliers)."""
+    cplx = _complex(mult)
     return int(np.sum(cplx & (np.abs(mult) > 1.0 + tol))), int(np.sum(cplx))
 
 
@@ -451,7 +434,8 @@ def _tests(pt: _Point) -> dict[str, float]:
 
 
 def _ns_test(mult) -> float:
-    cplx = np.abs(mult.imag) > 1e-9 * np.maximum(1.0, np.abs(mult))
+    """|m| - 1 of the complex multiplier nearest the unit circle (NaN if none)."""
+    cplx = _complex(mult)
     if not np.any(cplx):
         return math.nan
     mod = np.abs(mult[cplx])
@@ -579,7 +563,6 @@ class _Settings:
     ds_min: float
     ds_max: float
     max_points: int
-    detect: bool
 
 
 def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif):
@@ -611,8 +594,7 @@ def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif):
             continue
         p_new = prob.value(new.X)
         tests_new = _tests(new)
-        if cfg.detect:
-            _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif)
+        _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif)
         pts.append(new)
         prev, tests_prev = new, tests_new
         if not cfg.lo <= p_new <= cfg.hi:
@@ -634,6 +616,7 @@ def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif):
 
 
 def _steps_over(mdl, params, s, param, start, stop, steps_per_rev, spp):
+    """`steps_per_rev`, or the policy's step count: the larger at the range's ends."""
     if steps_per_rev is not None:
         return check_int("steps_per_rev", steps_per_rev, minimum=1)
     ns = []
@@ -714,12 +697,7 @@ def continuation(
     Returns:
         A `BranchResult` (save it with `.save("branches.npz")`).
     """
-    check_real("start", start)
-    check_real("stop", stop)
-    if start == stop:
-        raise ValueError("'start' and 'stop' must differ")
-    period = check_int("period", period, minimum=1)
-    max_points = check_int("max_points", max_points, minimum=2)
+    period, max_points = _checked(start, stop, period, max_points)
     mdl = make_model(model, contact, equations)
     params = model_params(mdl, params)
     check_param_name(params, param)
@@ -732,66 +710,18 @@ def continuation(
     c0 = mdl.coefficients(prm0, jnp.asarray(float(sv0)))
     scale = jnp.asarray(mdl.scales(c0), dtype=float)
     p_scale = abs(float(stop) - float(start))
-    lo, hi = sorted((float(start), float(stop)))
-    margin = 1e-9 * p_scale
-    cfg = _Settings(
-        lo - margin,
-        hi + margin,
-        ds,
-        ds_min,
-        ds_max,
-        max_points,
-        True,
+    # one problem per period, its Jacobian compiled on first use
+    problem = functools.cache(
+        lambda k: _Problem(
+            mdl, params, s0, param, p_scale, scale, n_steps, k, tol, locate_tol
+        )
     )
-    direction = 1.0 if stop > start else -1.0
-    problems: dict[int, _Problem] = {}
-
-    def problem(k: int) -> _Problem:
-        if k not in problems:
-            problems[k] = _Problem(
-                mdl, params, s0, param, p_scale, scale, n_steps, k, tol, locate_tol
-            )
-        return problems[k]
-
-    # the primary branch starts on the orbit, heading towards `stop`
     prob = problem(period)
-    X0 = np.append(np.asarray(po.state) / np.asarray(scale), float(start) / p_scale)
-    _, J, _, _ = prob.eval(X0)
-    t0 = np.linalg.svd(J)[2][-1]
-    if t0[-1] * direction < 0:
-        t0 = -t0
-    queue = [(prob, prob.point(X0, t0), 0)]
-    branches: list[tuple[int, _Problem, list[_Point]]] = []
-    bifs: list[tuple[str, int, _Problem, _Point]] = []
-    n_switched = 0
-    jumps = 0
-    ends: list[dict] = []
-    while queue:
-        prob, first, bid = queue.pop(0)
-        found: list[tuple[str, _Point]] = []
-        pts, reason = _trace(
-            prob, first, cfg, lambda kind, pt, f=found: f.append((kind, pt))
-        )
-        branches.append((bid, prob, pts))
-        ends.append(
-            {
-                "branch": bid,
-                "period": prob.k,
-                "end": reason,
-                "last_value": prob.value(pts[-1].X) if pts else None,
-            }
-        )
-        jumps += sum(kind == "jump" for kind, _ in found)
-        found = [(kind, pt) for kind, pt in found if kind != "jump"]
-        bifs.extend((kind, bid, prob, pt) for kind, pt in found)
-        for kind, pt in found:
-            if not switch or kind != "period-doubling" or n_switched >= max_switches:
-                continue
-            prob2 = problem(2 * prob.k)
-            new = _switch(pt, prob, prob2, switch_step)
-            if new is not None:
-                n_switched += 1
-                queue.append((prob2, new, n_switched))
+    first = _first_point(prob, po.state, start, stop)
+    cfg = _settings(start, stop, ds, ds_min, ds_max, max_points)
+    run = _continue_branches(
+        problem, prob, first, cfg, switch, max_switches, switch_step
+    )
     protocol = {
         "kind": "pseudo-arclength continuation",
         "param": param,
@@ -807,10 +737,100 @@ def continuation(
         "locate_tol": float(locate_tol),
         "unit_tol": UNIT_TOL,
         "critical_tol": CRITICAL_TOL,
-        "test_function_jumps": int(jumps),
-        "branch_ends": ends,
+        "test_function_jumps": int(run.jumps),
+        "branch_ends": run.ends,
     }
-    return _assemble(mdl, params, param, period, branches, bifs, protocol)
+    return _assemble(mdl, params, param, period, run.branches, run.bifs, protocol)
+
+
+def _checked(start, stop, period, max_points) -> tuple[int, int]:
+    """Check the range and the counts; returns `(period, max_points)` as ints."""
+    check_real("start", start)
+    check_real("stop", stop)
+    if start == stop:
+        raise ValueError("'start' and 'stop' must differ")
+    period = check_int("period", period, minimum=1)
+    return period, check_int("max_points", max_points, minimum=2)
+
+
+def _settings(start, stop, ds, ds_min, ds_max, max_points) -> _Settings:
+    """The parameter range (widened by round-off) and the arclength steps."""
+    lo, hi = sorted((float(start), float(stop)))
+    margin = 1e-9 * abs(float(stop) - float(start))
+    return _Settings(lo - margin, hi + margin, ds, ds_min, ds_max, max_points)
+
+
+def _first_point(prob: _Problem, state, start, stop) -> _Point:
+    """The first point: the orbit `state` (SI) at `start`, heading to `stop`."""
+    X0 = np.append(
+        np.asarray(state) / np.asarray(prob.scale), float(start) / prob.p_scale
+    )
+    _, J, _, _ = prob.eval(X0)
+    t0 = np.linalg.svd(J)[2][-1]  # the null vector of [F_z, F_p]
+    direction = 1.0 if stop > start else -1.0
+    if t0[-1] * direction < 0:
+        t0 = -t0
+    return prob.point(X0, t0)
+
+
+@dataclasses.dataclass
+class _Run:
+    """What a continuation found, branch by branch, in the order traced."""
+
+    #: (branch index, its problem, its points)
+    branches: list[tuple[int, _Problem, list[_Point]]] = dataclasses.field(
+        default_factory=list
+    )
+    #: (type, branch index, problem, point) of each located bifurcation
+    bifs: list[tuple[str, int, _Problem, _Point]] = dataclasses.field(
+        default_factory=list
+    )
+    #: how each branch ended (the protocol's "branch_ends")
+    ends: list[dict] = dataclasses.field(default_factory=list)
+    #: test-function zeros that were jumps of the switched law, not bifurcations
+    jumps: int = 0
+    #: branches switched onto so far
+    n_switched: int = 0
+
+
+def _continue_branches(
+    problem, prob: _Problem, first: _Point, cfg: _Settings, switch, max_switches, step
+) -> _Run:
+    """Trace the branch of `prob` from `first`, then every branch switched onto.
+
+    `problem(k)` gives the period-k problem. At each period doubling (with
+    `switch`, up to `max_switches` in all) the period-2k branch starts a
+    `step` along the multiplier -1's eigenvector and is queued; branches are
+    numbered in the order they are found.
+    """
+    run = _Run()
+    queue = [(prob, first, 0)]
+    while queue:
+        prob, head, bid = queue.pop(0)
+        for pt in _record_branch(run, prob, head, bid, cfg):
+            if not switch or run.n_switched >= max_switches:
+                break
+            prob2 = problem(2 * prob.k)
+            new = _switch(pt, prob, prob2, step)
+            if new is not None:
+                run.n_switched += 1
+                queue.append((prob2, new, run.n_switched))
+    return run
+
+
+def _record_branch(run: _Run, prob: _Problem, first: _Point, bid: int, cfg):
+    """Trace one branch into `run`; returns its period-doubling points, in order."""
+    found: list[tuple[str, _Point]] = []
+    pts, reason = _trace(prob, first, cfg, lambda kind, pt: found.append((kind, pt)))
+    run.branches.append((bid, prob, pts))
+    last = prob.value(pts[-1].X) if pts else None
+    run.ends.append(
+        {"branch": bid, "period": prob.k, "end": reason, "last_value": last}
+    )
+    run.jumps += sum(kind == "jump" for kind, _ in found)
+    found = [(kind, pt) for kind, pt in found if kind != "jump"]
+    run.bifs.extend((kind, bid, prob, pt) for kind, pt in found)
+    return [pt for kind, pt in found if kind == "period-doubling"]
 
 
 def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
@@ -824,7 +844,7 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         guess = orbit.state
     else:
         guess = orbit
-    po = periodic_orbit(
+    return periodic_orbit(
         params,
         s,
         model=mdl,
@@ -834,7 +854,6 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         steps_per_rev=n_steps,
         record=False,
     )
-    return po
 
 
 def _switch(pt: _Point, prob: _Problem, prob2: _Problem, step: float):
@@ -867,9 +886,7 @@ def _assemble(mdl, params, param, period, branches, bifs, protocol):
     for i, (_, prob, p) in enumerate(rows):
         points[i, : prob.k] = p.ends
     mult = np.array([p.mult for _, _, p in rows], dtype=complex).reshape(n, ns)
-    stab = np.array(
-        [_CODES[classify_multipliers(p.mult)] for _, _, p in rows], dtype=np.int64
-    )
+    stab = np.array([stability_code(p.mult) for _, _, p in rows], dtype=np.int64)
     branch = np.array([b for b, _, _ in rows], dtype=np.int64)
     per = np.array([prob.k for _, prob, _ in rows], dtype=np.int64)
     m = len(bifs)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .shooting import STABLE
+
 __all__ = ["BIF_MARKERS", "PERIOD_COLORS", "basins", "branches"]
 
 #: (matplotlib marker, colour) of each bifurcation type of `BranchResult.bif_type`
@@ -101,41 +103,61 @@ def branches(
     i = result.state_names.index(component)
     f = _UM if _is_length(component) else 1.0
     if brute is not None:
-        if hasattr(brute, "component"):
-            bv, bs = brute.values, brute.component(component)
-        else:
-            bv, bs = (np.asarray(a, dtype=float) for a in brute)
-        bv = np.repeat(np.asarray(bv, float), np.asarray(bs).shape[-1])
-        ax.scatter(
-            bv,
-            np.asarray(bs).ravel() * f,
-            s=1.5,
-            c=brute_color,
-            lw=0,
-            label="simulation",
-            rasterized=True,
-        )
+        _draw_brute(ax, brute, component, f, brute_color)
     for b in range(result.n_branches):
-        sel = result.branch == b
-        if not np.any(sel):
-            continue
-        v = result.values[sel]
-        pts = result.points[sel][:, :, i] * f
-        stable = result.stability[sel] == 1
-        k = int(result.period[sel][0])
-        col = (colors or PERIOD_COLORS).get(k, "tab:gray")
-        for lo, hi, style, ok in _segments(stable):
-            for j in range(k):
-                ax.plot(
-                    v[lo:hi],
-                    pts[lo:hi, j],
-                    style,
-                    color=col,
-                    lw=1.2,
-                    label=f"period {k}" + (" (stable)" if ok else " (unstable)")
-                    if j == 0
-                    else None,
-                )
+        _draw_branch(ax, result, result.branch == b, i, f, colors or PERIOD_COLORS)
+    _draw_bifurcations(ax, result, i, f)
+    ax.set_xlabel(_PARAM_LABELS.get(result.param, result.param))
+    ax.set_ylabel(f"${component}$ (µm)" if _is_length(component) else component)
+    _dedupe_legend(ax)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def _draw_brute(ax, brute, component: str, f: float, color) -> None:
+    """The brute-force diagram (a `SweepResult` or (values, samples)), times `f`."""
+    if hasattr(brute, "component"):
+        bv, bs = brute.values, brute.component(component)
+    else:
+        bv, bs = (np.asarray(a, dtype=float) for a in brute)
+    bv = np.repeat(np.asarray(bv, float), np.asarray(bs).shape[-1])
+    ax.scatter(
+        bv,
+        np.asarray(bs).ravel() * f,
+        s=1.5,
+        c=color,
+        lw=0,
+        label="simulation",
+        rasterized=True,
+    )
+
+
+def _draw_branch(ax, result, sel, i: int, f: float, colors: dict) -> None:
+    """The branch of the points `sel`: k curves of component `i` (times `f`),
+    solid where stable and dashed where not."""
+    if not np.any(sel):
+        return
+    v = result.values[sel]
+    pts = result.points[sel][:, :, i] * f
+    stable = result.stability[sel] == STABLE
+    k = int(result.period[sel][0])
+    col = colors.get(k, "tab:gray")
+    for lo, hi, style, ok in _segments(stable):
+        label = f"period {k}" + (" (stable)" if ok else " (unstable)")
+        for j in range(k):
+            ax.plot(
+                v[lo:hi],
+                pts[lo:hi, j],
+                style,
+                color=col,
+                lw=1.2,
+                label=label if j == 0 else None,
+            )
+
+
+def _draw_bifurcations(ax, result, i: int, f: float) -> None:
+    """A marker per bifurcation (`BIF_MARKERS`); small grey ones where not smooth."""
     smooth = getattr(result, "bif_smooth", None)
     if smooth is None:
         smooth = np.ones(len(result.bif_param), bool)
@@ -157,12 +179,6 @@ def branches(
             mew=1.5 if sm else 0.8,
             label=str(kind) if sm else f"{kind} (non-smooth)",
         )
-    ax.set_xlabel(_PARAM_LABELS.get(result.param, result.param))
-    ax.set_ylabel(f"${component}$ (µm)" if _is_length(component) else component)
-    _dedupe_legend(ax)
-    if title:
-        ax.set_title(title)
-    return ax
 
 
 def _segments(stable):

@@ -83,6 +83,10 @@ class ShootingError(RuntimeError):
 #: RK4 map of a conservative system (Mathieu) keeps them there to ~1e-9
 UNIT_TOL = 1e-6
 
+#: the int code of each stability, as results store it per orbit
+STABLE, NEUTRAL, UNSTABLE = 1, 0, -1
+STABILITY_CODES = {"stable": STABLE, "neutral": NEUTRAL, "unstable": UNSTABLE}
+
 
 def classify_multipliers(mult, tol: float = UNIT_TOL) -> str:
     """'stable' (all |m| < 1 - tol), 'unstable' (some |m| > 1 + tol) or 'neutral'."""
@@ -94,6 +98,11 @@ def classify_multipliers(mult, tol: float = UNIT_TOL) -> str:
     if top > 1.0 + tol:
         return "unstable"
     return "neutral"
+
+
+def stability_code(mult, tol: float = UNIT_TOL) -> int:
+    """`classify_multipliers` as the int code results store (`STABILITY_CODES`)."""
+    return STABILITY_CODES[classify_multipliers(mult, tol)]
 
 
 class PeriodicOrbit(eqx.Module):
@@ -204,9 +213,9 @@ def floquet(model, c, u, n_steps: int, k: int) -> np.ndarray:
     The eigenvalues of the monodromy dPhi_k/du (forward AD of the fixed-step
     RK4 map, on the model's scaled state), sorted by decreasing modulus.
     """
-    mono = np.asarray(_scaled_monodromy(model, c, jnp.asarray(u, float), n_steps, k))
-    ev = np.linalg.eigvals(mono)
-    return ev[np.argsort(-np.abs(ev), kind="stable")]
+    return sorted_eigvals(
+        _scaled_monodromy(model, c, jnp.asarray(u, float), n_steps, k)
+    )
 
 
 def with_param(params, s, param: str, value):
@@ -388,20 +397,6 @@ def warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     return y, ends
 
 
-@eqx.filter_jit
-def _periodic_jit(model, c, u_guess, n_steps, k, rtol, atol, max_steps):
-    return periodic_core(
-        model,
-        c,
-        u_guess,
-        n_steps,
-        k,
-        rtol=rtol,
-        atol=atol,
-        max_steps=max_steps,
-    )
-
-
 def detect_period(samples, *, rtol: float = 1e-3, max_period: int = 8) -> int | None:
     """Smallest k such that the Poincaré samples repeat every k revolutions.
 
@@ -498,52 +493,9 @@ def periodic_orbit(
     n_steps = resolve_steps(mdl, params, s, steps_per_rev, steps_per_period)
     c = mdl.coefficients(params, jnp.asarray(s, dtype=float))
     where = f"s={float(s):g}"
-    if isinstance(y0, Solution):
-        ends = np.asarray(y0.state)
-        if ends.ndim != 2 or ends.shape[-1] != mdl.n_state:
-            raise ValueError(
-                f"the Solution's samples have shape {ends.shape}; expected "
-                f"(n_keep, {mdl.n_state}) for the {mdl.name} model"
-            )
-        if period is None:
-            period = detect_period(ends, max_period=max_period)
-            if period is None:
-                raise ShootingError(
-                    f"the Solution's {ends.shape[0]} Poincaré samples at {where} "
-                    f"repeat with no period <= {max_period}; pass period=k"
-                )
-        y0 = ends[-1]
-    elif y0 is None or period is None:
-        start = jnp.zeros(mdl.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
-        warm = n_warmup if y0 is None else 0
-        y_end, ends = warmup(mdl, c, start, n_steps, warm, max(16, 2 * max_period))
-        if period is None:
-            period = detect_period(np.asarray(ends), max_period=max_period)
-            if period is None:
-                raise ShootingError(
-                    f"no period <= {max_period} detected at {where} after "
-                    f"{warm} warm-up periods (quasi-periodic, chaotic or a slow "
-                    "transient); pass period=k or raise n_warmup"
-                )
-        y0 = y_end
-    k = check_int("period", period, minimum=1)
-    y0 = jnp.asarray(y0, dtype=float)
-    if y0.shape != (mdl.n_state,):
-        raise ValueError(
-            f"'y0' must have shape ({mdl.n_state},) for the {mdl.name} model, "
-            f"got {y0.shape}"
-        )
-    u, ends, mono, res, nst, ok = newton_shoot(
-        mdl,
-        params,
-        s,
-        y0,
-        n_steps,
-        k,
-        rtol=rtol,
-        atol=atol,
-        max_steps=max_steps,
-    )
+    y0, k = _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where)
+    newton = {"rtol": rtol, "atol": atol, "max_steps": max_steps}
+    u, ends, mono, res, nst, ok = newton_shoot(mdl, params, s, y0, n_steps, k, **newton)
     if throw and not ok:
         raise ShootingError(
             f"Newton shooting for the period-{k} orbit at {where} did not "
@@ -563,6 +515,59 @@ def periodic_orbit(
         n_steps,
         mult,
     )
+
+
+def _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where):
+    """Newton's guess (n_state,) and the period k, from what `periodic_orbit` got.
+
+    A `Solution` gives its last sample (and its samples' period when `period`
+    is None); a state is the guess itself; None (or an unknown period) runs
+    the warm-up, `n_warmup` periods from rest (none from a given state), and
+    reads the period from the samples that follow.
+    """
+    if isinstance(y0, Solution):
+        ends = np.asarray(y0.state)
+        if ends.ndim != 2 or ends.shape[-1] != mdl.n_state:
+            raise ValueError(
+                f"the Solution's samples have shape {ends.shape}; expected "
+                f"(n_keep, {mdl.n_state}) for the {mdl.name} model"
+            )
+        y0 = ends[-1]
+        if period is None:
+            period = _period_of(
+                ends,
+                max_period,
+                f"the Solution's {ends.shape[0]} Poincaré samples at {where} "
+                f"repeat with no period <= {max_period}; pass period=k",
+            )
+    elif y0 is None or period is None:
+        start = jnp.zeros(mdl.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
+        warm = n_warmup if y0 is None else 0
+        y0, ends = warmup(mdl, c, start, n_steps, warm, max(16, 2 * max_period))
+        if period is None:
+            period = _period_of(
+                np.asarray(ends),
+                max_period,
+                f"no period <= {max_period} detected at {where} after "
+                f"{warm} warm-up periods (quasi-periodic, chaotic or a slow "
+                "transient); pass period=k or raise n_warmup",
+            )
+    k = check_int("period", period, minimum=1)
+    y0 = jnp.asarray(y0, dtype=float)
+    if y0.shape != (mdl.n_state,):
+        raise ValueError(
+            f"'y0' must have shape ({mdl.n_state},) for the {mdl.name} model, "
+            f"got {y0.shape}"
+        )
+    return y0, k
+
+
+def _period_of(samples, max_period: int, failure: str) -> int:
+    """The samples' period (`detect_period`); `ShootingError(failure)` if none."""
+    k = detect_period(samples, max_period=max_period)
+    if k is None:
+        raise ShootingError(failure)
+    return k
 
 
 @eqx.filter_jit

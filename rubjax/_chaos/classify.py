@@ -48,6 +48,8 @@ import dataclasses
 
 import numpy as np
 
+from .._status import Status
+
 __all__ = [
     "CHAOTIC",
     "CLASS_NAMES",
@@ -258,7 +260,7 @@ def classify(
     finite = np.all(np.isfinite(a), axis=(1, 2))
     failed = ~finite
     if status is not None:
-        failed |= np.broadcast_to(np.asarray(status), (P,)) != 0
+        failed |= np.broadcast_to(np.asarray(status), (P,)) != Status.OK
     lam = np.full(P, np.nan)
     if lyapunov is not None:
         lam = np.broadcast_to(np.asarray(lyapunov, dtype=float), (P,)).copy()

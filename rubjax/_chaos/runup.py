@@ -47,6 +47,8 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._params import Coefficients, Params
+from .._results import load_result, save_result
+from .._status import Status
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
 from .._stepping import fixed_steps
@@ -149,6 +151,10 @@ class AbstractRamp(AbstractModel):
         return ax, ay, phi_dd
 
 
+#: the drive's components, last in a ramped model's state
+_DRIVE = ("phi_d", "Omega_d")
+
+
 def _rate_field(default: float = 0.0):
     return eqx.field(default=default, converter=lambda v: jnp.asarray(v, float))
 
@@ -177,7 +183,7 @@ class RampLateral(AbstractRamp):
     rate: Float[Array, ""] = _rate_field()
 
     name: ClassVar[str] = "ramp-lateral"
-    state_names: ClassVar[tuple[str, ...]] = ("x", "y", "vx", "vy", "phi_d", "Omega_d")
+    state_names: ClassVar[tuple[str, ...]] = (*Lateral.state_names, *_DRIVE)
 
     def __call__(self, t, u, c: RampCoefficients):
         del t  # autonomous: the drive angle is in the state
@@ -196,11 +202,8 @@ class RampTorsional(AbstractRamp):
 
     Args:
         base: the constant-speed torsional model whose contact law and
-            equations are used; default `Torsional()` (switched contact,
-            printed equations).
-        rate: the ramp rate dOmega/dt / (2 pi), Hz/s; negative for a
-            coast-down; default 0.0 (constant speed). Stored as a 0-d float
-            array.
+            equations are used; default `Torsional()`.
+        rate: the ramp rate, Hz/s, as in `RampLateral`.
 
     Attributes:
         name: "ramp-torsional" (class variable).
@@ -212,16 +215,7 @@ class RampTorsional(AbstractRamp):
     rate: Float[Array, ""] = _rate_field()
 
     name: ClassVar[str] = "ramp-torsional"
-    state_names: ClassVar[tuple[str, ...]] = (
-        "x",
-        "y",
-        "vx",
-        "vy",
-        "theta",
-        "theta_dot",
-        "phi_d",
-        "Omega_d",
-    )
+    state_names: ClassVar[tuple[str, ...]] = (*Torsional.state_names, *_DRIVE)
 
     def __call__(self, t, u, c: RampCoefficients):
         del t
@@ -264,8 +258,8 @@ class RunupResult:
         x_min, x_max, y_min, y_max: (M,) envelope over each revolution, m.
         amp_1x_x, amp_1x_y: (M,) 1x amplitudes, m; phase_1x_x, phase_1x_y:
             (M,) 1x phases, degrees (x ~ amp cos(phi_d + phase)).
-        status: `Status` code of the run (an int; 0 is OK). A failed run keeps
-            the revolutions before the failure.
+        status: `Status` code of the run (an int; `Status.OK` is 0). A
+            failed run keeps the revolutions before the failure.
         rate_hz_per_s: the signed ramp rate, Hz/s (negative: coast-down).
         meta: parameters, model, protocol (JSON-ready dict).
     """
@@ -311,12 +305,10 @@ class RunupResult:
         Returns:
             The path of the file written.
         """
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path / "runup.npz"
-        meta = {**self.meta, "kind": "runup", "rate_hz_per_s": self.rate_hz_per_s}
+        meta = {**self.meta, "rate_hz_per_s": self.rate_hz_per_s}
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
-        return _io.save_npz(path, meta, status=np.int32(self.status), **arrays)
+        arrays = {"status": np.int32(self.status), **arrays}
+        return save_result(path, meta, arrays, kind="runup", folder_file="runup.npz")
 
     @classmethod
     def load(cls, path) -> RunupResult:
@@ -325,7 +317,7 @@ class RunupResult:
         Args:
             path: the `.npz` file (e.g. `<folder>/runup.npz`).
         """
-        arrays, meta = _io.load_npz(path, required=(*cls._ARRAYS, "status"))
+        arrays, meta = load_result(path, (*cls._ARRAYS, "status"))
         return cls(
             **{k: arrays[k] for k in cls._ARRAYS},
             status=int(arrays["status"]),
@@ -460,40 +452,14 @@ def runup(
         A `RunupResult`, one entry per revolution of the drive.
     """
     params = Params() if params is None else params
-    check_real("start", start, lo=0.0)
-    check_real("stop", stop, lo=0.0)
-    check_real("rate", rate, lo=0.0)
-    if start == stop:
-        raise ValueError("'start' and 'stop' must differ")
-    n_settle = check_int("n_settle", n_settle, minimum=0)
-    record_every = check_int("record_every", record_every, minimum=1)
+    n_settle, record_every = _checked(start, stop, rate, n_settle, record_every)
     signed = float(rate) if stop > start else -float(rate)
     ramp = make_ramp(model, signed, contact, equations)
-    base = ramp.base
-    c_base = base.coefficients(params, jnp.asarray(float(start)))
-    n_steps = int(fixed_steps_array(base, params, float(start), steps_per_period))
-    y = jnp.zeros(base.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
-    if n_settle:
-        y = _settle(base, c_base, y, n_steps, n_settle)
+    y = _settled(ramp.base, params, start, steps_per_period, n_settle, y0)
     c = ramp.coefficients(params, jnp.asarray(float(start)))
-    omega0 = float(c.rotor.Omega)
     omega1 = float(params.drive_speed(float(stop)))
-    duration = abs(omega1 - omega0) / (2 * np.pi * float(rate))
-    h_max = 2 * np.pi / float(ramp.fastest_rate(c)) / steps_per_period
-    n_blocks = max(2, math.ceil(duration / (h_max * record_every)))
-    h = duration / (n_blocks * record_every)
-    u0 = jnp.concatenate([y, jnp.array([0.0, omega0])])
-    ends = np.asarray(_ramp(ramp, c, u0, h, record_every, n_blocks))
-    states = np.concatenate([np.asarray(u0)[None], ends])
-    t = h * record_every * np.arange(n_blocks + 1)
-    codes = np.asarray(ramp.failure(states.T, c))
-    bad = np.nonzero(codes != 0)[0]
-    status = int(codes[bad[0]]) if bad.size else 0
-    if status:
-        states = states[: max(bad[0], 2)]
-        t = t[: states.shape[0]]
-    rev = per_revolution(t, states)
-    omega_s1 = float(params.drive_speed(1.0))
+    h, n_blocks = _ramp_steps(ramp, c, omega1, rate, steps_per_period, record_every)
+    t, states, status = _run_ramp(ramp, c, y, h, record_every, n_blocks)
     meta = _io.metadata(
         params,
         model=ramp,
@@ -510,20 +476,78 @@ def runup(
             tracking="1x: (1/pi) integral of x exp(-i phi_d) dphi_d per revolution",
         ),
     )
+    return _result(per_revolution(t, states), params, status, signed, meta)
+
+
+def _checked(start, stop, rate, n_settle, record_every) -> tuple[int, int]:
+    """Check `runup`'s inputs; returns `(n_settle, record_every)` as ints."""
+    check_real("start", start, lo=0.0)
+    check_real("stop", stop, lo=0.0)
+    check_real("rate", rate, lo=0.0)
+    if start == stop:
+        raise ValueError("'start' and 'stop' must differ")
+    n_settle = check_int("n_settle", n_settle, minimum=0)
+    return n_settle, check_int("record_every", record_every, minimum=1)
+
+
+def _settled(base, params, start, steps_per_period: int, n_settle: int, y0):
+    """The base model's state after `n_settle` revolutions at the start speed
+    ratio `start`, from `y0` (None: rest), with the fixed-step policy's steps."""
+    c_base = base.coefficients(params, jnp.asarray(float(start)))
+    n_steps = int(fixed_steps_array(base, params, float(start), steps_per_period))
+    y = jnp.zeros(base.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
+    if n_settle:
+        y = _settle(base, c_base, y, n_steps, n_settle)
+    return y
+
+
+def _ramp_steps(ramp, c, omega1, rate, steps_per_period: int, every: int):
+    """The ramp's step h, s, and its number of record blocks of `every` steps.
+
+    The ramp runs from `c.rotor.Omega` to `omega1` (rad/s) at `rate` Hz/s in
+    at least two blocks, with steps no longer than the policy's
+    (`steps_per_period` per period of the fastest natural frequency).
+    """
+    duration = abs(omega1 - float(c.rotor.Omega)) / (2 * np.pi * float(rate))
+    h_max = 2 * np.pi / float(ramp.fastest_rate(c)) / steps_per_period
+    n_blocks = max(2, math.ceil(duration / (h_max * every)))
+    return duration / (n_blocks * every), n_blocks
+
+
+def _run_ramp(ramp, c, y, h: float, every: int, n_blocks: int):
+    """The ramp from the base state `y`, recorded every `every` steps of `h`.
+
+    Returns:
+        `(t, states, status)`: record times (K,), s, from 0; the states
+        (K, n_state), the drive angle and speed last; the run's `Status`
+        code, an int. A failed run ends before its first failing record (it
+        keeps two records at least).
+    """
+    u0 = jnp.concatenate([y, jnp.array([0.0, float(c.rotor.Omega)])])
+    ends = np.asarray(_ramp(ramp, c, u0, h, every, n_blocks))
+    states = np.concatenate([np.asarray(u0)[None], ends])
+    t = h * every * np.arange(n_blocks + 1)
+    codes = np.asarray(ramp.failure(states.T, c))
+    bad = np.nonzero(codes != Status.OK)[0]
+    if not bad.size:
+        return t, states, int(Status.OK)
+    states = states[: max(bad[0], 2)]
+    return t[: states.shape[0]], states, int(codes[bad[0]])
+
+
+def _result(rev: dict, params, status: int, rate: float, meta: dict) -> RunupResult:
+    """The `RunupResult` of the per-revolution quantities `rev` (`per_revolution`)."""
+    omega_s1 = float(params.drive_speed(1.0))
+    X1, Y1 = rev["X1"], rev["Y1"]
     return RunupResult(
         speeds_s=rev["omega"] / omega_s1,
         rotation_hz=rev["omega"] / (2 * np.pi),
-        x=rev["x"],
-        y=rev["y"],
-        x_min=rev["x_min"],
-        x_max=rev["x_max"],
-        y_min=rev["y_min"],
-        y_max=rev["y_max"],
-        amp_1x_x=np.abs(rev["X1"]),
-        amp_1x_y=np.abs(rev["Y1"]),
-        phase_1x_x=np.degrees(np.angle(rev["X1"])),
-        phase_1x_y=np.degrees(np.angle(rev["Y1"])),
+        **{k: rev[k] for k in ("x", "y", "x_min", "x_max", "y_min", "y_max")},
+        amp_1x_x=np.abs(X1),
+        amp_1x_y=np.abs(Y1),
+        phase_1x_x=np.degrees(np.angle(X1)),
+        phase_1x_y=np.degrees(np.angle(Y1)),
         status=status,
-        rate_hz_per_s=signed,
+        rate_hz_per_s=rate,
         meta=meta,
     )

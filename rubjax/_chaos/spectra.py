@@ -24,21 +24,22 @@ recorded orbits take.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import sys
 import time
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._lanes import run_lanes
 from .._methods import FixedStep
 from .._recorder.dense import Dense
+from .._results import check_shapes, load_result, save_result
+from .._status import Status
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
-from .._vector_field import make_model, point_coefficients
+from .._vector_field import AbstractModel, make_model, point_coefficients
 
 __all__ = ["WaterfallResult", "amplitude_spectrum", "waterfall"]
 
@@ -85,25 +86,24 @@ def _orbits(model, coeffs, n_steps, n_rev: int, n_keep: int):
     Returns `(status (P,), {point: (n_keep * n_steps[point], 2)})`.
     """
     parts = FixedStep().lane_parts(model)
-    run = functools.partial(run_lanes, parts.model, parts.stepper, parts.controller)
-    status = np.zeros(len(n_steps), np.int32)
+    status = np.full(len(n_steps), Status.OK, np.int32)
     y = np.zeros((len(n_steps), model.n_state))
     if n_rev > n_keep:
-        first = run(
+        first = parts.run(
             coeffs, n_steps=n_steps, n_rev=n_rev - n_keep, n_keep=1, recorders=()
         )
         status, y = first["status"], first["final"]
-    dense = {p: int(n) for p, n in enumerate(n_steps)}
-    kept = run(
+    ok = status == Status.OK
+    kept = parts.run(
         coeffs,
         n_steps=n_steps,
         n_rev=n_keep,
         n_keep=n_keep,
         recorders=(Dense(components=(0, 1)),),
-        y0=np.where(status[:, None] == 0, y, np.nan),
-        dense=dense,
+        y0=np.where(ok[:, None], y, np.nan),
+        dense={p: int(n) for p, n in enumerate(n_steps)},
     )
-    status = np.where(status != 0, status, kept["status"])
+    status = np.where(ok, kept["status"], status)
     return status, kept["dense"]
 
 
@@ -143,19 +143,10 @@ class WaterfallResult:
         Returns:
             The path of the file written.
         """
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path / "waterfall.npz"
-        meta = {**self.meta, "natural_hz": self.natural_hz, "kind": "waterfall"}
-        return _io.save_npz(
-            path,
-            meta,
-            speeds_s=self.speeds_s,
-            rotation_hz=self.rotation_hz,
-            frequencies_hz=self.frequencies_hz,
-            amplitude_x=self.amplitude_x,
-            amplitude_y=self.amplitude_y,
-            status=self.status,
+        meta = {**self.meta, "natural_hz": self.natural_hz}
+        arrays = {k: getattr(self, k) for k in _FILE_ARRAYS}
+        return save_result(
+            path, meta, arrays, kind="waterfall", folder_file="waterfall.npz"
         )
 
     @classmethod
@@ -165,27 +156,28 @@ class WaterfallResult:
         Args:
             path: the `.npz` file (e.g. `<folder>/waterfall.npz`).
         """
-        names = (
-            "speeds_s",
-            "rotation_hz",
-            "frequencies_hz",
-            "amplitude_x",
-            "amplitude_y",
-            "status",
-        )
-        arrays, meta = _io.load_npz(path, required=names)
+        arrays, meta = load_result(path, _FILE_ARRAYS)
         N, F = arrays["speeds_s"].size, arrays["frequencies_hz"].size
-        for k in ("amplitude_x", "amplitude_y"):
-            if arrays[k].shape != (N, F):
-                raise ValueError(
-                    f"{str(path)!r}: {k!r} has shape {arrays[k].shape}, "
-                    f"expected {(N, F)}"
-                )
+        shape = (N, F)
+        check_shapes(
+            str(path), arrays, dict.fromkeys(("amplitude_x", "amplitude_y"), shape)
+        )
         return cls(
-            **{k: arrays[k] for k in names},
+            **{k: arrays[k] for k in _FILE_ARRAYS},
             natural_hz=dict(meta.get("natural_hz", {})),
             meta=meta,
         )
+
+
+#: the arrays of a waterfall file, in the order written
+_FILE_ARRAYS = (
+    "speeds_s",
+    "rotation_hz",
+    "frequencies_hz",
+    "amplitude_x",
+    "amplitude_y",
+    "status",
+)
 
 
 def waterfall(
@@ -232,13 +224,7 @@ def waterfall(
 
     mdl = make_model(model, contact, equations)
     params = Params() if params is None else params
-    if speeds_s is None:
-        raise ValueError("'speeds_s' is required, e.g. np.linspace(0.5, 4, 100)")
-    s = np.atleast_1d(np.asarray(check_real("speeds_s", speeds_s, lo=0.0), float))
-    n_rev = check_int("n_rev", n_rev, minimum=1)
-    n_keep = check_int("n_keep", n_keep, minimum=4, maximum=n_rev)
-    n_freq = check_int("n_freq", n_freq, minimum=2)
-    lanes = min(check_int("lanes", lanes, minimum=1), s.size)
+    s, n_rev, n_keep, n_freq, lanes = _checked(speeds_s, n_rev, n_keep, n_freq, lanes)
     n_steps = np.broadcast_to(
         fixed_steps_array(mdl, params, s, steps_per_period), s.shape
     ).astype(np.int64)
@@ -253,30 +239,8 @@ def waterfall(
         f_max_hz = 2.5 * max(float(np.max(rot_hz)), nat["in_contact"])
     f_max_hz = float(check_real("f_max_hz", f_max_hz, lo=0.0))
     grid = np.linspace(0.0, f_max_hz, n_freq)
-    amp_x = np.full((s.size, n_freq), np.nan)
-    amp_y = np.full((s.size, n_freq), np.nan)
-    status = np.zeros(s.size, dtype=np.int32)
-    order = np.argsort(-n_steps, kind="stable")
-    t0 = time.perf_counter()
-    for start in range(0, s.size, lanes):
-        idx = order[start : start + lanes]
-        c = jax.tree_util.tree_map(lambda a, i=idx: np.asarray(a)[i], coeffs)
-        st, orbits = _orbits(mdl, c, n_steps[idx], n_rev, n_keep)
-        for j, p in enumerate(idx):
-            status[p] = st[j]
-            if st[j] != 0:
-                continue
-            dt = T[p] / n_steps[p]
-            for comp, out in ((0, amp_x), (1, amp_y)):
-                f, a = amplitude_spectrum(orbits[j][:, comp], dt, pad=pad)
-                out[p] = _onto_grid(f, a, grid)
-        if progress:
-            print(
-                f"waterfall: {min(start + lanes, s.size)}/{s.size} speeds, "
-                f"{time.perf_counter() - t0:.1f} s",
-                file=sys.stderr,
-                flush=True,
-            )
+    runs = _Runs(mdl, coeffs, n_steps, T, n_rev, n_keep)
+    amp_x, amp_y, status = _spectra(runs, grid, pad, lanes, progress)
     meta = _io.metadata(
         params,
         model=mdl,
@@ -293,3 +257,61 @@ def waterfall(
         units={"frequencies_hz": "Hz", "amplitude": "m", "speeds_s": "-", "t": "s"},
     )
     return WaterfallResult(s, rot_hz, grid, amp_x, amp_y, status, nat, meta)
+
+
+def _checked(speeds_s, n_rev, n_keep, n_freq, lanes):
+    """Check `waterfall`'s inputs; returns the speeds (N,) and the counts as ints."""
+    if speeds_s is None:
+        raise ValueError("'speeds_s' is required, e.g. np.linspace(0.5, 4, 100)")
+    s = np.atleast_1d(np.asarray(check_real("speeds_s", speeds_s, lo=0.0), float))
+    n_rev = check_int("n_rev", n_rev, minimum=1)
+    n_keep = check_int("n_keep", n_keep, minimum=4, maximum=n_rev)
+    n_freq = check_int("n_freq", n_freq, minimum=2)
+    lanes = min(check_int("lanes", lanes, minimum=1), s.size)
+    return s, n_rev, n_keep, n_freq, lanes
+
+
+class _Runs(NamedTuple):
+    """What a waterfall runs: the model, its coefficients at the N speeds
+    (leaves (N,)), the fixed steps per revolution (N,), the periods T (N,), s,
+    and the revolutions run and kept."""
+
+    model: AbstractModel
+    coeffs: Any
+    n_steps: np.ndarray
+    T: np.ndarray
+    n_rev: int
+    n_keep: int
+
+
+def _spectra(runs: _Runs, grid, pad: int, lanes: int, progress: bool):
+    """The amplitude spectra of x and y on `grid` (N, F) each, m, and the status.
+
+    The speeds run `lanes` at a time, those with the most steps first.
+    """
+    N = runs.n_steps.size
+    amp_x = np.full((N, grid.size), np.nan)
+    amp_y = np.full((N, grid.size), np.nan)
+    status = np.full(N, Status.OK, dtype=np.int32)
+    order = np.argsort(-runs.n_steps, kind="stable")
+    t0 = time.perf_counter()
+    for start in range(0, N, lanes):
+        idx = order[start : start + lanes]
+        c = jax.tree_util.tree_map(lambda a, i=idx: np.asarray(a)[i], runs.coeffs)
+        st, orbits = _orbits(runs.model, c, runs.n_steps[idx], runs.n_rev, runs.n_keep)
+        status[idx] = st
+        for j, p in enumerate(idx):
+            if st[j] != Status.OK:
+                continue
+            dt = runs.T[p] / runs.n_steps[p]
+            for comp, out in ((0, amp_x), (1, amp_y)):
+                f, a = amplitude_spectrum(orbits[j][:, comp], dt, pad=pad)
+                out[p] = _onto_grid(f, a, grid)
+        if progress:
+            print(
+                f"waterfall: {min(start + lanes, N)}/{N} speeds, "
+                f"{time.perf_counter() - t0:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+    return amp_x, amp_y, status
