@@ -9,7 +9,8 @@ fresh process for each checkout, the two checkouts alternating, `--repeat`
 times, with a compilation cache of their own that the first call fills:
 `first_s` is the first `rubjax.sweep` call of the process (tracing,
 compilation or reading the cache, and the run), `run_s` a second identical
-call (the run alone).
+call (the run alone) and `run_cpu_s` its CPU time over all threads (less
+sensitive than wall time to other work on the machine).
 
 The same public calls run on both checkouts, so the results are compared too:
 at the speeds where both are periodic (their Poincaré samples repeat with a
@@ -58,10 +59,11 @@ run = {"fig3-adaptive": lambda: fig3(rj.AdaptiveStep()),
        "fig3-fixed": lambda: fig3(rj.FixedStep()),
        "lyapunov": lambda: lyap(None)}[kind]
 t0 = time.perf_counter(); run(); t1 = time.perf_counter()
-res = run(); t2 = time.perf_counter()
-np.savez(sys.argv[2], **{f"{m}_y": r.y for m, r in res.items()},
-         **({f"{m}_lyap": r.lyapunov for m, r in res.items() if r.lyapunov is not None}))
-print(json.dumps({"first_s": t1 - t0, "run_s": t2 - t1}))
+c1 = time.process_time(); res = run()
+t2 = time.perf_counter(); c2 = time.process_time()
+lyap = {f"{m}_lyap": r.lyapunov for m, r in res.items() if r.lyapunov is not None}
+np.savez(sys.argv[2], **{f"{m}_y": r.y for m, r in res.items()}, **lyap)
+print(json.dumps({"first_s": t1 - t0, "run_s": t2 - t1, "run_cpu_s": c2 - c1}))
 """
 
 WORKLOADS = ("fig3-adaptive", "fig3-fixed", "lyapunov")
@@ -128,7 +130,9 @@ def _compare(a: Path, b: Path) -> dict:
             out[key] = {
                 "periodic_both": int(both.sum()),
                 "period_differs": int(np.sum(px != py)),
-                "max_rel_diff_periodic": float(diff[both].max()) if both.any() else None,
+                "max_rel_diff_periodic": float(diff[both].max())
+                if both.any()
+                else None,
                 "distinct_count_differs": int(np.sum(dx != dy)),
             }
     return out
@@ -155,7 +159,9 @@ def run(before: str, repeat: int) -> dict:
                     t = _worker(kind, tree, caches[name], files[name])
                     rows.append({"workload": kind, "tree": name, "round": i, **t})
                     print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-            out.setdefault("results", {})[kind] = _compare(files["after"], files["before"])
+            out.setdefault("results", {})[kind] = _compare(
+                files["after"], files["before"]
+            )
     out["rows"] = rows
     out["summary"] = _summary(rows)
     return out
@@ -170,11 +176,16 @@ def _summary(rows) -> dict:
             sel = [r for r in rows if r["workload"] == kind and r["tree"] == tree]
             best[tree] = {
                 "run_s": min(r["run_s"] for r in sel),
+                "run_cpu_s": min(r["run_cpu_s"] for r in sel),
                 "first_s": min(r["first_s"] for r in sel),
                 "process_s": min(r["process_s"] for r in sel),
                 "peak_rss_mib": max(r["peak_rss_mib"] for r in sel),
             }
-        best["run_ratio_after_over_before"] = best["after"]["run_s"] / best["before"]["run_s"]
+        ratio = {
+            k: best["after"][k] / best["before"][k] for k in ("run_s", "run_cpu_s")
+        }
+        best["run_ratio_after_over_before"] = ratio["run_s"]
+        best["cpu_ratio_after_over_before"] = ratio["run_cpu_s"]
         out[kind] = best
     return out
 
@@ -187,16 +198,19 @@ def markdown(r: dict) -> str:
         f"before = {r['before']}, after = {r['after']}; best of {r['repeat']} "
         "fresh processes each, the two checkouts alternating.",
         "",
-        "| workload | before run s | after run s | after / before | before first call s "
+        "| workload | before run s | after run s | after / before "
+        "| CPU s before / after | CPU after / before | before first call s "
         "| after first call s | peak RSS before / after MiB |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for kind, s in r["summary"].items():
         b, a = s["before"], s["after"]
         lines.append(
             f"| {kind} | {b['run_s']:.2f} | {a['run_s']:.2f} | "
-            f"{s['run_ratio_after_over_before']:.2f} | {b['first_s']:.2f} | "
-            f"{a['first_s']:.2f} | {b['peak_rss_mib']:.0f} / {a['peak_rss_mib']:.0f} |"
+            f"{s['run_ratio_after_over_before']:.2f} | {b['run_cpu_s']:.1f} / "
+            f"{a['run_cpu_s']:.1f} | {s['cpu_ratio_after_over_before']:.2f} | "
+            f"{b['first_s']:.2f} | {a['first_s']:.2f} | "
+            f"{b['peak_rss_mib']:.0f} / {a['peak_rss_mib']:.0f} |"
         )
     lines += ["", "Results compared (after against before):", ""]
     for kind, res in r["results"].items():
