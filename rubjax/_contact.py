@@ -26,7 +26,14 @@ from jaxtyping import Array, Float
 
 from ._checks import check_choice, check_real
 
-__all__ = ["CONTACTS", "AbstractContact", "Smooth", "Switched", "make_contact"]
+__all__ = [
+    "CONTACTS",
+    "AbstractContact",
+    "AbstractKinkedContact",
+    "Smooth",
+    "Switched",
+    "make_contact",
+]
 
 #: default width of the smooth law, m (small against the µm responses of Table 1)
 SMOOTH_WIDTH = 5e-9
@@ -77,7 +84,32 @@ class AbstractContact(eqx.Module):
         return out
 
 
-class Switched(AbstractContact):
+class AbstractKinkedContact(AbstractContact):
+    """A law whose force is smooth on each side of depth 0 (abstract).
+
+    The force is continuous at depth 0 but its stiffness jumps there, so an
+    integrator that steps across the surface r = R0 loses order (and its
+    derivatives converge at first order only). Such a law also gives each
+    side's force extended smoothly across the surface (`piece_force`), which
+    lets the solvers cut a step where it crosses and take each part on one
+    smooth piece (`rubjax._stepper.Switching`).
+    """
+
+    @abc.abstractmethod
+    def piece_force(self, depth, depth_rate, K1, K2, touching):
+        """The force of one side, extended across depth 0, N.
+
+        Args:
+            depth, depth_rate, K1, K2: as for `normal_force`.
+            touching: bool, broadcasting against `depth`: the side in contact
+                (depth > 0) or the side out of it.
+
+        Equals `normal_force` on its own side, and both sides agree at
+        depth 0, where the force is continuous.
+        """
+
+
+class Switched(AbstractKinkedContact):
     """Ehrich's bilinear law as printed: Fc = (K2 - K1) max(0, r - R0).
 
     Exact, continuous in force, with a jump in stiffness at r = R0. Gradients
@@ -94,6 +126,10 @@ class Switched(AbstractContact):
     def normal_force(self, depth, depth_rate, K1, K2):
         del depth_rate
         return (K2 - K1) * jnp.maximum(depth, 0.0)
+
+    def piece_force(self, depth, depth_rate, K1, K2, touching):
+        del depth_rate
+        return jnp.where(touching, (K2 - K1) * depth, 0.0)
 
 
 class Smooth(AbstractContact):

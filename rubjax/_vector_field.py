@@ -51,7 +51,6 @@ rotor (see the tests).
 from __future__ import annotations
 
 import abc
-import json
 from typing import Any, ClassVar
 
 import equinox as eqx
@@ -61,7 +60,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._checks import check_choice
-from ._contact import AbstractContact, Switched, make_contact
+from ._contact import AbstractContact, AbstractKinkedContact, Switched, make_contact
 from ._params import Coefficients, Params
 from ._status import Status, first_of
 
@@ -70,8 +69,9 @@ __all__ = [
     "MODELS",
     "AbstractModel",
     "AbstractRotorModel",
+    "AbstractSwitchedModel",
     "Lateral",
-    "ModelKey",
+    "OnSide",
     "Torsional",
     "contact_forces",
     "make_model",
@@ -153,6 +153,48 @@ class AbstractModel(eqx.Module):
         """The model's name and settings as JSON-ready values (files, checkpoints)."""
 
 
+class AbstractSwitchedModel(AbstractModel):
+    """A model whose field is smooth on each side of a switching surface
+    g(u, c) = 0 and continuous across it (abstract).
+
+    The solvers can then cut a step where it crosses the surface and take
+    each part on one side (`rubjax._stepper.Switching`), so that the steps,
+    and the derivatives through them, keep their order.
+    """
+
+    @abc.abstractmethod
+    def switches(self) -> bool:
+        """Whether the field has a switch at all (e.g. not with a smooth law)."""
+
+    @abc.abstractmethod
+    def surface(self, u: Float[Array, "n_state ..."], c) -> Float[Array, "..."]:
+        """The switching function g per lane: positive on the touching side."""
+
+    @abc.abstractmethod
+    def field(self, t, u, c, side) -> Float[Array, "n_state ..."]:
+        """du/dt; `side` None (as the model is), or per lane the side whose
+        smooth field is used, extended across the surface."""
+
+    def on_side(self, side: Bool[Array, "..."]) -> OnSide:
+        """The field of one side per lane (a callable `(t, u, c)`)."""
+        return OnSide(self, side)
+
+
+class OnSide(eqx.Module):
+    """The field of a switched model with each lane held on one side.
+
+    Attributes:
+        model: an `AbstractSwitchedModel`.
+        side: per lane, whether the touching side's field is used.
+    """
+
+    model: AbstractSwitchedModel
+    side: Bool[Array, "..."]
+
+    def __call__(self, t, u, c):
+        return self.model.field(t, u, c, self.side)
+
+
 def nonfinite_code(u: Float[Array, "n_state ..."]) -> Int[Array, "..."]:
     """`Status.NONFINITE` where any component is NaN/inf, else `Status.OK`."""
     finite = jnp.all(jnp.isfinite(u), axis=0)
@@ -176,13 +218,16 @@ def _safe_norm(x, y):
     return jnp.where(positive, r, 0.0), positive
 
 
-def contact_forces(contact: AbstractContact, u, c: Coefficients):
+def contact_forces(contact: AbstractContact, u, c: Coefficients, side=None):
     """Stator and shaft forces on the disk, eqs 4-10.
 
     Args:
         contact: the contact law giving Fc(r - R0, dr/dt).
         u: the state, `(n_state, *lanes)`; x, y, vx, vy are its first four rows.
         c: the model's coefficients.
+        side: None (the law as it is), or per lane whether the disk is on the
+            touching side of r = R0: each side's force extended across the
+            surface (`AbstractKinkedContact.piece_force`).
 
     Returns:
         `(Fx, Fy, Fc, nx, ny)`: the force terms Fx, Fy of eqs 8-10 without the
@@ -196,7 +241,11 @@ def contact_forces(contact: AbstractContact, u, c: Coefficients):
     inv_r = jnp.where(positive, 1.0 / jnp.where(positive, r, 1.0), 0.0)
     nx = x * inv_r
     ny = ry * inv_r
-    Fc = contact.normal_force(r - c.R0, nx * vx + ny * vy, c.K1, c.K2)
+    depth, rate = r - c.R0, nx * vx + ny * vy
+    if side is None:
+        Fc = contact.normal_force(depth, rate, c.K1, c.K2)
+    else:
+        Fc = contact.piece_force(depth, rate, c.K1, c.K2, side)
     # Fr (x, y - delta)/r = K1 (x, y - delta) + Fc n; eqs 9-10's constant term
     # cancels the static part, which leaves K1 y plus the contact force at rest
     # (zero for delta <= R0, (K2 - K1)(delta - R0) for the switched law).
@@ -206,7 +255,7 @@ def contact_forces(contact: AbstractContact, u, c: Coefficients):
     return Fx, Fy, Fc, nx, ny
 
 
-class AbstractRotorModel(AbstractModel):
+class AbstractRotorModel(AbstractSwitchedModel):
     """The rotor of Edwards, Lees & Friswell: what both rotor models share.
 
     Attributes:
@@ -227,6 +276,16 @@ class AbstractRotorModel(AbstractModel):
 
     def coefficients(self, params: Params, s) -> Coefficients:
         return params.coefficients(s)
+
+    def __call__(self, t, u, c: Coefficients):
+        return self.field(t, u, c, None)
+
+    def switches(self) -> bool:
+        return isinstance(self.contact, AbstractKinkedContact)
+
+    def surface(self, u, c: Coefficients):
+        # The contact surface r = R0 around the stator's centre (0, delta).
+        return _safe_norm(u[0], u[1] - c.delta)[0] - c.R0
 
     def period(self, c: Coefficients):
         return 2.0 * jnp.pi / c.Omega
@@ -308,10 +367,10 @@ class Lateral(AbstractRotorModel):
     name: ClassVar[str] = "lateral"
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "vx", "vy")
 
-    def __call__(
-        self, t: Float[Array, "..."], u: Float[Array, "4 ..."], c: Coefficients
+    def field(
+        self, t: Float[Array, "..."], u: Float[Array, "4 ..."], c: Coefficients, side
     ) -> Float[Array, "4 ..."]:
-        Fx, Fy, Fc, nx, ny = contact_forces(self.contact, u, c)
+        Fx, Fy, Fc, nx, ny = contact_forces(self.contact, u, c, side)
         # Python zeros, not arrays: the spin terms then vanish at trace time.
         sign = self._friction_sign(u, c, 0.0, nx, ny)
         ax, ay = self._lateral(t, u, c, 0.0, 0.0, 0.0, sign, Fx, Fy, Fc, nx, ny)
@@ -345,11 +404,11 @@ class Torsional(AbstractRotorModel):
         "theta_dot",
     )
 
-    def __call__(
-        self, t: Float[Array, "..."], u: Float[Array, "6 ..."], c: Coefficients
+    def field(
+        self, t: Float[Array, "..."], u: Float[Array, "6 ..."], c: Coefficients, side
     ) -> Float[Array, "6 ..."]:
         theta, theta_dot = u[4], u[5]
-        Fx, Fy, Fc, nx, ny = contact_forces(self.contact, u, c)
+        Fx, Fy, Fc, nx, ny = contact_forces(self.contact, u, c, side)
         sign = self._friction_sign(u, c, theta_dot, nx, ny)
         # Eq. 3 has no lateral accelerations in it, so phi_dd is explicit and
         # can be substituted into eqs 1-2.
@@ -425,35 +484,3 @@ def point_coefficients(model: AbstractModel, params, s) -> PyTree[np.ndarray]:
     dozens of small operations would compile a program of its own.
     """
     return jax.device_get(_coefficients_jit(model, params, jnp.asarray(s, float)))
-
-
-class ModelKey:
-    """A hashable stand-in for a model, for caches of compiled programs.
-
-    A model whose fields hold arrays (e.g. `Smooth(width=...)`) cannot be
-    hashed; two models are the same program when they are of one class and
-    describe themselves alike (`to_dict()`).
-    """
-
-    __slots__ = ("_key", "model")
-
-    def __init__(self, model: AbstractModel):
-        self.model = model
-        try:
-            self._key = (type(model), hash(model))
-        except TypeError:
-            self._key = (type(model), json.dumps(model.to_dict(), sort_keys=True))
-
-    def __hash__(self) -> int:
-        return hash(self._key)
-
-    def __eq__(self, other) -> bool:
-        if not isinstance(other, ModelKey):
-            return NotImplemented
-        if self._key != other._key:
-            return False
-        # hash(model) equal is not equality: compare the models where hashable
-        try:
-            return bool(self.model == other.model)
-        except Exception:  # arrays inside: the descriptions decided above
-            return True

@@ -80,7 +80,9 @@ def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=N
         return y, None, None if every is None else every[0], None
     dy0, dc = tangents
     stepper = Tangent(_STEPPER, spectrum=True)
-    state = TangentState(None, jnp.moveaxis(dy0, 0, 1), dc)
+    h = model.period(c) / n_steps
+    inner = _STEPPER.init(model, c, jnp.zeros_like(h), h, y0)
+    state = TangentState(inner, jnp.moveaxis(dy0, 0, 1), dc)
     y, state, _, every = fixed_steps(
         model, stepper, c, y0, n_steps, n_revs, record, state=state
     )

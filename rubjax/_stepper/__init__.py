@@ -2,13 +2,16 @@
 
 * `SolverStepper`: any diffrax solver, its state threaded (RK4 by default);
 * `EmbeddedPair`: Tsit5, Dopri5 and ode45's pair as straight-line stages;
-* `Tangent`: any stepper with tangent vectors carried along (forward AD).
+* `Tangent`: any stepper with tangent vectors carried along (forward AD);
+* `Switching`: any stepper with its steps cut where they cross a model's
+  switching surface (the switched contact law's r = R0).
 """
 
 from .base import AbstractStepper
 from .pair import EmbeddedPair, PairState, Tableau, stages
 from .rk4 import RK4, TableauRK4
 from .solver import SolverStepper
+from .switching import Switching, SwitchState
 from .tangent import Tangent, TangentState
 
 __all__ = [
@@ -17,6 +20,8 @@ __all__ = [
     "EmbeddedPair",
     "PairState",
     "SolverStepper",
+    "SwitchState",
+    "Switching",
     "Tableau",
     "TableauRK4",
     "Tangent",
