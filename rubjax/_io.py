@@ -4,8 +4,9 @@ Every results file is an `.npz` of plain numeric arrays plus one array `meta`
 holding a JSON string (parameters, derived quantities, protocol, solver,
 package versions, format version). Files are written to a temporary name in
 the same folder and renamed into place, so an interrupted write never leaves
-a truncated file under the final name; they are read with
-`allow_pickle=False`.
+a truncated file under the final name; a write that fails (a full disk, a
+file-size limit) raises `WriteError`, which names the file and says that the
+previous one is unchanged. Files are read with `allow_pickle=False`.
 """
 
 from __future__ import annotations
@@ -24,14 +25,18 @@ import numpy as np
 
 __all__ = [
     "FORMAT_VERSION",
+    "WriteError",
     "atomic_path",
+    "check_npz_path",
     "check_output_dir",
+    "failure_reason",
     "load_npz",
     "metadata",
     "read_arrays",
     "save_npz",
     "save_npz_safely",
     "versions",
+    "write_error",
 ]
 
 #: version of the file layout; bumped when a reader could misread older files
@@ -93,6 +98,51 @@ _UMASK = _umask()
 TMP_PREFIX, TMP_SUFFIX = ".", ".tmp"
 
 
+class WriteError(OSError):
+    """A file that could not be written; what stood under its name is unchanged.
+
+    An `OSError` with the `errno` of the failure (27 EFBIG for a file-size
+    limit, 28 ENOSPC for a full disk, ...), `strerror` its reason and
+    `filename` the file. `str()` is one line naming the file, the reason and
+    what is left there, so that a command line can print it as it is.
+
+    Attributes:
+        existed: whether a file stood under the name before (it is unchanged).
+        note: appended to the line (e.g. where the data went instead).
+    """
+
+    def __init__(self, errno, strerror, filename, existed=False, note=""):
+        super().__init__(errno, strerror, filename)
+        self.existed = existed
+        self.note = note
+
+    def __str__(self) -> str:
+        shown = repr(str(self.filename))
+        left = (
+            f"the previous {shown} is unchanged"
+            if self.existed
+            else "no file was left under that name"
+        )
+        note = f"; {self.note}" if self.note else ""
+        return f"could not write {shown} ({self.strerror}); {left}{note}"
+
+
+def failure_reason(err: BaseException) -> str:
+    """Why a write failed, in a few words (the system's words for an OSError)."""
+    if isinstance(err, OSError) and err.strerror:
+        return err.strerror
+    if isinstance(err, OSError):
+        return str(err)
+    return f"{type(err).__name__}: {err}"
+
+
+def write_error(path, err: BaseException, existed: bool, note: str = "") -> WriteError:
+    """The `WriteError` for `path` that failed with `err` (its errno kept)."""
+    return WriteError(
+        getattr(err, "errno", None), failure_reason(err), str(path), existed, note
+    )
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it onto `path` on success.
@@ -102,12 +152,21 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     the temporary file is removed. The file is flushed to disk before the
     rename and the folder after it, so a power cut cannot leave an empty file
     under the final name either.
+
+    Raises `WriteError` (an `OSError`) when the file cannot be written (a
+    full disk, a file-size limit, a read-only folder): it names the file and
+    says that the previous one, if any, is unchanged. Other errors of the
+    body pass through as they are.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f"{TMP_PREFIX}{path.name}.", suffix=TMP_SUFFIX, dir=path.parent
-    )
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f"{TMP_PREFIX}{path.name}.", suffix=TMP_SUFFIX, dir=path.parent
+        )
+    except OSError as err:
+        raise write_error(path, err, existed) from err
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -117,9 +176,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with open(tmp_path, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if isinstance(err, OSError) and not isinstance(err, WriteError):
+            raise write_error(path, err, existed) from err
         raise
     with contextlib.suppress(OSError):  # not every filesystem lets a folder be synced
         dir_fd = os.open(path.parent, os.O_RDONLY)
@@ -147,6 +208,28 @@ def save_npz(path, meta: dict, **arrays) -> Path:
     return path
 
 
+def check_npz_path(path, not_zip: str) -> Path:
+    """Refuse a path that is missing, a folder, or not a zip archive (as .npz are).
+
+    Args:
+        path: the file.
+        not_zip: the end of the message for a file that is not a zip archive,
+            after its quoted name (e.g. "is not a .npz file").
+
+    Raises `FileNotFoundError` for a missing file and `ValueError` otherwise;
+    reads nothing but the archive's signature.
+    """
+    path = Path(path)
+    shown = repr(str(path))
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {shown}")
+    if path.is_dir():
+        raise ValueError(f"{shown} is a folder, not a .npz file")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{shown} {not_zip}")
+    return path
+
+
 def read_arrays(path, *, holds: str = "rubjax files") -> dict[str, np.ndarray]:
     """All arrays of a plain `.npz`, never unpickling; errors in the user's terms.
 
@@ -158,17 +241,12 @@ def read_arrays(path, *, holds: str = "rubjax files") -> dict[str, np.ndarray]:
     folder, a file that is not a zip archive (which `np.load` would otherwise
     try to unpickle), an object (pickled) array, or a damaged archive.
     """
-    path = Path(path)
+    path = check_npz_path(
+        path,
+        "is not a readable .npz file (not a zip archive): "
+        f"{holds} are .npz archives of arrays",
+    )
     shown = repr(str(path))
-    if not path.exists():
-        raise FileNotFoundError(f"no such file: {shown}")
-    if path.is_dir():
-        raise ValueError(f"{shown} is a folder, not a .npz file")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(
-            f"{shown} is not a readable .npz file (not a zip archive): {holds} "
-            "are .npz archives of arrays"
-        )
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
@@ -243,16 +321,19 @@ def save_npz_safely(path, meta: dict, **arrays) -> Path:
     """`save_npz`, but computed results are never lost when the write fails.
 
     If writing `path` fails, the same file is written to the temporary folder
-    and the `OSError` raised names both places, so the user can recover it.
+    and the `WriteError` raised names both places (and says that a previous
+    file at `path` is unchanged), so the user can recover it.
     """
+    existed = Path(path).exists()
     try:
         return save_npz(path, meta, **arrays)
     except OSError as err:
-        fallback = (
-            Path(tempfile.gettempdir()) / f"rubjax-{os.getpid()}-{Path(path).name}"
-        )
+        failed = err
+    fallback = Path(tempfile.gettempdir()) / f"rubjax-{os.getpid()}-{Path(path).name}"
+    try:
         save_npz(fallback, meta, **arrays)
-        raise OSError(
-            f"could not write {str(path)!r} ({err.strerror or err}); the results "
-            f"were saved to {str(fallback)!r} instead"
-        ) from None
+    except OSError:
+        note = "no fallback file could be written either"
+    else:
+        note = f"the results were saved to {str(fallback)!r} instead"
+    raise write_error(path, failed, existed, note) from None

@@ -25,6 +25,13 @@ cannot be exported are not kept either; they run through
 dicts or NamedTuples registered with `register_output` (the exported file
 records its output structure). With the compilation cache off
 (`RUBJAX_CACHE_DIR=""`) nothing is written.
+
+Each file is a short header (`_MAGIC`, then the SHA-256 of the rest) and the
+serialized program. A file that is truncated, empty, overwritten or damaged in
+any byte fails that check and is traced again and replaced atomically; it is
+never handed to `jax.export.deserialize`, which does not verify its input (a
+damaged StableHLO payload can fail only when the program is first called, or
+crash the process).
 """
 
 from __future__ import annotations
@@ -91,11 +98,38 @@ def _key(fn, static, treedef, leaves) -> str | None:
     return f"{fn.__name__}-{digest[:32]}.jaxexport"
 
 
+#: the first bytes of every kept program (the layout's version is in it)
+_MAGIC = b"rubjax traced program 1\n"
+_DIGEST_SIZE = hashlib.sha256().digest_size
+
+
+def _pack(data: bytes) -> bytes:
+    """A program's file contents: header, SHA-256 of `data`, `data`."""
+    return _MAGIC + hashlib.sha256(data).digest() + data
+
+
+def _unpack(blob: bytes) -> bytes | None:
+    """The serialized program in a file's contents, or None unless intact."""
+    head = len(_MAGIC) + _DIGEST_SIZE
+    if len(blob) <= head or not blob.startswith(_MAGIC):
+        return None
+    data = blob[head:]
+    if hashlib.sha256(data).digest() != blob[len(_MAGIC) : head]:
+        return None
+    return data
+
+
 def _read(path: Path):
-    """The exported program at `path`, or None when it is missing or unreadable."""
+    """The exported program at `path`, or None when it is missing or damaged."""
     try:
-        return jax.export.deserialize(bytearray(path.read_bytes()))
-    except Exception:  # missing, or damaged: traced again and rewritten
+        data = _unpack(path.read_bytes())
+    except OSError:  # missing or unreadable: traced again and rewritten
+        return None
+    if data is None:  # truncated, empty or damaged: traced again and rewritten
+        return None
+    try:
+        return jax.export.deserialize(bytearray(data))
+    except Exception:  # intact but not a program this JAX reads: traced again
         return None
 
 
@@ -111,10 +145,11 @@ def _export(fn, static, treedef, leaves, path: Path):
     data = exported.serialize()
     try:
         with atomic_path(path) as tmp:
-            tmp.write_bytes(data)
+            tmp.write_bytes(_pack(data))
     except OSError as err:  # a read-only or full disk: run, but say so once
         warnings.warn(
-            f"rubjax: could not keep a traced program in {path.parent} ({err})",
+            f"rubjax: could not keep a traced program in {path.parent} "
+            f"({err.strerror or err})",
             RuntimeWarning,
             stacklevel=3,
         )

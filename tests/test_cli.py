@@ -23,7 +23,7 @@ import pytest
 
 import rubjax
 from rubjax import SweepResult, _io
-from rubjax.cli import CLIError, build_parser, main
+from rubjax.cli import build_parser, main
 from rubjax.cli._common import method_from_args
 
 CLI_DIR = Path(rubjax.cli.__file__).parent
@@ -56,6 +56,7 @@ SHARED = (
     "--atol",
     "--steps-per-period",
     "--state-form",
+    "--flavor",
     "--checkpoint",
     "--resume",
     "--keep-going",
@@ -249,6 +250,72 @@ def test_shared_options_agree_across_subcommands():
     assert "identify" not in found["--equations"]
 
 
+def _api_functions():
+    """subcommand -> the library functions whose keywords its options set."""
+    import rubjax.figures
+    import rubjax.plot
+
+    return {
+        "simulate": (rubjax.simulate,),
+        "sweep": (rubjax.sweep,),
+        "figure3": (rubjax.figures.figure3,),
+        "figure4": (rubjax.figures.figure4,),
+        "figures": (rubjax.figures.figure3, rubjax.figures.figure4),
+        "analyse": (rubjax.simulate, rubjax.classify),
+        "basins": (rubjax.basins,),
+        "branches": (rubjax.continuation,),
+        "waterfall": (rubjax.waterfall, rubjax.plot.waterfall),
+        "runup": (rubjax.runup, rubjax.plot.runup),
+        "identify": (rubjax.identify,),
+    }
+
+
+def _as_option_value(value):
+    """A library default as the option holds it (a contact law by its name)."""
+    return getattr(value, "name", value)
+
+
+def test_defaults_are_the_librarys():
+    """Every option that sets a keyword of the function its command calls has
+    that function's default, so a command line means what the call means.
+
+    --method is the exception: the command line names a method (adaptive by
+    default), while the library's None means its own choice (simulate:
+    FixedStep, so that jit, vmap and grad pass through; sweep and figures:
+    AdaptiveStep).
+    """
+    import inspect
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if a.dest == "command"]
+    checked = set()
+    for name, functions in _api_functions().items():
+        for fn in functions:
+            params = inspect.signature(fn).parameters
+            for action in sub.choices[name]._actions:
+                p = params.get(action.dest)
+                if p is None or p.default is p.empty or action.required:
+                    continue
+                if action.dest == "method":
+                    continue
+                assert action.default == _as_option_value(p.default), (
+                    name,
+                    action.dest,
+                )
+                checked.add((name, action.dest))
+    # the defaults that differed before they were read from the library
+    assert {("basins", "model"), ("branches", "model"), ("branches", "s")} <= checked
+
+
+def test_attractor_commands_say_which_contact_law_and_why():
+    found = _option_actions()["--contact"]
+    for name in ("analyse", "basins", "branches"):
+        text = found[name].help
+        assert text.startswith("default switched: the paper's law"), name
+        assert "periodic_orbit" in text and "smooth" in text, name
+    assert found["simulate"].help == "default switched"
+
+
 # ---------------------------------------------------------------------------
 # method options
 
@@ -264,23 +331,39 @@ def test_method_objects():
     assert _method("--method", "fixed") == rubjax.FixedStep()
     m = _method("--method", "reference", "--rtol", "1e-7", "--atol", "1e-8")
     assert isinstance(m, rubjax.Adaptive) and (m.rtol, m.atol) == (1e-7, 1e-8)
-    if hasattr(rubjax, "AdaptiveStep"):
-        m = _method("--rtol", "1e-6")
-        assert isinstance(m, rubjax.AdaptiveStep) and m.rtol == 1e-6
-    else:  # the temporary fallback while AdaptiveStep is being written
-        assert _method() == rubjax.FixedStep()
-    if hasattr(rubjax, "Classic"):
-        m = _method("--method", "classic", "--state-form", "phi")
-        assert isinstance(m, rubjax.Classic) and m.state_form == "phi"
-    else:
-        with pytest.raises(CLIError, match="--method classic is not available"):
-            _method("--method", "classic")
+    m = _method("--rtol", "1e-6")
+    assert isinstance(m, rubjax.AdaptiveStep) and m.rtol == 1e-6
+    m = _method("--method", "classic", "--state-form", "phi")
+    assert isinstance(m, rubjax.Classic) and m.state_form == "phi"
+    assert m.flavor == rubjax.Classic().flavor == "matlab"
+    m = _method("--method", "classic", "--flavor", "octave")
+    assert isinstance(m, rubjax.Classic) and m.flavor == "octave"
+    assert m.state_form == rubjax.Classic().state_form
+
+
+def test_flavor_reaches_the_classic_integrator_and_the_file(cli, tmp_path):
+    """`--flavor octave` runs GNU Octave's ode45 (the cross-check of the
+    MATLAB emulation) and the file's metadata says so."""
+    argv = ["simulate", "--s", "1.4", "--model", "lateral", *TINY, "--method"]
+    code, _, err = cli([*argv, "classic", "--flavor", "octave", "--out", "o.npz"])
+    assert code == 0, err
+    _, meta = _io.load_npz(tmp_path / "o.npz")
+    assert meta["method"]["kind"] == "classic"
+    assert meta["method"]["solver"] == "ode45 (octave)"
+    code, _, err = cli([*argv, "classic", "--flavor", "scilab", "--out", "s.npz"])
+    _one_error_line(code, err, "argument --flavor: invalid choice: 'scilab'")
+    assert "'matlab', 'octave'" in err[0]
 
 
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
         (["--state-form", "twist"], "--state-form applies only with --method classic"),
+        (["--flavor", "octave"], "--flavor applies only with --method classic"),
+        (
+            ["--method", "fixed", "--flavor", "matlab"],
+            "--flavor applies only with --method classic (not fixed)",
+        ),
         (["--steps-per-period", "64"], "--steps-per-period applies only with --method"),
         (
             ["--method", "reference", "--steps-per-period", "64"],
@@ -367,6 +450,39 @@ def test_figures_checkpoint_by_default_into_out_partial(cli, tmp_path, monkeypat
     assert seen == dict.fromkeys(("figure3", "figure4"), Path("d/.partial/figures"))
     assert "figure 3:" in out and "figure 4:" in out
     assert not (tmp_path / "d" / ".partial").exists()
+
+
+@pytest.mark.parametrize("fails", [False, True])
+def test_jax_cache_write_failures_are_held_back(cli, monkeypatch, fails):
+    """JAX's warnings that its compilation cache could not be written (two
+    lines per program) become one line after a run that succeeds, and none
+    after one that fails: its own error line says what matters."""
+    import warnings
+
+    import rubjax.figures
+
+    def run(out, **kw):
+        for name in ("jit_a", "jit_b"):
+            warnings.warn(
+                "Error writing persistent compilation cache entry for "
+                f"'{name}': OSError: [Errno 28] No space left on device",
+                stacklevel=1,  # as JAX does: the warning is located at its call
+            )
+        if fails:
+            raise OSError(28, "No space left on device")
+        r = types.SimpleNamespace(status=np.zeros(2, dtype=np.int32))
+        return {"lateral": r, "torsional": r}
+
+    monkeypatch.setattr(rubjax.figures, "figure3", run)
+    code, _, err = cli(["figure3", "--reduced", "--quiet", "--out", "d"])
+    if fails:
+        _one_error_line(code, err, "No space left on device")
+    else:
+        assert code == 0 and err == [
+            "rubjax: warning: JAX could not write 2 compiled program(s) to its "
+            "compilation cache ([Errno 28] No space left on device); later runs "
+            "compile them again"
+        ]
 
 
 def test_figure_write_failure_keeps_the_checkpoint_and_says_so(

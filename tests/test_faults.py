@@ -15,11 +15,18 @@ Each must give the right `Status` in `simulate` and `sweep`, leave the good
 points of the same sweep bit-identical to a sweep without the bad ones, be
 written to files, be left out of plots, and make the CLI exit 1 (0 with
 --keep-going).
+
+A write that fails (a file-size limit, a full disk) must print one line that
+names the file and says the previous one is unchanged, exit 2, and leave that
+file as it was.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import subprocess
+import sys
 from typing import ClassVar
 
 import jax.numpy as jnp
@@ -280,3 +287,72 @@ def test_adaptive_blow_up_is_reported_promptly(cli, tmp_path):
     assert code == 1 and "status diverged" in out.out
     arrays, _ = load_npz(tmp_path / "f.npz")
     assert int(arrays["status"]) == Status.DIVERGED
+
+
+# ---------------------------------------------------------------------------
+# a write that fails (a file-size limit, a full disk): one line, exit status 2,
+# the previous file untouched
+
+# The limit is set once rubjax is imported: `import rubjax` itself compiles a
+# few small programs, before the command line can hold back JAX's warnings.
+_LIMITED = """
+import resource, sys
+from rubjax.cli import main
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def test_cli_write_past_a_file_size_limit_is_one_line(tmp_path):
+    """Under RLIMIT_FSIZE every write past 1 KiB fails with EFBIG (Python
+    ignores SIGXFSZ): the result, its fallbacks, and JAX's compilation cache
+    (fresh here, so JAX tries to write every program it compiles)."""
+    previous = b"results of an earlier run"
+    (tmp_path / "a.npz").write_bytes(previous)
+    (tmp_path / "tmp").mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update(RUBJAX_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(tmp_path / "tmp"))
+    argv = ["simulate", "--s", "1.4", "--model", "lateral", "--method", "fixed"]
+    argv += ["--n-rev", str(N_REV), "--n-keep", str(N_KEEP), "--out", "a.npz"]
+    proc = subprocess.run(
+        [sys.executable, "-c", _LIMITED, "1024", *argv],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "rubjax: error: could not write 'a.npz' (File too large); the previous "
+        "'a.npz' is unchanged; no fallback location could be written either"
+    ]
+    assert proc.stdout == ""
+    assert (tmp_path / "a.npz").read_bytes() == previous
+    # no temporary file and no fallback file left anywhere
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "cache", "tmp"]
+    assert not any((tmp_path / "tmp").iterdir())
+
+
+def test_cli_full_disk_keeps_the_checkpoint_and_says_so(cli, tmp_path, monkeypatch):
+    """ENOSPC when the sweep's result is written, and for every fallback: one
+    line that names the file and the kept chunks; exit status 1 (the data
+    are safe, but not where asked)."""
+
+    def full(self, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(SweepResult, "save", full)
+    argv = ["sweep", "--method", "fixed", "--param", "s", "--values", "0.5,1.4"]
+    code, out = cli(
+        [*argv, "--n-rev", "2", "--n-keep", "1", "--quiet", "--out", "f.npz"]
+    )
+    assert code == 1
+    assert out.err.strip().splitlines() == [
+        "rubjax: error: could not write 'f.npz' (No space left on device); no file "
+        "was left under that name; the finished chunks are kept in 'f.npz.partial': "
+        "rerun the same command with --resume once the output can be written"
+    ]
+    assert any((tmp_path / "f.npz.partial").glob("chunk_*.npz"))
+    assert not (tmp_path / "f.npz").exists()

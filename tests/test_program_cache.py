@@ -2,9 +2,10 @@
 
 What must hold: a kept program gives exactly (bit for bit) what
 `equinox.filter_jit` gives; a new process reads it back instead of tracing;
-a damaged file is traced again and replaced; calls that cannot be keyed or
-exported still run, through `equinox.filter_jit`; different static
-arguments or shapes are different programs.
+a damaged file (cut short, empty, garbage, one byte changed) is traced
+again and replaced; calls that cannot be keyed or exported still run, through
+`equinox.filter_jit`; different static arguments or shapes are different
+programs.
 """
 
 from __future__ import annotations
@@ -79,14 +80,48 @@ def test_static_arguments_and_shapes_are_separate_programs(folder):
     _same(f(x, 2, 2), eqx.filter_jit(_work)(x, 2, 2))
 
 
-def test_damaged_file_is_replaced(folder):
+def _cut_in_half(blob: bytes) -> bytes:
+    return blob[: len(blob) // 2]
+
+
+def _zero_length(blob: bytes) -> bytes:
+    return b""
+
+
+def _garbage(blob: bytes) -> bytes:
+    return np.random.default_rng(0).bytes(len(blob))
+
+
+def _one_flipped_byte(blob: bytes) -> bytes:
+    # In the serialized StableHLO: jax.export.deserialize accepts such a file,
+    # and calling the program fails or crashes the process.
+    damaged = bytearray(blob)
+    damaged[len(blob) // 2] ^= 0x10
+    return bytes(damaged)
+
+
+@pytest.mark.parametrize(
+    "damage", [_cut_in_half, _zero_length, _garbage, _one_flipped_byte]
+)
+def test_damaged_file_is_traced_again_and_replaced(folder, monkeypatch, damage):
     x = jnp.linspace(0.1, 2.0, 7)
     pc.cached_jit(_work)(x, 3, 1)
     (path,) = folder.glob("_work-*.jaxexport")
-    path.write_bytes(b"not a program")
+    damaged = damage(path.read_bytes())
+    path.write_bytes(damaged)
+    exports = []
+    real_export = pc._export
+    monkeypatch.setattr(
+        pc, "_export", lambda *a: exports.append(a[-1]) or real_export(*a)
+    )
     _same(pc.cached_jit(_work)(x, 3, 1), eqx.filter_jit(_work)(x, 3, 1))
-    assert path.read_bytes() != b"not a program"
-    assert not [p for p in folder.iterdir() if p.suffix != ".jaxexport"]
+    assert exports == [path]  # traced again, not read
+    blob = path.read_bytes()
+    assert blob != damaged and pc._unpack(blob) is not None
+    assert [p.name for p in folder.iterdir()] == [path.name]  # no temporary left
+    # ...and the replacement is read back by the next process's wrapper.
+    monkeypatch.setattr(pc, "_export", lambda *a: pytest.fail("traced, not read"))
+    _same(pc.cached_jit(_work)(x, 3, 1), eqx.filter_jit(_work)(x, 3, 1))
 
 
 class Unregistered(NamedTuple):

@@ -13,6 +13,8 @@ import difflib
 import os
 import signal
 import sys
+import warnings
+from collections.abc import Iterator
 
 from . import (
     analyse,
@@ -94,22 +96,50 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the `rubjax` console script; returns the exit status."""
-    # Before JAX starts: every core a JAX device, so sweeps shard over them.
-    from .._runtime import use_all_cores, use_compilation_cache
+#: the start of JAX's warning that it could not write an entry of its
+#: persistent compilation cache (`jax._src.compiler`)
+_CACHE_WRITE_FAILED = "Error writing persistent compilation cache entry"
 
-    use_all_cores()
-    use_compilation_cache()
-    args = build_parser().parse_args(argv)
 
-    # SIGTERM (a batch system's kill) unwinds like Ctrl-C: temporary files are
-    # removed and finished checkpoint chunks stay.
-    def _terminate(signum, frame):
-        raise KeyboardInterrupt
+@contextlib.contextmanager
+def _cache_write_failures() -> Iterator[list[str]]:
+    """Hold back JAX's warnings that its compilation cache could not be written.
 
-    with contextlib.suppress(ValueError):  # not in the main thread: leave it
-        signal.signal(signal.SIGTERM, _terminate)
+    What stops JAX writing its cache (a full disk, a file-size limit) mostly
+    stops the command's own writes too, and their one-line error says what
+    matters; JAX would print two lines per compiled program around it. The
+    held messages are yielded (as a list that fills up) for the caller to
+    summarise or drop. Other warnings are shown as usual.
+    """
+    held: list[str] = []
+    show = warnings.showwarning
+
+    def hold(message, category, filename, lineno, file=None, line=None):
+        if str(message).startswith(_CACHE_WRITE_FAILED):
+            held.append(str(message))
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        # "always": a failing write is counted each time, not once per place.
+        warnings.filterwarnings("always", message=_CACHE_WRITE_FAILED)
+        warnings.showwarning = hold
+        yield held
+
+
+def _report_cache_failures(held: list[str]) -> None:
+    """One line for the cache entries JAX could not write (the command ran)."""
+    if held:
+        reason = held[0].rpartition(": ")[2]
+        print(
+            f"rubjax: warning: JAX could not write {len(held)} compiled program(s) "
+            f"to its compilation cache ({reason}); later runs compile them again",
+            file=sys.stderr,
+        )
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the subcommand; its exit status (errors: one line on stderr)."""
     try:
         return int(args.func(args) or 0)
     except (CLIError, ValueError, TypeError, OSError) as err:
@@ -130,3 +160,26 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `rubjax` console script; returns the exit status."""
+    # Before JAX starts: every core a JAX device, so sweeps shard over them.
+    from .._runtime import use_all_cores, use_compilation_cache
+
+    use_all_cores()
+    use_compilation_cache()
+    args = build_parser().parse_args(argv)
+
+    # SIGTERM (a batch system's kill) unwinds like Ctrl-C: temporary files are
+    # removed and finished checkpoint chunks stay.
+    def _terminate(signum, frame):
+        raise KeyboardInterrupt
+
+    with contextlib.suppress(ValueError):  # not in the main thread: leave it
+        signal.signal(signal.SIGTERM, _terminate)
+    with _cache_write_failures() as held:
+        code = _run(args)
+    if code == 0:  # otherwise the command's own line covers the same cause
+        _report_cache_failures(held)
+    return code

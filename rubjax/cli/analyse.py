@@ -6,30 +6,48 @@ import json
 
 import numpy as np
 
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    add_run_options,
-    model_from_args,
-    params_from_args,
-    status_label,
-)
+from .. import _solve
+from .._chaos import classify as _classify
+from . import _common as common
 
-__all__ = ["analyse", "register"]
+__all__ = ["DEFAULTS", "analyse", "register"]
+
+#: the options' defaults: the run from rest is `rubjax.simulate`'s, the period
+#: search `rubjax.classify`'s (the orbit is then solved for that model, with
+#: `periodic_orbit`)
+DEFAULTS = {
+    **common.api_defaults(_solve.simulate),
+    "max_period": common.api_defaults(_classify.classify)["max_period"],
+}
 
 
-def analyse(params, s, model, *, n_rev=500, n_keep=125, max_period=12) -> dict:
-    """Period, Floquet moduli, stability and class of the response from rest."""
+def analyse(
+    params,
+    s,
+    model,
+    *,
+    n_rev=DEFAULTS["n_rev"],
+    n_keep=DEFAULTS["n_keep"],
+    max_period=DEFAULTS["max_period"],
+) -> dict:
+    """Period, Floquet moduli, stability and class of the response from rest.
+
+    Args:
+        params, s, model: as in `rubjax.simulate` (a model instance).
+        n_rev, n_keep: the run from rest, revolutions.
+        max_period: the largest period looked for, revolutions.
+
+    Returns a JSON-ready dict (the `--json` line).
+    """
     from .._attractors.shooting import ShootingError, periodic_orbit
-    from .._chaos.classify import classify
-    from .._solve import simulate
 
-    sol = simulate(params, s, model=model, n_rev=n_rev, n_keep=n_keep, lyapunov=True)
+    sol = _solve.simulate(
+        params, s, model=model, n_rev=n_rev, n_keep=n_keep, lyapunov=True
+    )
     status = int(sol.status)
     exponent = float(sol.lyapunov)
     T = float(params.period(s)) if hasattr(params, "period") else None
-    cls = classify(
+    cls = _classify.classify(
         np.asarray(sol.state)[None],
         lyapunov=[exponent],
         period=T,
@@ -41,7 +59,7 @@ def analyse(params, s, model, *, n_rev=500, n_keep=125, max_period=12) -> dict:
         "s": float(s),
         "model": model.name,
         "contact": model.contact.name if hasattr(model, "contact") else None,
-        "status": status_label(status),
+        "status": common.status_label(status),
         "period": period,
         "stable": None,
         "stability": None,
@@ -74,19 +92,16 @@ def analyse(params, s, model, *, n_rev=500, n_keep=125, max_period=12) -> dict:
 
 def _cmd_analyse(args) -> int:
     if not 1 <= args.max_period <= args.n_keep // 2:
-        raise CLIError(
+        raise common.CLIError(
             f"--max-period must lie in 1..n_keep/2 = {args.n_keep // 2}, "
             f"got {args.max_period}"
         )
-    params = params_from_args(args)
-    model = model_from_args(args)
+    params, model = common.physics_from_args(args)
     res = analyse(
         params,
         args.s,
         model,
-        n_rev=args.n_rev,
-        n_keep=args.n_keep,
-        max_period=args.max_period,
+        **common.api_kwargs(args, "n_rev", "n_keep", "max_period"),
     )
     if res["period"] is None:
         text = f"no period <= {args.max_period} ({res['class']})"
@@ -104,20 +119,17 @@ def _cmd_analyse(args) -> int:
 
 def register(sub) -> None:
     """Add the `analyse` subcommand."""
-    p = sub.add_parser(
+    p = common.add_command(
+        sub,
         "analyse",
-        help="period, Floquet multipliers and stability of the response from rest",
-        description="Run from rest, detect the period of the Poincaré samples "
-        "(up to --max-period), solve the periodic orbit by Newton shooting and "
-        "report its Floquet multipliers and stability; with --json the last line "
-        "is one JSON object.",
+        _cmd_analyse,
+        "period, Floquet multipliers and stability of the response from rest",
+        "Run from rest, detect the period of the Poincaré samples (up to "
+        "--max-period), solve the periodic orbit by Newton shooting and report "
+        "its Floquet multipliers and stability; with --json the last line is "
+        "one JSON object.",
     )
-    p.add_argument("--s", type=float, required=True, help="speed ratio s")
-    add_model_options(p)
-    add_param_options(p)
-    add_run_options(p)
-    p.add_argument(
-        "--max-period", type=int, default=12, help="largest period looked for"
-    )
+    common.add_speed_option(p)
+    common.add_physics_options(p, DEFAULTS, contact_help=common.ATTRACTOR_CONTACT)
+    common.add_max_period_option(p, DEFAULTS)
     p.add_argument("--json", action="store_true", help="end with one JSON line")
-    p.set_defaults(func=_cmd_analyse)

@@ -2,148 +2,127 @@
 
 from __future__ import annotations
 
-import time
-from pathlib import Path
-
 import numpy as np
 
+from .._attractors import continuation as _continuation
 from .._params import PARAM_RANGES
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    check_out_dir,
-    model_from_args,
-    params_from_args,
-    write_or_fallback,
-)
+from . import _common as common
 
-__all__ = ["register"]
+__all__ = ["DEFAULTS", "FILES", "register"]
 
-FILES = ("branches.npz", "branches.png")
+#: the options' defaults: those of `rubjax.continuation`
+DEFAULTS = common.api_defaults(_continuation.continuation)
+
+FILES = common.folder_files("branches")
+
+#: Poincaré samples kept per brute-force point (the last revolutions of its run)
+BRUTE_KEEP = 40
 
 
-def _brute_force(params, model, param, s, values, n_steps, n_rev, n_keep):
-    """A run-up over `values` (each run starts where the previous one ended)."""
+def _brute_force(params, model, args, n_steps):
+    """A run-up over `--brute` values of the range, each run of `--n-warmup`
+    revolutions starting where the previous one ended; (values, y samples)."""
     import jax.numpy as jnp
 
     from .._attractors.shooting import with_param
     from .._solve import simulate
 
+    values = np.linspace(args.start, args.stop, args.brute)
     u, ys = None, []
     for v in values:
-        prm, sv = with_param(params, s, param, jnp.asarray(float(v)))
+        prm, sv = with_param(params, args.s, args.param, jnp.asarray(float(v)))
         sol = simulate(
             prm,
             float(sv),
             model=model,
-            n_rev=n_rev,
-            n_keep=n_keep,
+            n_rev=args.n_warmup,
+            n_keep=BRUTE_KEEP,
             steps_per_rev=n_steps,
             y0=u,
         )
         state = np.asarray(sol.state)
         u = state[-1] if np.all(np.isfinite(state[-1])) else None
         ys.append(np.asarray(sol.y))
-    return np.asarray(values, float), np.array(ys)
+    return values, np.array(ys)
 
 
-def _cmd_branches(args) -> int:
-    from .._attractors.continuation import continuation
+def _compute(args, params, model):
+    """The continued branches (--start, --stop and --period checked first)."""
+    if args.start == args.stop:
+        raise common.CLIError("--start and --stop must differ")
+    common.check_at_least(args, period=1)
+    return _continuation.continuation(
+        params,
+        model=model,
+        **common.api_kwargs(args, "param", "start", "stop", "period", "s"),
+        **common.api_kwargs(args, "n_warmup", "steps_per_rev", "ds_max"),
+        **common.api_kwargs(args, "max_points", "switch"),
+    )
+
+
+def _draw(args, res, params, model):
+    """The branches over the brute-force run-up (run here, after the branches
+    are written, with the branches' steps per revolution)."""
     from .._attractors.plot import branches as plot_branches
 
-    out = check_out_dir(args.out, FILES)
-    if args.start == args.stop:
-        raise CLIError("--start and --stop must differ")
-    if args.period < 1:
-        raise CLIError(f"--period must be a positive integer, got {args.period}")
-    params = params_from_args(args)
-    model = model_from_args(args)
-    t0 = time.perf_counter()
-    res = continuation(
-        params,
-        args.param,
-        args.start,
-        args.stop,
-        period=args.period,
-        s=args.s,
-        model=model,
-        steps_per_rev=args.steps_per_rev,
-        ds_max=args.ds_max,
-        max_points=args.max_points,
-        switch=not args.no_switch,
-        n_warmup=args.n_warmup,
-    )
-    n_steps = int(res.meta["protocol"]["steps_per_rev"])
     brute = None
     if args.brute > 0:
-        values = np.linspace(args.start, args.stop, args.brute)
-        brute = _brute_force(
-            params, model, args.param, args.s, values, n_steps, args.n_warmup, 40
-        )
-    elapsed = time.perf_counter() - t0
-    npz = out / FILES[0]
-    if not write_or_fallback(res.save, npz, "branches"):
-        return 1
-    ax = plot_branches(res, brute, title=f"{model.name}: period-{args.period} branch")
-    ax.figure.savefig(Path(out) / FILES[1], dpi=150)
+        n_steps = int(res.meta["protocol"]["steps_per_rev"])
+        brute = _brute_force(params, model, args, n_steps)
+    title = f"{model.name}: period-{args.period} branch"
+    return plot_branches(res, brute, title=title)
+
+
+def _summary(args, res, model) -> tuple[str, int]:
+    """One line per bifurcation, then the totals; exit status 0."""
+    lines = []
     for b in res.bifurcations():
         k = int(res.period[res.branch == b["branch"]][0])
         note = "" if b["smooth"] else ", non-smooth"
-        print(
+        lines.append(
             f"  {b['type']} at {args.param} = {b['param']:.8g} "
             f"(branch {b['branch']}, period {k}{note})"
         )
-    print(
+    lines.append(
         f"{model.name}: {len(res.values)} points on {res.n_branches} branch(es), "
-        f"{len(res.bif_param)} bifurcation(s), {elapsed:.1f} s -> {npz}, "
-        f"{Path(out) / FILES[1]}"
+        f"{len(res.bif_param)} bifurcation(s)"
     )
-    return 0
+    return "\n".join(lines), 0
 
 
-def register(sub) -> None:
-    """Add the `branches` subcommand."""
-    p = sub.add_parser(
-        "branches",
-        help="continue a branch of periodic orbits (Floquet multipliers, "
-        "bifurcations) -> branches.npz, branches.png",
-        description="Pseudo-arclength continuation of the period-K orbit that a "
-        "run from rest reaches at --start, to --stop, with Floquet multipliers, "
-        "folds, period doublings (and a switch onto the doubled branch) and "
-        "Neimark-Sacker points; the plot puts the branches over a brute-force "
-        "run-up diagram.",
+def _options(p) -> None:
+    """The options of `rubjax branches`, but --out."""
+    common.add_option(
+        p, "--param", DEFAULTS, "the continued parameter", choices=("s", *PARAM_RANGES)
     )
-    p.add_argument(
-        "--param",
-        default="s",
-        choices=("s", *PARAM_RANGES),
-        help="the continued parameter (default s)",
+    common.add_range_options(p, "value of the continued parameter")
+    common.add_option(p, "--period", DEFAULTS, "period K in revolutions")
+    common.add_speed_option(p, DEFAULTS, when="when --param is not s")
+    common.add_physics_options(
+        p, DEFAULTS, run=False, contact_help=common.ATTRACTOR_CONTACT
     )
-    p.add_argument("--start", type=float, required=True, help="start of the range")
-    p.add_argument("--stop", type=float, required=True, help="end of the range")
-    p.add_argument("--period", type=int, default=1, help="period K in revolutions")
-    p.add_argument(
-        "--s", type=float, default=2.5, help="speed ratio when --param is not s"
-    )
-    add_model_options(p)
-    add_param_options(p)
-    p.add_argument(
+    common.add_option(
+        p,
         "--n-warmup",
+        DEFAULTS,
+        "revolutions from rest before the first orbit, and per brute-force point",
+    )
+    p.add_argument(
+        "--steps-per-rev",
         type=int,
-        default=500,
-        help="revolutions from rest before the first orbit, and per brute-force "
-        "point (default 500)",
+        default=DEFAULTS["steps_per_rev"],
+        help="fixed RK4 steps per revolution (default: "
+        f"{DEFAULTS['steps_per_period']} per period of the fastest natural mode, "
+        "at whichever end of the range needs more)",
     )
+    common.add_option(p, "--ds-max", DEFAULTS, "largest arclength step (scaled)")
+    common.add_option(p, "--max-points", DEFAULTS, "points per branch")
     p.add_argument(
-        "--steps-per-rev", type=int, default=None, help="fixed RK4 steps per revolution"
-    )
-    p.add_argument(
-        "--ds-max", type=float, default=0.05, help="largest arclength step (scaled)"
-    )
-    p.add_argument("--max-points", type=int, default=400, help="points per branch")
-    p.add_argument(
-        "--no-switch", action="store_true", help="do not switch at period doublings"
+        "--no-switch",
+        dest="switch",
+        action="store_false",
+        default=DEFAULTS["switch"],
+        help="do not switch at period doublings",
     )
     p.add_argument(
         "--brute",
@@ -152,5 +131,17 @@ def register(sub) -> None:
         metavar="N",
         help="brute-force run-up points under the branches (0: none; default 21)",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(func=_cmd_branches)
+
+
+#: adds the `branches` subcommand
+register = common.folder_command(
+    "branches",
+    (_compute, _draw, _summary, _options),
+    "continue a branch of periodic orbits (Floquet multipliers, "
+    "bifurcations) -> branches.npz, branches.png",
+    "Pseudo-arclength continuation of the period-K orbit that a run from "
+    "rest reaches at --start, to --stop, with Floquet multipliers, folds, "
+    "period doublings (and a switch onto the doubled branch) and "
+    "Neimark-Sacker points; the plot puts the branches over a brute-force "
+    "run-up diagram.",
+)

@@ -3,92 +3,82 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    check_out_dir,
-    model_from_args,
-    params_from_args,
-    status_label,
-    write_or_fallback,
-)
+from .. import plot
+from .._chaos import runup as _runup
+from . import _common as common
 
-__all__ = ["FILES", "register"]
+__all__ = ["DEFAULTS", "FILES", "register"]
+
+#: the options' defaults: those of `rubjax.runup` and (--component) of
+#: `rubjax.plot.runup`
+DEFAULTS = common.api_defaults(_runup.runup)
+PLOT = common.api_defaults(plot.runup)
 
 #: the files written into --out (coastdown.npz with --and-back)
 FILES = ("runup.npz", "runup.png", "coastdown.npz")
 
 
-def _cmd_runup(args) -> int:
-    from .. import _io, plot
-    from .._chaos.runup import runup
-
-    out = check_out_dir(args.out, FILES)
+def _check(args) -> None:
     if args.rate <= 0:
-        raise CLIError(f"--rate must be positive (Hz/s), got {args.rate:g}")
+        raise common.CLIError(f"--rate must be positive (Hz/s), got {args.rate:g}")
     if args.start <= 0 or args.stop <= 0 or args.start == args.stop:
-        raise CLIError(
+        raise common.CLIError(
             "--start and --stop must be positive and differ, got "
             f"{args.start:g}, {args.stop:g}"
         )
-    params = params_from_args(args)
-    model = model_from_args(args)
+
+
+def _cmd_runup(args) -> int:
+    out = common.check_out_dir(args.out, FILES)
+    _check(args)
+    params, model = common.physics_from_args(args)
     t0 = time.perf_counter()
-    legs = [(args.start, args.stop, "runup.npz")]
+    legs = {FILES[0]: (args.start, args.stop)}
     if args.and_back:
-        legs.append((args.stop, args.start, "coastdown.npz"))
+        legs[FILES[2]] = (args.stop, args.start)
     results = []
-    for a, b, name in legs:
-        r = runup(params, a, b, args.rate, model=model, n_settle=args.n_settle)
-        if not write_or_fallback(r.save, out / name, "runup"):
+    for name, (a, b) in legs.items():  # each leg written as soon as it is done
+        r = _runup.runup(params, a, b, args.rate, model=model, n_settle=args.n_settle)
+        if not common.write_or_fallback(r.save, out / name, "runup"):
             return 1
         results.append(r)
     ax = plot.runup(results, component=args.component, title=f"{model.name} model")
-    with _io.atomic_path(Path(out) / "runup.png") as tmp:
-        ax.figure.savefig(tmp, dpi=150, format="png")
-    bad = [r for r in results if r.status != 0]
+    common.save_png(ax.figure, out / FILES[1])
     back = " and back" if args.and_back else ""
     n_revs = sum(r.speeds_s.size for r in results)
     print(
         f"{model.name} ramp s = {args.start:g} -> {args.stop:g} at {args.rate:g} Hz/s"
         f"{back}: {n_revs} revolutions, {time.perf_counter() - t0:.1f} s -> {out}"
     )
+    bad = [r for r in results if r.status != 0]
     if bad:
-        print(f"rubjax: runup: the run {status_label(bad[0].status)}")
+        print(f"rubjax: runup: the run {common.status_label(bad[0].status)}")
         return 1
     return 0
 
 
 def register(sub) -> None:
     """Add the `runup` subcommand."""
-    p = sub.add_parser(
+    p = common.add_command(
+        sub,
         "runup",
-        help="run-up / coast-down at a constant rate -> runup.npz, runup.png",
-        description="Settle at --start, then ramp the drive speed to --stop at "
-        "--rate Hz/s (a coast-down when stop < start); record the envelope and "
-        "the 1x amplitude and phase per revolution.",
+        _cmd_runup,
+        "run-up / coast-down at a constant rate -> runup.npz, runup.png",
+        "Settle at --start, then ramp the drive speed to --stop at --rate Hz/s "
+        "(a coast-down when stop < start); record the envelope and the 1x "
+        "amplitude and phase per revolution.",
     )
-    p.add_argument("--start", type=float, required=True, help="start speed ratio s")
-    p.add_argument("--stop", type=float, required=True, help="end speed ratio s")
+    common.add_range_options(p, "speed ratio s")
     p.add_argument("--rate", type=float, required=True, help="ramp rate, Hz/s")
     p.add_argument(
         "--and-back",
         action="store_true",
         help="also ramp back from --stop to --start (coastdown.npz)",
     )
-    p.add_argument(
-        "--n-settle",
-        type=int,
-        default=300,
-        help="revolutions at the start speed before the ramp (default 300)",
+    common.add_option(
+        p, "--n-settle", DEFAULTS, "revolutions at the start speed before the ramp"
     )
-    p.add_argument(
-        "--component", default="y", choices=("x", "y"), help="plotted (default y)"
-    )
-    add_model_options(p, model="lateral", equations=True)
-    add_param_options(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(func=_cmd_runup)
+    common.add_component_option(p, PLOT, FILES[1])
+    common.add_physics_options(p, DEFAULTS, run=False)
+    common.add_out_option(p)

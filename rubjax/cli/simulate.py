@@ -7,20 +7,13 @@ import time
 
 import numpy as np
 
-from ._common import (
-    add_method_options,
-    add_model_options,
-    add_param_options,
-    add_run_options,
-    check_out,
-    method_from_args,
-    model_from_args,
-    params_from_args,
-    status_label,
-    write_or_fallback,
-)
+from .. import _solve
+from . import _common as common
 
 __all__ = ["register"]
+
+#: the options' defaults: those of `rubjax.simulate`
+DEFAULTS = common.api_defaults(_solve.simulate)
 
 
 def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:
@@ -32,25 +25,14 @@ def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:
     return int(1 + np.sum(np.diff(v) > tol))
 
 
-def _cmd_simulate(args) -> int:
+def _save(args, sol, params, model, method) -> bool:
+    """Write the samples and their metadata to --out (see `write_or_fallback`)."""
     from .. import _io
-    from .._solve import simulate
 
-    check_out(args.out)
-    params = params_from_args(args)
-    model = model_from_args(args)
-    method = method_from_args(args)
-    t0 = time.perf_counter()
-    sol = simulate(
-        params, args.s, model=model, n_rev=args.n_rev, n_keep=args.n_keep, method=method
-    )
-    x, y, t = (np.asarray(v) for v in (sol.x, sol.y, sol.t))
-    elapsed = time.perf_counter() - t0
     status = int(sol.status)
     protocol = dict(
         s=args.s,
-        n_rev=args.n_rev,
-        n_keep=args.n_keep,
+        **common.api_kwargs(args, "n_rev", "n_keep"),
         start="rest",
         sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
     )
@@ -59,42 +41,59 @@ def _cmd_simulate(args) -> int:
         model=model,
         method=method,
         protocol=protocol,
-        status=status_label(status),
+        status=common.status_label(status),
     )
-    arrays = dict(x=x, y=y, t=t, status=np.int32(status))
+    arrays = dict(
+        **{k: np.asarray(getattr(sol, k)) for k in ("x", "y", "t")},
+        status=np.int32(status),
+    )
     if "theta" in sol.state_names:
         arrays["theta"] = np.asarray(sol.theta)
-    if not write_or_fallback(
+    return common.write_or_fallback(
         lambda path: _io.save_npz(path, meta, **arrays), args.out, "simulate"
-    ):
+    )
+
+
+def _cmd_simulate(args) -> int:
+    common.check_out(args.out)
+    params, model = common.physics_from_args(args)
+    method = common.method_from_args(args)
+    t0 = time.perf_counter()
+    sol = _solve.simulate(
+        params,
+        args.s,
+        model=model,
+        method=method,
+        **common.api_kwargs(args, "n_rev", "n_keep"),
+    )
+    y = np.asarray(sol.y)
+    elapsed = time.perf_counter() - t0
+    if not _save(args, sol, params, model, method):
         return 1
+    status = common.status_label(int(sol.status))
     amp = float(np.max(np.abs(y))) if np.all(np.isfinite(y)) else float("nan")
     print(
         f"{model.name} s={args.s:g}: {_distinct(y, amp)} distinct Poincaré points, "
-        f"y in [{np.min(y):.4e}, {np.max(y):.4e}] m, status {status_label(status)}, "
+        f"y in [{np.min(y):.4e}, {np.max(y):.4e}] m, status {status}, "
         f"{elapsed:.2f} s -> {args.out}"
     )
-    if status != 0:
-        print(
-            f"error: the run {status_label(status)}; results marked in the file",
-            file=sys.stderr,
-        )
+    if int(sol.status) != 0:
+        print(f"error: the run {status}; results marked in the file", file=sys.stderr)
         return 1
     return 0
 
 
 def register(sub) -> None:
     """Add the `simulate` subcommand."""
-    p = sub.add_parser(
+    p = common.add_command(
+        sub,
         "simulate",
-        help="one operating point -> Poincaré samples (.npz)",
-        description="Integrate one operating point from rest and keep one "
-        "sample per revolution over the last --n-keep revolutions.",
+        _cmd_simulate,
+        "one operating point -> Poincaré samples (.npz)",
+        "Integrate one operating point from rest and keep one sample per "
+        "revolution over the last --n-keep revolutions.",
     )
-    p.add_argument("--s", type=float, required=True, help="speed ratio s")
-    add_model_options(p)
-    add_param_options(p)
-    add_run_options(p)
-    add_method_options(p)
-    p.add_argument("--out", required=True, metavar="FILE.npz", help="output file")
-    p.set_defaults(func=_cmd_simulate)
+    common.add_speed_option(p)
+    common.add_physics_options(p, DEFAULTS)
+    common.add_method_options(p)
+    common.add_out_option(p, (".npz",))

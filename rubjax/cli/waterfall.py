@@ -2,104 +2,78 @@
 
 from __future__ import annotations
 
-import time
-from pathlib import Path
+import numpy as np
 
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    add_run_options,
-    check_out_dir,
-    model_from_args,
-    params_from_args,
-    report_status,
-    write_or_fallback,
-)
+from .. import plot
+from .._chaos import spectra as _spectra
+from . import _common as common
 
-__all__ = ["FILES", "register"]
+__all__ = ["DEFAULTS", "FILES", "register"]
+
+#: the options' defaults: those of `rubjax.waterfall` and (--component) of
+#: `rubjax.plot.waterfall`
+DEFAULTS = common.api_defaults(_spectra.waterfall)
+PLOT = common.api_defaults(plot.waterfall)
 
 #: the files written into --out
-FILES = ("waterfall.npz", "waterfall.png")
+FILES = common.folder_files("waterfall")
 
 
-def _save_png(ax, path: Path) -> None:
-    from .. import _io
-
-    with _io.atomic_path(path) as tmp:
-        ax.figure.savefig(tmp, dpi=150, format="png")
-
-
-def _cmd_waterfall(args) -> int:
-    import numpy as np
-
-    from .. import plot
-    from .._chaos.spectra import waterfall
-
-    out = check_out_dir(args.out, FILES)
-    if args.num < 2:
-        raise CLIError(f"--num must be at least 2, got {args.num}")
+def _compute(args, params, model):
+    """The spectra at --num speeds from --start to --stop (checked first)."""
+    common.check_at_least(args, num=2)
     if not 0 < args.start < args.stop:
-        raise CLIError(
+        raise common.CLIError(
             f"--start and --stop must satisfy 0 < start < stop, got "
             f"{args.start:g}, {args.stop:g}"
         )
-    params = params_from_args(args)
-    model = model_from_args(args)
-    speeds = np.linspace(args.start, args.stop, args.num)
-    t0 = time.perf_counter()
-    res = waterfall(
+    return _spectra.waterfall(
         params,
-        speeds,
+        np.linspace(args.start, args.stop, args.num),
         model=model,
-        n_rev=args.n_rev,
-        n_keep=args.n_keep,
-        f_max_hz=args.f_max,
-        n_freq=args.n_freq,
-        progress=True,
+        progress=not args.quiet,
+        **common.api_kwargs(args, "n_rev", "n_keep", "f_max_hz", "n_freq"),
     )
-    if not write_or_fallback(res.save, out / FILES[0], "waterfall"):
-        return 1
-    ax = plot.waterfall(res, component=args.component, title=f"{model.name} model")
-    _save_png(ax, out / FILES[1])
-    print(
+
+
+def _draw(args, res, params, model):
+    """The cascade of the --component spectra."""
+    return plot.waterfall(res, component=args.component, title=f"{model.name} model")
+
+
+def _summary(args, res, model) -> tuple[str, int]:
+    """The totals; exit status 1 if some speeds failed (one line says so)."""
+    f = res.frequencies_hz
+    text = (
         f"{model.name} waterfall: {args.num} speeds s = {args.start:g}..{args.stop:g}, "
-        f"{res.frequencies_hz.size} frequencies up to {res.frequencies_hz[-1]:.0f} Hz, "
-        f"{time.perf_counter() - t0:.1f} s -> {out}"
+        f"{f.size} frequencies up to {f[-1]:.0f} Hz"
     )
-    return report_status(res.status, "waterfall", keep_going=False)
+    return text, common.report_status(res.status, "waterfall", keep_going=False)
 
 
-def register(sub) -> None:
-    """Add the `waterfall` subcommand."""
-    p = sub.add_parser(
-        "waterfall",
-        help="spectra of x, y over a speed sweep -> waterfall.npz, waterfall.png",
-        description="Run every speed from rest, take the windowed FFT of x and y "
-        "over the kept revolutions, and draw the cascade (speed x frequency x "
-        "amplitude) with the orders and natural frequencies marked.",
-    )
-    p.add_argument("--start", type=float, required=True, help="first speed ratio s")
-    p.add_argument("--stop", type=float, required=True, help="last speed ratio s")
-    p.add_argument("--num", type=int, required=True, help="number of speeds")
+def _options(p) -> None:
+    """The options of `rubjax waterfall`, but --out."""
+    common.add_range_options(p, "speed ratio s", num="number of speeds")
     p.add_argument(
         "--f-max",
+        dest="f_max_hz",
         type=float,
-        default=None,
+        default=DEFAULTS["f_max_hz"],
         metavar="HZ",
         help="top of the frequency axis, Hz (default 2.5 x max(drive, Omega2/2pi))",
     )
-    p.add_argument(
-        "--n-freq", type=int, default=1024, help="frequency grid points (default 1024)"
-    )
-    p.add_argument(
-        "--component",
-        default="y",
-        choices=("x", "y"),
-        help="component drawn in waterfall.png (both are in the .npz; default y)",
-    )
-    add_model_options(p, model="lateral", equations=True)
-    add_param_options(p)
-    add_run_options(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.set_defaults(func=_cmd_waterfall)
+    common.add_option(p, "--n-freq", DEFAULTS, "frequency grid points")
+    common.add_component_option(p, PLOT, FILES[1])
+    common.add_physics_options(p, DEFAULTS)
+    common.add_quiet_option(p)
+
+
+#: adds the `waterfall` subcommand
+register = common.folder_command(
+    "waterfall",
+    (_compute, _draw, _summary, _options),
+    "spectra of x, y over a speed sweep -> waterfall.npz, waterfall.png",
+    "Run every speed from rest, take the windowed FFT of x and y over the "
+    "kept revolutions, and draw the cascade (speed x frequency x amplitude) "
+    "with the orders and natural frequencies marked.",
+)
