@@ -42,6 +42,7 @@ from ._stepper.base import AbstractStepper
 from ._stepper.pair import TABLEAUX, EmbeddedPair
 from ._stepper.rk4 import RK4
 from ._stepper.solver import SolverStepper
+from ._stepper.switching import Switching
 from ._stepping import fixed_steps
 from ._steps import DEFAULT_STEPS_PER_PERIOD, fast_periods, policy_steps
 
@@ -121,6 +122,11 @@ def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
     """Estimated tries per point (P,), from the fast periods per revolution."""
     k = np.asarray(_fast_periods(model, coeffs))
     return np.asarray(n_rev) * COST_SCALE * np.sqrt(np.maximum(k, 0.0))
+
+
+def with_events(stepper: AbstractStepper, events: bool) -> AbstractStepper:
+    """`stepper`, with its steps cut at a switching surface when `events`."""
+    return Switching(stepper) if events else stepper
 
 
 def unit_steps(coeffs) -> np.ndarray:
@@ -353,6 +359,7 @@ class FixedStep(AbstractMethod):
 
     solver: diffrax.AbstractSolver = RK4()
     steps_per_period: int = eqx.field(default=DEFAULT_STEPS_PER_PERIOD, static=True)
+    events: bool = eqx.field(default=False, static=True)
 
     traceable: ClassVar[bool] = True
 
@@ -364,10 +371,15 @@ class FixedStep(AbstractMethod):
             "kind": "fixed_step",
             "solver": type(self.solver).__name__,
             "steps_per_period": self.steps_per_period,
+            "events": self.events,
         }
 
+    def stepper(self) -> AbstractStepper:
+        """The solver's steps, cut at the switching surface with `events`."""
+        return with_events(SolverStepper(self.solver), self.events)
+
     def lane_parts(self, model) -> LaneParts:
-        return LaneParts(model, SolverStepper(self.solver), ConstantSteps())
+        return LaneParts(model, self.stepper(), ConstantSteps())
 
     def steps_per_rev(self, model, coeffs):
         return policy_steps(model, coeffs, self.steps_per_period)
@@ -377,7 +389,7 @@ class FixedStep(AbstractMethod):
         return np.asarray(n_rev) * np.asarray(n_steps)
 
     def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
-        stepper = SolverStepper(self.solver)
+        stepper = self.stepper()
         n_trans = n_rev - n_keep
         y, st, ends0, _ = fixed_steps(model, stepper, c, y0, n_steps, n_trans)
         _, _, ends1, every = fixed_steps(
@@ -438,6 +450,7 @@ class AdaptiveStep(AbstractStepControlMethod):
     factormin: float = eqx.field(default=0.2, static=True)
     factormax: float = eqx.field(default=10.0, static=True)
     h0_fraction: float = eqx.field(default=1 / 64, static=True)
+    events: bool = eqx.field(default=False, static=True)
 
     #: the embedded pairs this method offers
     PAIRS: ClassVar[tuple[str, ...]] = ("tsit5", "dopri5")
@@ -477,6 +490,7 @@ class AdaptiveStep(AbstractStepControlMethod):
             h0_fraction=self.h0_fraction,
             norm="rms(err / (atol * scales + rtol * max(|y0|, |y1|)))",
             sampling="steps clipped to end exactly on t = m T",
+            events=self.events,
         )
 
     def lane_parts(self, model) -> LaneParts:
@@ -491,7 +505,9 @@ class AdaptiveStep(AbstractStepControlMethod):
             h0_fraction=self.h0_fraction,
             max_steps=self.max_steps,
         )
-        return LaneParts(model, EmbeddedPair(self.pair), controller)
+        return LaneParts(
+            model, with_events(EmbeddedPair(self.pair), self.events), controller
+        )
 
 
 assert set(AdaptiveStep.PAIRS) <= set(TABLEAUX)

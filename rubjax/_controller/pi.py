@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._status import Status
+from .._stepper.switching import step_taken
 from .base import AbstractTryController, Event, where_lanes
 
 __all__ = ["ERROR_ORDER", "H_MIN_FRACTION", "PIController", "PIState"]
@@ -128,12 +129,15 @@ class PIController(AbstractTryController):
             err, y, y1, hu, state.lpe, state.tol
         )
         h_new = hu * factor
+        # A try that stopped at a switching surface did not reach its instant.
+        taken = step_taken(st1, hu)
+        hit = hit & (taken == hu)
         # After a step clipped onto an instant, keep the unclipped proposal.
         h_new = jnp.where(accept & hit, jnp.maximum(h_new, h), h_new)
         reached = accept & hit
         y = jnp.where(accept[None], y1, y)
         step_state = where_lanes(accept, st1, step_state)
-        t = jnp.where(accept, jnp.where(hit, goal, t + hu), t)
+        t = jnp.where(accept, jnp.where(hit, goal, t + taken), t)
         # A step that collapses (or turns NaN, e.g. from a NaN coefficient)
         # ends the point: NONFINITE if the try was not finite.
         collapsed = ~accept & ~(h_new >= H_MIN_FRACTION * T)

@@ -40,18 +40,28 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool
+from jaxtyping import Array, Bool, Float
 
 from .base import AbstractStepper
+from .pair import PairState
 
-__all__ = ["SwitchState", "Switching"]
+__all__ = ["SwitchState", "Switching", "step_taken"]
 
 
 class SwitchState(eqx.Module):
-    """The wrapped stepper's state and the side of the surface per lane."""
+    """The wrapped stepper's state, the side of the surface per lane, and the
+    fraction of the last step that was taken (1 unless it stopped at a
+    crossing)."""
 
     inner: Any
     side: Bool[Array, "..."]
+    taken: Float[Array, "..."]
+
+
+def step_taken(state, h):
+    """How far the last step advanced: h, or the part up to the crossing
+    where a `Switching(stop=True)` step stopped."""
+    return state.taken * h if isinstance(state, SwitchState) else h
 
 
 def _where(mask, a, b):
@@ -73,71 +83,103 @@ class Switching(AbstractStepper):
 
     Attributes:
         stepper: the stepper wrapped.
-        newton_iters: Newton iterations that locate a crossing after the
-            secant guess (plus one more carrying the derivative).
+        stop: a crossing step stops there (its state there from the step's
+            interpolant; the time advanced is `step_taken`), for controllers
+            free to choose their steps; else (fixed steps) the step goes on
+            from the crossing to its end on the other side.
+        newton_iters: Newton iterations that locate a crossing on the step's
+            interpolant after the secant guess.
     """
 
     stepper: AbstractStepper
-    newton_iters: int = eqx.field(default=3, static=True)
+    stop: bool = eqx.field(default=False, static=True)
+    newton_iters: int = eqx.field(default=4, static=True)
 
     def init(self, model, c, t, h, y):
         if not _switches(model):
             return self.stepper.init(model, c, t, h, y)
         side = model.surface(y, c) > 0
-        return SwitchState(self.stepper.init(model.on_side(side), c, t, h, y), side)
+        inner = self.stepper.init(model.on_side(side), c, t, h, y)
+        return SwitchState(inner, side, jnp.ones_like(side, dtype=float))
 
     def step(self, model, c, t, h, y, state):
         if not _switches(model):
             return self.stepper.step(model, c, t, h, y, state)
         side = state.side
-        y1, err, inner = self.stepper.step(model.on_side(side), c, t, h, y, state.inner)
+        first = model.on_side(side)
+        y1, err, inner = self.stepper.step(first, c, t, h, y, state.inner)
         g1 = model.surface(y1, c)
         cross = (g1 > 0) != side
+        if self.stop:
+            # Cheap enough to compute on every lane (no branch to carry the
+            # loop's state through): the crossing on the interpolant, and the
+            # other side's state there.
+            theta, yc = self._locate(model, first, c, t, h, y, y1, g1, state, inner)
+            tau = theta * h
+            other = model.on_side(~side)
+            inner_c = self.stepper.init(other, c, t + tau, h - tau, yc)
+            y1, inner = _where(cross, (yc, inner_c), (y1, inner))
+            taken = jnp.where(cross, theta, 1.0)
+            return y1, err, SwitchState(inner, jnp.where(cross, ~side, side), taken)
 
         def cut(_):
-            return self._cut(model, c, t, h, y, state, y1, g1)
+            return self._split(model, c, t, h, y, state, y1, g1, inner)
 
         y2, err2, inner2 = jax.lax.cond(
             jnp.any(cross), cut, lambda _: (y1, err, inner), None
         )
         y1, err, inner = _where(cross, (y2, err2, inner2), (y1, err, inner))
-        # The side where the step ended (after a cut, the other one, unless the
-        # second part crossed back: then the next step starts on its own side).
+        # The side where the step ended: the other one, unless the second part
+        # crossed back (then the next step starts on its own side).
         side = jnp.where(cross, model.surface(y1, c) > 0, side)
-        return y1, err, SwitchState(inner, side)
+        return y1, err, SwitchState(inner, side, jnp.ones_like(g1))
 
-    def _cut(self, model, c, t, h, y, state, y1, g1):
+    def _split(self, model, c, t, h, y, state, y1, g1, inner1):
         """The step in two parts, at the located crossing."""
         first = model.on_side(state.side)
-        tau = self._locate(model, first, c, t, h, y, state.inner, g1)
-        yc, err_c, _ = self.stepper.step(first, c, t, tau, y, state.inner)
+        theta, yc = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
+        tau = theta * h
         other = model.on_side(~state.side)
         inner = self.stepper.init(other, c, t + tau, h - tau, yc)
-        y2, err2, inner2 = self.stepper.step(other, c, t + tau, h - tau, yc, inner)
-        err = None if err2 is None else err_c + err2
-        return y2, err, inner2
+        return self.stepper.step(other, c, t + tau, h - tau, yc, inner)
 
-    def _locate(self, model, first, c, t, h, y, inner, g1):
-        """The crossing time tau in (0, h) of the step on the first side."""
+    def _locate(self, model, first, c, t, h, y, y1, g1, state, inner1):
+        """The crossing `(theta, state there)`, at t + theta h, of the step on
+        the first side.
 
-        def g(tau):
-            return model.surface(self.stepper.step(first, c, t, tau, y, inner)[0], c)
+        On the step's cubic Hermite interpolant (from its ends and the first
+        side's field there, which a first-same-as-last pair carries): a secant
+        guess from the step's two ends, then Newton iterations on the cubic.
+        """
+        if isinstance(inner1, PairState):
+            f0, f1 = state.inner.k0, inner1.k0
+        else:
+            f0, f1 = first(t, y, c), first(t + h, y1, c)
 
-        def newton(tau):
-            gt, dg = jax.jvp(g, (tau,), (jnp.ones_like(tau),))
+        def at(theta):
+            t2, t3 = theta * theta, theta * theta * theta
+            return (
+                (2 * t3 - 3 * t2 + 1) * y
+                + (t3 - 2 * t2 + theta) * (h * f0)
+                + (3 * t2 - 2 * t3) * y1
+                + (t3 - t2) * (h * f1)
+            )
+
+        def newton(theta):
+            gt, dg = jax.jvp(
+                lambda v: model.surface(at(v), c), (theta,), (jnp.ones_like(theta),)
+            )
             safe = jnp.where(dg != 0, dg, 1.0)
-            return jnp.clip(tau - jnp.where(dg != 0, gt / safe, 0.0), 0.0, h)
+            return jnp.clip(theta - jnp.where(dg != 0, gt / safe, 0.0), 0.0, 1.0)
 
         g0 = model.surface(y, c)
-        # The secant guess from the step's two ends (opposite signs on the
-        # lanes that cross; elsewhere tau is not used).
+        # The secant guess (opposite signs on the lanes that cross; elsewhere
+        # the result is not used).
         den = jnp.where(g0 != g1, g0 - g1, 1.0)
-        tau = jax.lax.stop_gradient(jnp.clip(h * g0 / den, 0.0, h))
+        theta = jnp.clip(g0 / den, 0.0, 1.0)
         for _ in range(self.newton_iters):
-            tau = jax.lax.stop_gradient(newton(tau))
-        # The last update carries the derivative: at the root it is the
-        # implicit function's, -dg / (dg/dtau).
-        return newton(tau)
+            theta = newton(theta)
+        return theta, at(theta)
 
 
 def _switches(model) -> bool:
