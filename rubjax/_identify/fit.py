@@ -1,73 +1,68 @@
-"""The fit: validate -> warm start -> iterate -> covariance -> stability.
+"""The fit: data -> problem -> warm start -> iterate -> uncertainty -> profiles.
 
-`identify` reads as those stages. The iteration drives
-`optimistix.LevenbergMarquardt` one `step` at a time from a host loop
-(`_iterate`): at each trial point the solver proposes, the loop evaluates the
-real residuals and Jacobian by Newton shooting (`residuals_and_jacobian`) and
-hands them to the solver's next step through an affine residual function with
-exactly that value and Jacobian (`_AtPoint`), so the step, acceptance test,
-damping update and termination test are the library's.
+`identify` reads as those stages. The data are `Measurements` or a
+recording (`dataset.as_data`: a `Recording` is resampled and averaged first,
+in NumPy, so a bad recording is refused before anything is traced); the
+iteration is optimistix's Levenberg-Marquardt driven from the host
+(`lm.iterate`) on the residuals of a `FitProblem`; `uncertainty` gives the
+covariance and the identifiability warnings, and `profiles` the profile
+likelihoods, on request.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 
-import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from .._checks import check_int, check_real
 from .._params import Params
 from .._shooting import ShootingError, detect_period
+from .dataset import as_data, contact_note, fit_problem, model_orbits, phase_shift_deg
+from .groups import FitProblem, Point
+from .lm import Progress, Settings, iterate
 from .measurements import Measurements
-from .residuals import (
-    FIT_CONTACT,
-    Problem,
-    build_problem,
-    dnatural_dtheta,
-    natural_value,
-    residuals_and_jacobian,
+from .profiles import Profile, profiles
+from .residuals import FIT_CONTACT
+from .signal import MAX_PERIOD, POINTS_PER_REV
+from .transforms import (
+    natural_values,
     to_unconstrained,
+    transform_for,
     validate_free,
-    warm_start,
 )
+from .uncertainty import Uncertainty, uncertainty
 
 __all__ = ["IdentifyResult", "identify"]
-
-#: trial points in a row whose shooting fails before the fit gives up
-MAX_FAILED_IN_ROW = 8
-
-#: the damping at which the fit gives up looking for a descent step
-MAX_DAMPING = 1e12
 
 
 # ---------------------------------------------------------------------------
 # results
 
 
+def _json_number(value: float) -> float | None:
+    """A float for JSON: None for inf and NaN (which JSON cannot hold)."""
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
 @dataclasses.dataclass(frozen=True)
 class IdentifyResult:
-    """Result of `identify`.
+    """Result of `identify`. Values are in their `Params` units (as `--set`).
 
     Attributes:
         params: the fitted `Params` (all other fields as in `params0`).
         free: names of the fitted parameters.
-        values: fitted values, shape (p,), in the order of `free`, each in its
-            `Params` unit (see `Params`).
-        stderr: Gauss-Newton standard errors of `values`, shape (p,), same units.
+        values: fitted values, shape (p,), in the order of `free`.
+        stderr: Gauss-Newton standard errors of `values`, shape (p,), same
+            units (inf for a parameter the data do not constrain).
         covariance: covariance of `values`, shape (p, p).
         correlation: correlation matrix of `values`, shape (p, p).
-        loss: final 0.5 * sum of squared weighted residuals (dimensionless:
-            each measurement is weighted by 1 / its RMS per speed).
-        sigma: estimated relative noise level sqrt(SSR / (n - p)), with n the
-            number of measured numbers (`Measurements.size`).
+        loss: final 0.5 * sum of squared weighted residuals (dimensionless).
+        sigma: sqrt(SSR / (m - p)), with m the number of measured numbers:
+            the relative noise for `Measurements` (weighted by 1 / RMS), about
+            1 for a recording whose scatter explains the misfit.
         iterations: Levenberg-Marquardt steps after the initial point (accepted
             or not).
         evaluations: residual-and-Jacobian evaluations (iterations + 1 unless
@@ -75,10 +70,20 @@ class IdentifyResult:
         seconds: wall time of the fit (compile included), s.
         converged: the step and loss tolerances were met, every shooting solve
             converged, and every fitted orbit is stable (|multipliers| < 1).
-        message: why the fit stopped.
+        message: why the fit stopped (and any notes).
         history: one dict per iteration (iteration, loss, values, lam, accepted,
             shooting_ok, seconds).
         max_multiplier: largest Floquet-multiplier modulus over speeds at the fit.
+        speeds_hz: each dwell's drive speed, Hz, (n_dwells,).
+        period: each dwell's period k, revolutions.
+        identifiable: per parameter, whether the data determine it
+            (`uncertainty.MAX_STDERR_THETA`), (p,).
+        warnings: one line per parameter (or combination) the data leave
+            undetermined, and notes on the data.
+        profiles: name -> `Profile`, when asked for (else empty).
+        model_orbits: for a recording, the model's orbit at the fit for each
+            dwell, (k P, 2) m, aligned with the dwell's average; else None.
+        protocol: how the data were processed and fitted (JSON-ready).
     """
 
     params: Params
@@ -96,6 +101,13 @@ class IdentifyResult:
     message: str
     history: tuple
     max_multiplier: float
+    speeds_hz: np.ndarray
+    period: tuple[int, ...]
+    identifiable: np.ndarray
+    warnings: tuple[str, ...] = ()
+    profiles: dict[str, Profile] = dataclasses.field(default_factory=dict)
+    model_orbits: tuple[np.ndarray, ...] | None = None
+    protocol: dict = dataclasses.field(default_factory=dict)
 
     @property
     def mu(self) -> float:
@@ -107,18 +119,37 @@ class IdentifyResult:
         """Stiffness ratio beta = K1/K2 of `params` (fitted or fixed), dimensionless."""
         return float(self.params.beta)
 
+    @property
+    def estimates(self) -> dict[str, float]:
+        """Fitted value by name, in its `Params` unit."""
+        return {n: float(v) for n, v in zip(self.free, self.values, strict=True)}
+
     def to_dict(self) -> dict[str, object]:
-        """JSON-ready summary: the fitted values by name, `mu`, `beta`, the
-        uncertainties and the fit's diagnostics, as plain Python values."""
-        out: dict[str, object] = {
-            n: float(v) for n, v in zip(self.free, self.values, strict=True)
-        }
+        """JSON-ready summary: estimates, uncertainties, the data's speeds and
+        periods, the fit's diagnostics and the parameters (no inf or NaN:
+        an unbounded standard error is null)."""
+
+        def by_name(values):
+            return {n: _json_number(v) for n, v in zip(self.free, values, strict=True)}
+
+        def matrix(m):
+            return [[_json_number(v) for v in row] for row in np.asarray(m)]
+
+        out: dict[str, object] = dict(self.estimates)
         out.update(
             mu=self.mu,
             beta=self.beta,
-            stderr={n: float(v) for n, v in zip(self.free, self.stderr, strict=True)},
-            covariance=np.asarray(self.covariance).tolist(),
-            correlation=np.asarray(self.correlation).tolist(),
+            estimates=self.estimates,
+            stderr=by_name(self.stderr),
+            covariance=matrix(self.covariance),
+            correlation=matrix(self.correlation),
+            free=list(self.free),
+            identifiable=dict(
+                zip(self.free, map(bool, self.identifiable), strict=True)
+            ),
+            warnings=list(self.warnings),
+            speeds_hz=np.asarray(self.speeds_hz).tolist(),
+            period=list(self.period),
             iterations=self.iterations,
             evaluations=self.evaluations,
             loss=self.loss,
@@ -127,409 +158,89 @@ class IdentifyResult:
             converged=self.converged,
             message=self.message,
             max_multiplier=self.max_multiplier,
+            params=self.params.to_dict(),
+            protocol=self.protocol,
         )
+        if self.profiles:
+            out["profiles"] = {n: p.to_dict() for n, p in self.profiles.items()}
         return out
-
-
-# ---------------------------------------------------------------------------
-# the library solver, driven one step at a time
-
-
-class _FirstRadius(optx.ClassicalTrustRegion):
-    """optimistix's classical trust-region update, with a chosen first step size.
-
-    optimistix's Levenberg-Marquardt damps with lambda = 1 / step_size and starts
-    at step_size = 1; `step_size0 = 1 / lam0` sets the first damping instead.
-    """
-
-    step_size0: float = 1.0
-
-    def init(self, y, f_info_struct):
-        state = super().init(y, f_info_struct)
-        return eqx.tree_at(lambda s: s.step_size, state, jnp.asarray(self.step_size0))
-
-
-def _solver(xtol: float, lam0: float) -> optx.AbstractGaussNewton:
-    """`optimistix.LevenbergMarquardt` (QR, max-norm) with its first damping lam0."""
-    solver = optx.LevenbergMarquardt(rtol=xtol, atol=xtol)
-    return eqx.tree_at(lambda s: s.search, solver, _FirstRadius(step_size0=1 / lam0))
-
-
-class _AtPoint(eqx.Module):
-    """The residual function handed to the solver: r(theta) = r0 + J0 (theta - theta0).
-
-    Each `step` of an optimistix Gauss-Newton solver evaluates its residual
-    function, with its Jacobian, at exactly one point: the trial point
-    `state.y_eval` that the previous step proposed. The host loop evaluates the
-    real residuals and Jacobian there (`residuals_and_jacobian`, with that
-    loop's warm starts and failure checks) and passes them in `args = (theta0,
-    r0, J0)`; this affine function has that value and Jacobian at theta0, so
-    the solver's step, acceptance test, damping update and termination test
-    are exactly those it would compute on the real residuals. Being one fixed
-    function of its arguments, it compiles once for all steps.
-    """
-
-    def __call__(self, theta, args):
-        theta0, r0, J0 = args
-        return r0 + J0 @ (theta - theta0), None
-
-
-@eqx.filter_jit
-def _lm_init(solver, y, args):
-    fn = _AtPoint()
-    f_struct = jax.ShapeDtypeStruct(args[1].shape, args[1].dtype)
-    return solver.init(fn, y, args, {}, f_struct, None, frozenset())
-
-
-@eqx.filter_jit
-def _lm_step(solver, y, args, state):
-    fn = _AtPoint()
-    y, state, _ = solver.step(fn, y, args, {}, state, frozenset())
-    terminate, result = solver.terminate(fn, y, args, {}, state, frozenset())
-    # The solver's state fields read by the host loop: the next trial point,
-    # the count of accepted steps, and the trust-region step size (1 / lambda).
-    info = (
-        state.y_eval,
-        state.num_accepted_steps,
-        state.search_state.step_size,
-        terminate,
-        result == optx.RESULTS.successful,
-    )
-    return y, state, info
-
-
-# ---------------------------------------------------------------------------
-# evaluated points and progress
-
-
-@dataclasses.dataclass(frozen=True)
-class _Point:
-    """Residuals, Jacobian and periodic states at one point theta.
-
-    Attributes:
-        theta: the unconstrained coordinates, (p,).
-        residuals: weighted residuals, all speeds flattened, (m,).
-        jacobian: d residuals / d theta, (m, p).
-        states: each speed's periodic state, (n_speeds, n_state).
-        ok: whether each speed's shooting solve converged, (n_speeds,).
-        monodromy: each speed's scaled monodromy at its orbit, (n_speeds, n, n).
-    """
-
-    theta: np.ndarray
-    residuals: np.ndarray
-    jacobian: np.ndarray
-    states: jax.Array
-    ok: np.ndarray
-    monodromy: np.ndarray
-
-    @property
-    def loss(self) -> float:
-        return 0.5 * float(self.residuals @ self.residuals)
-
-    def solver_args(self):
-        """`(theta0, r0, J0)` for `_AtPoint`."""
-        return (self.theta, self.residuals, self.jacobian)
-
-    def rejected(self) -> _Point:
-        """The point with infinite residuals: the solver rejects it."""
-        return dataclasses.replace(
-            self,
-            residuals=np.full_like(self.residuals, np.inf),
-            jacobian=np.zeros_like(self.jacobian),
-        )
-
-
-def _evaluate(problem: Problem, theta, u_guess) -> _Point:
-    """Residuals and Jacobian at `theta`, Newton warm-started from `u_guess`."""
-    r, jacobian, shots = residuals_and_jacobian(
-        problem, np.asarray(theta, dtype=float), u_guess
-    )
-    return _Point(
-        theta=np.asarray(theta),
-        residuals=np.asarray(r).ravel(),
-        jacobian=np.asarray(jacobian).reshape(-1, len(problem.free)),
-        states=shots.states,
-        ok=np.asarray(shots.ok),
-        monodromy=np.asarray(shots.monodromy),
-    )
-
-
-@dataclasses.dataclass
-class _Progress:
-    """The fit's history, callback and progress lines (stderr, when verbose)."""
-
-    problem: Problem
-    callback: Callable[[dict], None] | None
-    verbose: bool
-    t_start: float
-    history: list = dataclasses.field(default_factory=list)
-
-    def log(self, message: str) -> None:
-        if self.verbose:
-            print(message, file=sys.stderr, flush=True)
-
-    def record(self, iteration, loss, theta, lam, accepted, shooting_ok) -> None:
-        natural = _natural_values(self.problem, theta)
-        values = {n: float(v) for n, v in zip(self.problem.free, natural, strict=True)}
-        entry = dict(
-            iteration=iteration,
-            loss=loss,
-            values=values,
-            lam=lam,
-            accepted=accepted,
-            shooting_ok=shooting_ok,
-            seconds=time.perf_counter() - self.t_start,
-        )
-        self.history.append(entry)
-        if self.callback is not None:
-            self.callback(entry)
-        if accepted:
-            note = ""
-        else:
-            note = " (rejected)" if shooting_ok else " (shooting failed)"
-        self.log(
-            f"identify: iter {iteration:3d} loss {loss:.6e} "
-            + " ".join(f"{n}={v:.6g}" for n, v in values.items())
-            + f" lam={lam:.1e}{note} {entry['seconds']:.1f}s"
-        )
 
 
 # ---------------------------------------------------------------------------
 # stages
 
 
-@dataclasses.dataclass(frozen=True)
-class _Settings:
-    """The iteration's limits and tolerances (see `identify`)."""
-
-    max_iter: int
-    ftol: float
-    xtol: float
-    lam0: float
-
-
-def _validate(data, free, max_iter, ftol, xtol, lam0) -> tuple[tuple, _Settings]:
-    """The checked names of the free parameters and the iteration's settings."""
-    if not isinstance(data, Measurements):
-        raise TypeError(
-            f"'data' must be rubjax Measurements, got {type(data).__name__}"
-        )
-    free = validate_free(free)
-    settings = _Settings(
-        max_iter=check_int("max_iter", max_iter, minimum=1),
-        ftol=check_real("ftol", ftol, lo=0.0, lo_inclusive=True),
-        xtol=check_real("xtol", xtol, lo=0.0),
-        lam0=check_real("lam0", lam0, lo=0.0),
-    )
-    return free, settings
-
-
-def _initial_theta(problem: Problem, data: Measurements) -> np.ndarray:
+def _initial_theta(problem: FitProblem) -> np.ndarray:
     """The unconstrained coordinates of `params0`, checked against the data size."""
-    theta = np.array(
-        [
-            to_unconstrained(kind, float(getattr(problem.params0, name)))
-            for name, kind in zip(problem.free, problem.transforms, strict=True)
-        ]
-    )
-    if data.size <= theta.size:
+    theta = []
+    for name, kind in zip(problem.free, problem.transforms, strict=True):
+        try:
+            theta.append(to_unconstrained(kind, float(getattr(problem.params0, name))))
+        except ValueError as err:
+            raise ValueError(f"free parameter {name!r}: {err}") from None
+    theta = np.array(theta)
+    if problem.size <= theta.size:
         raise ValueError(
-            f"{data.size} measured numbers cannot determine {theta.size} parameters"
+            f"{problem.size} measured numbers cannot determine {theta.size} parameters"
         )
     return theta
 
 
-def _period_note(problem: Problem, ends: np.ndarray) -> str | None:
+def _period_note(problem: FitProblem, ends: np.ndarray) -> str | None:
     """A warning when the warm-up's periods at `params0` are not the data's."""
     periods0 = [detect_period(e) for e in ends]
-    k = problem.period
-    if all(period == k for period in periods0):
+    wanted = problem.lane_periods.tolist()
+    if periods0 == wanted:
         return None
     return (
-        f"periods at params0 {periods0} differ from the data's period {k}: "
-        "Newton looks for a period-k orbit regardless; check the stability report"
+        f"periods at params0 {periods0} differ from the data's {wanted}: Newton "
+        "looks for orbits of the data's periods regardless; check the stability "
+        "report"
     )
 
 
-def _first_point(problem: Problem, theta, y_warm, n_warmup: int) -> _Point:
-    """Iteration 0's point; a failed shooting solve there is a `ShootingError`."""
-    point = _evaluate(problem, theta, y_warm)
+def _first_point(problem: FitProblem, theta, n_warmup: int, log):
+    """Warm start and iteration 0's point; a failed shooting is a `ShootingError`.
+
+    Returns the point and any note on the periods at `params0`.
+    """
+    y_warm, ends = problem.warm_start(n_warmup)
+    note = _period_note(problem, ends)
+    if note is not None:
+        log("identify: warning: " + note)
+    point = problem.evaluate(theta, y_warm)
     if not np.all(point.ok):
-        hz = np.asarray(problem.speeds_hz)
+        hz = problem.speeds_hz
         raise ShootingError(
-            f"no period-{problem.period} steady state found at the initial "
+            f"no periodic steady state of the data's periods found at the initial "
             f"parameters at speeds {hz[~point.ok].tolist()} Hz "
             f"(after {n_warmup} warm-up revolutions)"
         )
-    return point
+    return point, note
 
 
-@dataclasses.dataclass
-class _Iteration:
-    """Where the host loop stands.
+def _phase_start(problem: FitProblem, theta, n_warmup: int, log):
+    """Start `alpha` where the model's 1x best matches the data's (recordings).
 
-    Attributes:
-        y: the solver's current (last accepted) theta.
-        state: the solver's state.
-        trial: the point the solver evaluates in its next step.
-        accepted: the last accepted point (its orbits are the warm starts).
-        loss: the loss at `accepted`.
-        n_accepted: the solver's count of accepted steps.
-        evaluations: residual-and-Jacobian evaluations so far.
-        failed_in_row: trial points in a row whose shooting failed.
-        trial_ok: whether the trial's shooting solves converged.
-        iteration: the current iteration.
-        message: why the loop stopped.
-        done: whether it stopped by meeting a tolerance.
-        y_eval: the next trial point the solver proposed.
+    Returns the problem held at the new `alpha`, its theta, first point and note.
     """
-
-    y: jax.Array
-    state: object
-    trial: _Point
-    accepted: _Point
-    loss: float
-    n_accepted: int = 1
-    evaluations: int = 1
-    failed_in_row: int = 0
-    trial_ok: bool = True
-    iteration: int = 0
-    message: str = ""
-    done: bool = False
-    y_eval: jax.Array | None = None
+    point, _ = _first_point(problem, theta, n_warmup, lambda message: None)
+    j = problem.free.index("alpha")
+    alpha = float(natural_values(problem.transforms, theta)[j])
+    alpha += phase_shift_deg(problem, point)
+    alpha = (alpha + 180.0) % 360.0 - 180.0
+    log(f"identify: unbalance angle from the keyphasor mark starts at {alpha:.4g} deg")
+    problem = problem.with_params0(problem.params0.replace(alpha=alpha))
+    theta = np.array(theta, dtype=float)
+    theta[j] = to_unconstrained(problem.transforms[j], alpha)
+    point, note = _first_point(problem, theta, n_warmup, log)
+    return problem, theta, point, note
 
 
-def _solver_step(solver, it: _Iteration, settings: _Settings, progress) -> bool:
-    """One solver step on `it.trial`: record it; True when the loop must stop."""
-    y, state, (y_eval, n_accepted, step_size, terminate, lib_ok) = _lm_step(
-        solver, it.y, it.trial.solver_args(), it.state
-    )
-    it.y, it.state, it.y_eval = y, state, y_eval
-    lam = 1.0 / float(step_size)
-    accepted = it.iteration == 0 or int(n_accepted) > it.n_accepted
-    it.n_accepted = int(n_accepted)
-    if accepted:
-        it.accepted = it.trial
-        loss_new = it.accepted.loss
-        small_gain = it.iteration > 0 and (it.loss - loss_new) < settings.ftol * it.loss
-        it.loss = loss_new
-        progress.record(it.iteration, it.loss, np.asarray(y), lam, True, True)
-        if it.iteration > 0 and (bool(terminate) or small_gain):
-            it.message = "converged: " + (
-                "steps and residual changes below xtol"
-                if bool(terminate)
-                else "relative loss change below ftol"
-            )
-            it.done = True
-            return True
-    else:
-        progress.record(it.iteration, it.loss, np.asarray(y), lam, False, it.trial_ok)
-    return _stop_after_step(it, lam, bool(lib_ok), settings.max_iter)
+def _max_multiplier(point: Point) -> float:
+    """Largest Floquet-multiplier modulus of the point's orbits over all lanes.
 
-
-def _stop_after_step(it: _Iteration, lam: float, lib_ok: bool, max_iter: int) -> bool:
-    if not lib_ok:
-        it.message = "stopped: the Levenberg-Marquardt step failed (linear solve)"
-        return True
-    if lam > MAX_DAMPING:
-        it.message = "stopped: no descent step found (lambda > 1e12)"
-        return True
-    return it.iteration == max_iter
-
-
-def _next_trial(problem: Problem, it: _Iteration) -> bool:
-    """Evaluate the solver's next trial point; True when shooting keeps failing.
-
-    Newton is warm-started from the orbits of the last accepted point. A failed
-    shooting solve gets infinite residuals, which make the solver reject the
-    point and shrink its step, and the last good orbit is kept, so no step is
-    ever taken on a wrong orbit.
-    """
-    trial = _evaluate(problem, np.asarray(it.y_eval), it.accepted.states)
-    it.evaluations += 1
-    it.trial_ok = bool(np.all(trial.ok))
-    if it.trial_ok:
-        it.failed_in_row = 0
-        it.trial = trial
-        return False
-    it.failed_in_row += 1
-    if it.failed_in_row >= MAX_FAILED_IN_ROW:
-        hz = np.asarray(problem.speeds_hz)
-        it.message = (
-            f"stopped: shooting failed at speeds {hz[~trial.ok].tolist()} Hz "
-            f"on {it.failed_in_row} trial points in a row"
-        )
-        return True
-    it.trial = trial.rejected()
-    return False
-
-
-def _iterate(problem, first: _Point, settings: _Settings, progress) -> _Iteration:
-    """Levenberg-Marquardt from `first` until a tolerance, a limit or a failure."""
-    solver = _solver(settings.xtol, settings.lam0)
-    y = np.asarray(first.theta, dtype=float)
-    state = _lm_init(solver, y, first.solver_args())
-    it = _Iteration(y=y, state=state, trial=first, accepted=first, loss=first.loss)
-    it.message = f"reached max_iter={settings.max_iter}"
-    # Iteration 0 steps from theta0, which the solver always accepts.
-    for iteration in range(settings.max_iter + 1):
-        it.iteration = iteration
-        if _solver_step(solver, it, settings, progress):
-            break
-        if _next_trial(problem, it):
-            break
-    return it
-
-
-@dataclasses.dataclass(frozen=True)
-class _Uncertainty:
-    values: np.ndarray
-    covariance: np.ndarray
-    stderr: np.ndarray
-    correlation: np.ndarray
-    sigma: float
-
-
-def _covariance(problem: Problem, point: _Point) -> _Uncertainty:
-    """Gauss-Newton covariance sigma^2 (J^T J)^-1 in the natural parameters."""
-    theta = np.asarray(point.theta)
-    values = _natural_values(problem, theta)
-    jacobian_natural = point.jacobian / dnatural_dtheta(problem.transforms, theta)
-    n_params = theta.size
-    r = point.residuals
-    sigma2 = float(r @ r) / max(r.size - n_params, 1)
-    try:
-        cov = sigma2 * np.linalg.inv(jacobian_natural.T @ jacobian_natural)
-    except np.linalg.LinAlgError:
-        cov = np.full((n_params, n_params), np.inf)
-    stderr = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        correlation = cov / np.outer(stderr, stderr)
-    return _Uncertainty(values, cov, stderr, correlation, math.sqrt(sigma2))
-
-
-def _natural_values(problem: Problem, theta) -> np.ndarray:
-    """The free parameters' natural values at `theta`, (p,) (host)."""
-    return np.array(
-        [
-            natural_value(kind, float(t))
-            for kind, t in zip(problem.transforms, theta, strict=True)
-        ]
-    )
-
-
-def _fitted_params(problem: Problem, theta) -> Params:
-    """`params0` with the free parameters at `theta` (checked by `Params`)."""
-    values = _natural_values(problem, theta)
-    return problem.params0.replace(
-        **{name: float(v) for name, v in zip(problem.free, values, strict=True)}
-    )
-
-
-def _max_multiplier(point: _Point) -> float:
-    """Largest Floquet-multiplier modulus of the point's orbits over all speeds.
-
-    An unstable period-k orbit is not what a rig would show, so a fit onto one
+    An unstable periodic orbit is not what a rig would show, so a fit onto one
     is reported as not converged. The monodromies come with the point's
     residuals (the same pass along each orbit).
     """
@@ -537,7 +248,7 @@ def _max_multiplier(point: _Point) -> float:
     return float(np.max(moduli)) if moduli.size else 0.0
 
 
-def _final_message(it: _Iteration, max_multiplier: float, notes) -> str:
+def _final_message(it, max_multiplier: float, notes) -> str:
     message = it.message
     if it.done and max_multiplier >= 1.0:
         message += (
@@ -546,15 +257,108 @@ def _final_message(it: _Iteration, max_multiplier: float, notes) -> str:
     return "; ".join([message, *notes])
 
 
+def _wrapped(free, values) -> np.ndarray:
+    """The values with an unbalance angle wrapped into [-180, 180) degrees."""
+    values = np.array(values, dtype=float)
+    if "alpha" in free:
+        j = free.index("alpha")
+        values[j] = (values[j] + 180.0) % 360.0 - 180.0
+    return values
+
+
+def _in_dwell_order(problem: FitProblem, lane_values) -> list:
+    order = np.argsort(problem.lane_dwells)
+    return [lane_values[i] for i in order]
+
+
 # ---------------------------------------------------------------------------
 # the fit
 
 
+@dataclasses.dataclass(frozen=True)
+class _Fit:
+    """What the stages hand on: the problem, the loop's end and its analysis."""
+
+    problem: FitProblem
+    it: object
+    point: Point
+    uncertainty: Uncertainty
+    notes: tuple[str, ...]
+
+
+def _run(data, params0, free, options, settings: Settings, progress) -> _Fit:
+    """Problem, first point, iteration and uncertainty (see `identify`)."""
+    problem = fit_problem(
+        data,
+        params0,
+        free,
+        model=options["model"],
+        contact=options["contact"],
+        steps_per_period=options["steps_per_period"],
+    )
+    theta = _initial_theta(problem)
+    n_warmup = options["n_warmup"]
+    if isinstance(data, Measurements) or "alpha" not in free:
+        first, note = _first_point(problem, theta, n_warmup, progress.log)
+    else:
+        problem, theta, first, note = _phase_start(
+            problem, theta, n_warmup, progress.log
+        )
+    it = iterate(problem.evaluate, problem.speeds_hz, first, settings, progress)
+    point = it.final
+    analysis = uncertainty(problem.free, problem.transforms, point)
+    notes = [] if note is None else [note]
+    if not isinstance(data, Measurements):
+        notes += [n for n in [contact_note(data, params0, free)] if n]
+    for line in (*analysis.warnings, *notes):
+        progress.log("identify: warning: " + line)
+    return _Fit(problem, it, point, analysis, tuple(notes))
+
+
+def _result(fit: _Fit, data, options, profiled, t_start) -> IdentifyResult:
+    problem, it, analysis = fit.problem, fit.it, fit.uncertainty
+    values = _wrapped(problem.free, analysis.values)
+    max_multiplier = _max_multiplier(fit.point)
+    orbits = None
+    if not isinstance(data, Measurements):
+        orbits = tuple(model_orbits(problem, fit.point))
+    return IdentifyResult(
+        params=problem.params0.replace(
+            **{n: float(v) for n, v in zip(problem.free, values, strict=True)}
+        ),
+        free=problem.free,
+        values=values,
+        stderr=analysis.stderr,
+        covariance=analysis.covariance,
+        correlation=analysis.correlation,
+        loss=it.loss,
+        sigma=analysis.sigma,
+        iterations=it.iteration,
+        evaluations=it.evaluations,
+        seconds=time.perf_counter() - t_start,
+        converged=it.done and max_multiplier < 1.0,
+        message=_final_message(it, max_multiplier, fit.notes),
+        history=tuple(options["history"]),
+        max_multiplier=max_multiplier,
+        speeds_hz=np.array(_in_dwell_order(problem, problem.speeds_hz)),
+        period=tuple(int(k) for k in _in_dwell_order(problem, problem.lane_periods)),
+        identifiable=analysis.identifiable,
+        warnings=(*analysis.warnings, *fit.notes),
+        profiles=profiled,
+        model_orbits=orbits,
+        protocol=options["protocol"],
+    )
+
+
 def identify(
-    data: Measurements,
+    data,
     params0: Params | None = None,
     free: Sequence[str] = ("mu", "beta"),
     *,
+    phase: bool = True,
+    points_per_rev: int = POINTS_PER_REV,
+    max_period: int = MAX_PERIOD,
+    profile_points: int = 0,
     model="lateral",
     contact=FIT_CONTACT,
     steps_per_period: int = 96,
@@ -566,24 +370,37 @@ def identify(
     callback: Callable[[dict], None] | None = None,
     verbose: bool = False,
 ) -> IdentifyResult:
-    """Fit parameters to steady-state measurements by Levenberg-Marquardt.
+    """Fit parameters to steady-state data by Levenberg-Marquardt.
 
     The solver is `optimistix.LevenbergMarquardt`, driven one `step` at a time
     from a host loop that evaluates the residuals and Jacobian by Newton
-    shooting at each trial point (see the module docstring).
+    shooting at each trial point (`rubjax._identify.lm`).
 
     Args:
-        data: the `Measurements`.
-        params0: initial parameters; the `free` ones are fitted, the rest fixed.
-            None (default) is `Params()` (Table 1).
+        data: `Measurements`; or a `Recording` of a rig (two probes and a
+            keyphasor; resampled to shaft angle, averaged per dwell and its
+            period detected by `process_recording`), or its processed dwells.
+        params0: initial parameters; the `free` ones are fitted, the rest
+            fixed. None (default) is `Params()` (Table 1).
         free: names of the fitted parameters (any of `Params.NUMERIC` except
-            "Kt_ref"); default ("mu", "beta").
+            "Kt_ref"), a sequence or a comma-separated string; default
+            ("mu", "beta").
+        phase: for a recording, also fit `alpha`, the unbalance's angle from
+            the keyphasor mark (degrees), starting where the model's
+            once-per-revolution component best matches the data's (default
+            True). Ignored for `Measurements`.
+        points_per_rev: orbit points per revolution of a recording's order
+            tracking (default 32).
+        max_period: the largest period looked for in a recording's dwells
+            (default 8).
+        profile_points: grid values of each parameter's profile likelihood
+            (`IdentifyResult.profiles`); 0 (default) computes none, else >= 2.
         model: "lateral" (default) or "torsional".
         contact: contact law (name or instance); `Smooth(width=5e-8)` (m) is
-            the default because
-            the switched law's kink makes the residuals non-differentiable.
+            the default because the switched law's kink makes the residuals
+            non-differentiable.
         steps_per_period: RK4 steps per fastest natural period of `params0` at
-            the slowest speed, one count for all speeds; 96 keeps >= 48 for any
+            the slowest speed of each period group; 96 keeps >= 48 for any
             beta down to beta0 / 4.
         n_warmup: transient revolutions before the first Newton solve
             (default 150).
@@ -601,54 +418,73 @@ def identify(
         callback: called after every iteration with a dict (iteration, loss,
             values, lam, accepted, shooting_ok, seconds); None (default) for
             none.
-        verbose: print one progress line per iteration to stderr (default False).
+        verbose: print progress lines to stderr (default False).
 
     Returns:
-        An `IdentifyResult`. Raises `ShootingError` if the steady state cannot
-        be found at the initial parameters.
+        An `IdentifyResult`. Raises `ValueError` (before anything is traced)
+        for bad settings or a recording that cannot be used, and
+        `ShootingError` if the steady state cannot be found at the initial
+        parameters.
     """
     t_start = time.perf_counter()
     params0 = Params() if params0 is None else params0
-    free, settings = _validate(data, free, max_iter, ftol, xtol, lam0)
-    problem = build_problem(
-        data,
-        params0,
-        free,
+    free = validate_free(free)
+    settings = Settings(max_iter=max_iter, ftol=ftol, xtol=xtol, lam0=lam0)
+    if profile_points and profile_points < 2:
+        raise ValueError(f"'profile_points' must be 0 or >= 2, got {profile_points}")
+    data = as_data(data, points_per_rev=points_per_rev, max_period=max_period)
+    if not isinstance(data, Measurements) and phase and "alpha" not in free:
+        free = (*free, "alpha")
+    transforms = tuple(transform_for(n) for n in free)
+    progress = Progress(free, transforms, callback, verbose, t_start)
+    options = dict(
         model=model,
         contact=contact,
         steps_per_period=steps_per_period,
-    )
-    theta0 = _initial_theta(problem, data)
-    progress = _Progress(problem, callback, verbose, t_start)
-    # Warm start: a moderate transient from rest at params0, then Newton.
-    y_warm, ends = warm_start(problem, n_warmup)
-    note = _period_note(problem, ends)
-    notes = [] if note is None else [note]
-    for note in notes:
-        progress.log("identify: warning: " + note)
-    first = _first_point(problem, theta0, y_warm, n_warmup)
-    it = _iterate(problem, first, settings, progress)
-    fit = dataclasses.replace(it.accepted, theta=np.asarray(it.y))
-    uncertainty = _covariance(problem, fit)
-    fitted = _fitted_params(problem, fit.theta)
-    max_multiplier = _max_multiplier(fit)
-    message = _final_message(it, max_multiplier, notes)
-    seconds = time.perf_counter() - t_start
-    progress.log(f"identify: {message}; {it.evaluations} evaluations, {seconds:.1f} s")
-    return IdentifyResult(
-        params=fitted,
+        n_warmup=n_warmup,
+        points_per_rev=points_per_rev,
+        max_period=max_period,
         free=free,
-        values=uncertainty.values,
-        stderr=uncertainty.stderr,
-        covariance=uncertainty.covariance,
-        correlation=uncertainty.correlation,
-        loss=it.loss,
-        sigma=uncertainty.sigma,
-        iterations=it.iteration,
-        evaluations=it.evaluations,
-        seconds=seconds,
-        converged=it.done and max_multiplier < 1.0,
-        message=message,
-        history=tuple(progress.history),
-        max_multiplier=max_multiplier,
     )
+    options.update(history=progress.history, protocol=_protocol(data, options))
+    fit = _run(data, params0, free, options, settings, progress)
+    profiled = {}
+    if profile_points:
+        profiled = profiles(
+            fit.problem,
+            fit.point,
+            fit.uncertainty,
+            profile_points,
+            settings,
+            progress.log,
+        )
+    result = _result(fit, data, options, profiled, t_start)
+    progress.log(
+        f"identify: {result.message}; {result.evaluations} evaluations, "
+        f"{result.seconds:.1f} s"
+    )
+    return result
+
+
+def _protocol(data, settings: dict) -> dict:
+    """How the data were processed and fitted, JSON-ready."""
+    contact = settings["contact"]
+    out = dict(
+        data="measurements" if isinstance(data, Measurements) else "recording",
+        model=settings["model"] if isinstance(settings["model"], str) else "custom",
+        contact=getattr(contact, "name", contact),
+        contact_width_m=_json_number(getattr(contact, "width", np.nan)),
+        steps_per_period=settings["steps_per_period"],
+        n_warmup=settings["n_warmup"],
+        free=list(settings["free"]),
+    )
+    if not isinstance(data, Measurements):
+        out.update(
+            points_per_rev=settings["points_per_rev"],
+            max_period=settings["max_period"],
+            phase="alpha is the unbalance angle from the keyphasor mark, degrees",
+            revolutions=[d.n_revolutions for d in data],
+            scatter_m=[d.scatter_m.tolist() for d in data],
+            stderr_m=[d.stderr_m.tolist() for d in data],
+        )
+    return out

@@ -1,4 +1,4 @@
-"""The fit's residuals: parameter transforms, features, and the problem built once.
+"""The fit's residuals: features of a periodic orbit, and the problem built once.
 
 `build_problem` turns measurements, initial parameters and the names of the
 free parameters into a `Problem`: the model, the data and their weights, and
@@ -10,40 +10,35 @@ and Jacobian at each trial point of the fit).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import unknown_name_error
 from .._contact import Smooth
+
+# The one import site of the lane shooting (all speeds as lanes of one state).
 from .._lane_shooting import lane_warmup, shoot_lanes
-from .._params import PARAM_RANGES, Params
+from .._params import Params
 from .._program_cache import cached_jit, register_output
 from .._solve import resolve_steps
 from .._vector_field import AbstractModel, make_model
-
-if TYPE_CHECKING:
-    from .measurements import Measurements
+from .measurements import Measurements
+from .transforms import to_natural, transform_for, validate_free
 
 __all__ = [
     "FIT_CONTACT",
+    "N_TAIL",
     "Problem",
     "Shots",
     "build_problem",
-    "dnatural_dtheta",
     "fit_steps_per_rev",
     "make_loss",
-    "natural_value",
     "residuals_and_jacobian",
-    "to_natural",
-    "to_unconstrained",
-    "transform_for",
-    "validate_free",
+    "rms_weights",
     "warm_start",
 ]
 
@@ -54,84 +49,6 @@ FIT_CONTACT = Smooth(width=5e-8)
 
 #: revolutions after the warm-up whose ends are kept to read the period from
 N_TAIL = 16
-
-#: parameters that can be fitted: every numeric field but the torsional
-#: stiffness's reference value
-FITTABLE = tuple(n for n in Params.NUMERIC if n != "Kt_ref")
-
-
-# ---------------------------------------------------------------------------
-# parameter transforms: unconstrained theta <-> natural values
-
-
-def transform_for(name: str) -> str:
-    """The transform of a parameter, from its range: "logit", "log" or "identity"."""
-    lo, _, hi, _, _, _ = PARAM_RANGES[name]
-    if lo == 0.0 and hi == 1.0:
-        return "logit"
-    if lo == 0.0 and math.isinf(hi):
-        return "log"
-    if math.isinf(lo) and math.isinf(hi):
-        return "identity"
-    raise ValueError(f"no transform for parameter {name!r}")  # pragma: no cover
-
-
-def to_natural(kind: str, theta):
-    """The natural value of an unconstrained coordinate (traceable)."""
-    inverse = {"logit": jax.nn.sigmoid, "log": jnp.exp, "identity": lambda v: v}
-    return inverse[kind](theta)
-
-
-def to_unconstrained(kind: str, value: float) -> float:
-    """The unconstrained coordinate of a natural value (checked: inside the range)."""
-    if kind == "logit":
-        if not 0.0 < value < 1.0:
-            raise ValueError(f"initial value {value:g} must lie strictly inside (0, 1)")
-        return math.log(value / (1.0 - value))
-    if kind == "log":
-        if value <= 0.0:
-            raise ValueError(
-                f"initial value {value:g} must be > 0 (fitted on a log scale)"
-            )
-        return math.log(value)
-    return value
-
-
-def natural_value(kind: str, theta: float) -> float:
-    """`to_natural` on the host, for one concrete coordinate.
-
-    The fit's host loop reports and checks values in NumPy: an eager JAX
-    operation would compile a small program of its own in every new process.
-    """
-    if kind == "logit":
-        return float(1.0 / (1.0 + math.exp(-theta)))
-    if kind == "log":
-        return math.exp(theta)
-    return float(theta)
-
-
-def dnatural_dtheta(transforms: Sequence[str], theta) -> np.ndarray:
-    """d(natural value)/d(theta) per coordinate, shape (p,) (host, analytic)."""
-    out = []
-    for kind, t in zip(transforms, np.asarray(theta, dtype=float), strict=True):
-        value = natural_value(kind, float(t))
-        out.append(
-            {"logit": value * (1.0 - value), "log": value, "identity": 1.0}[kind]
-        )
-    return np.array(out)
-
-
-def validate_free(free: Sequence[str]) -> tuple[str, ...]:
-    """The names of the fitted parameters, checked: known, distinct, at least one."""
-    free = tuple(free)
-    if not free:
-        raise ValueError("'free' must name at least one parameter")
-    for name in free:
-        if name not in FITTABLE:
-            raise unknown_name_error("parameter", name, list(FITTABLE))
-    if len(set(free)) != len(free):
-        raise ValueError(f"'free' has duplicates: {free}")
-    return free
 
 
 # ---------------------------------------------------------------------------
@@ -179,9 +96,12 @@ class Problem(eqx.Module):
         params0: the parameters; the `free` ones are replaced by the fit's values.
         speeds_hz: drive speeds, Hz, (n_speeds,).
         data: kind -> measured values (n_speeds, L, 2), m.
-        weights: kind -> 1 / RMS of that measurement per speed (n_speeds, 1, 1).
+        weights: kind -> 1 / the standard error of that measurement, 1/m,
+            broadcasting against its data: (n_speeds, 1, 1) for the RMS
+            weights of `Measurements`, (n_speeds, 1, 2) for a recording's
+            scatter per dwell and axis.
         free: names of the fitted parameters.
-        transforms: their transforms ("logit", "log", "identity").
+        transforms: their transforms (`transforms.transform_for`).
         kinds: the measurement kinds, in residual order.
         period: k, revolutions per period.
         steps_per_rev: fixed RK4 steps per revolution, one count for all speeds.
@@ -268,11 +188,16 @@ def build_problem(
     contact,
     steps_per_period: int,
     natural: bool = False,
+    weights: dict[str, np.ndarray] | None = None,
 ) -> Problem:
     """The `Problem` of fitting `free` to `data` from `params0`.
 
     `natural=True` fits the natural values themselves (identity transforms:
     `make_loss`); otherwise each parameter gets the transform of its range.
+    `weights` (kind -> 1 / standard error, broadcasting against that kind's
+    (n_speeds, L, 2), 1/m) replaces the default 1 / RMS of each measurement
+    per speed: a recording's weights come from its revolution-to-revolution
+    scatter.
     """
     free = validate_free(free)
     transforms = tuple("identity" if natural else transform_for(n) for n in free)
@@ -283,7 +208,7 @@ def build_problem(
         params0=params0,
         speeds_hz=hz,
         data={n: np.asarray(getattr(data, n)) for n in data.kinds},
-        weights=rms_weights(data),
+        weights=rms_weights(data) if weights is None else weights,
         free=free,
         transforms=transforms,
         kinds=data.kinds,

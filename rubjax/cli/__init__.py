@@ -5,7 +5,9 @@
   (declared once there), output checks and status lines.
 * `simulate`, `sweep`, `figures`, `identify`: one module per subcommand (or
   family), each with `register(subparsers)`, which adds its parsers and sets
-  `func` to a handler `handler(args) -> int`.
+  `func` to a handler `handler(args) -> int`; `identify` registers `design`
+  (`design.py`: which speeds to measure next) beside itself, and the two
+  share their fit options through `_identify_options`.
 * `_main`: `main`, which builds the parser from those modules and dispatches.
   Errors in arguments (and any `ValueError`/`TypeError` from the library's
   checks) print one line and exit with status 2, never a traceback.

@@ -1,4 +1,6 @@
-"""`rubjax identify`: fit mu and beta to steady-state measurements.
+"""`rubjax identify`: fit Table 1's parameters to a rig's recording or to
+steady-state measurements; `rubjax design`, its companion (`cli/design.py`),
+is registered with it.
 
 Progress lines go to stderr, so that with `--json` stdout holds exactly one
 JSON object.
@@ -11,28 +13,32 @@ import json
 import math
 import sys
 
-from .._identify import FIT_CONTACT
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    check_data_file,
-    check_out,
-    contact_from_args,
-    params_from_args,
+from . import design
+from ._common import CLIError, check_out, params_from_args
+from ._identify_options import (
+    add_fit_options,
+    add_output_options,
+    fit_settings,
+    free_from_args,
+    load_data_file,
 )
 
 __all__ = ["register"]
 
+#: where `--synthetic` starts mu and beta unless told otherwise
+SYNTHETIC_START = {"mu": 0.25, "beta": 0.08}
+
 _DATA_HELP = """\
---data FILE.npz holds plain arrays (no pickles):
-  speeds_hz  (n,)        drive speeds, Hz
-  period     int scalar  revolutions per period k of the steady state (default 1)
-and at least one of, each (n, L, 2) with the last axis (x, y) in metres:
-  samples    L = k       Poincare samples at t = m T, m = 1..k
-  orbits     L = k*P     x, y at P equally spaced times per revolution
-  spectra    L = H       amplitudes of x, y at j Omega / k, j = 0..H-1
-See docs/identification.md."""
+--data FILE is a rig's recording or steady-state measurements (docs/files.md).
+A recording (.npz arrays, or .csv columns with the probe angles on a first
+line '# probe_angles_deg: A, B'):
+  time_s (N,) s; probe_a_m, probe_b_m (N,) m; probe_angles_deg (2,) deg from
+  x towards y; keyphasor_s (K,) pulse times (.csv: a 'keyphasor' signal
+  column, pulses at its rising midpoint crossings); segment (N,) int dwell
+  of each sample (optional). alpha is then the unbalance angle from the
+  keyphasor mark and is fitted unless --fixed-phase.
+Measurements (.npz): speeds_hz (n,) Hz; period (int, default 1); and at
+  least one of samples (n, k, 2), orbits (n, k*P, 2), spectra (n, H, 2), m."""
 
 
 def _floats(text: str) -> list[float]:
@@ -47,49 +53,40 @@ def _floats(text: str) -> list[float]:
     return vals
 
 
-def _user_terms(err: ValueError) -> str:
-    """A data-file error without numpy's advice about unpickling."""
-    text = str(err)
-    if "pickle" in text:
-        head = text.split(" (")[0] if " (" in text else "the data file"
-        return f"{head}: it holds object (pickled) data; measurements are plain arrays"
-    return text
+def _start(args, free) -> tuple:
+    """The starting parameters: --set, then --init-mu/--init-beta.
 
-
-def _load(args):
-    """The measurements of --synthetic or --data (files checked first)."""
-    from .._identify import load_measurements, save_measurements, synthesize
-
-    if args.synthetic and args.data is not None:
-        raise CLIError("give either --synthetic or --data, not both")
-    if not args.synthetic and args.data is None:
-        raise CLIError("give --synthetic or --data FILE.npz")
-    if args.save_data is not None:
-        if not args.synthetic:
-            raise CLIError("--save-data writes synthetic data: use it with --synthetic")
-        check_out(args.save_data, option="--save-data")
-    fitted = {i.partition("=")[0].strip() for i in args.set or ()} & {"mu", "beta"}
-    if fitted:
-        name = sorted(fitted)[0]
-        raise CLIError(
-            f"{name} is fitted: give --init-{name} (and --true-{name} with "
-            f"--synthetic), not --set {name}"
-        )
+    Returns (start, base): `base` is --set alone (the synthetic truth's base).
+    """
     base = params_from_args(args)
-    contact = contact_from_args(args, FIT_CONTACT)
-    if args.data is not None:
-        check_data_file(args.data)
-        try:
-            return load_measurements(args.data), base, contact
-        except ValueError as err:
-            raise CLIError(f"--data: {_user_terms(err)}") from None
+    given = {item.partition("=")[0].strip() for item in args.set or ()}
+    start = {}
+    for name in ("mu", "beta"):
+        init = getattr(args, f"init_{name}")
+        if init is not None and name in given:
+            raise CLIError(
+                f"give the start of {name} by --set {name}=... or --init-{name}, "
+                "not both"
+            )
+        if init is not None:
+            start[name] = init
+        elif args.synthetic and name in free and name not in given:
+            start[name] = SYNTHETIC_START[name]
+    return base.replace(**start), base
+
+
+def _synthetic(args, base, contact):
+    """Noisy synthetic measurements from --true-mu/--true-beta at --speeds."""
+    from .. import _identify
+    from .._identify import save_measurements
+
     truth = base.replace(mu=args.true_mu, beta=args.true_beta)
     # Omega = s Omega_s1, from one compiled evaluation of the derived values
     # (eager array operations would compile one small program each).
     omega_s1 = float(truth.derived_arrays()["Omega_s1"])
     hz = [s * omega_s1 / (2 * math.pi) for s in _floats(args.speeds)]
     kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
-    data = synthesize(
+    data = _identify.synthesize(
         truth,
         hz,
         kinds=kinds,
@@ -100,36 +97,59 @@ def _load(args):
     )
     if args.save_data:
         save_measurements(args.save_data, data)
-    return data, base, contact
+    return data
+
+
+def _load(args, settings):
+    """The data of --synthetic or --data (files checked first) and the start."""
+    if args.synthetic and args.data is not None:
+        raise CLIError("give either --synthetic or --data, not both")
+    if not args.synthetic and args.data is None:
+        raise CLIError("give --synthetic or --data FILE")
+    if args.save_data is not None:
+        if not args.synthetic:
+            raise CLIError("--save-data writes synthetic data: use it with --synthetic")
+        check_out(args.save_data, option="--save-data")
+    free = free_from_args(args)
+    start, base = _start(args, free)
+    if args.data is not None:
+        return load_data_file(args), start, free
+    return _synthetic(args, base, settings["contact"]), start, free
+
+
+def _summary(res) -> str:
+    """The human-readable result: one line per parameter, then the fit."""
+    lines = []
+    for name, value, err, ok in zip(
+        res.free, res.values, res.stderr, res.identifiable, strict=True
+    ):
+        note = "" if ok else "  (not identifiable)"
+        lines.append(f"{name} = {value:.6g} +- {err:.2g}{note}")
+    lines.append(
+        f"{res.iterations} iterations, loss {res.loss:.4e}, sigma {res.sigma:.3g}, "
+        f"{res.seconds:.1f} s; speeds {[round(v, 4) for v in res.speeds_hz]} Hz, "
+        f"periods {list(res.period)}; {res.message}"
+    )
+    return "\n".join(lines)
 
 
 def _cmd_identify(args) -> int:
-    from .._identify import identify
+    from .. import _identify
     from .._shooting import ShootingError
 
+    settings = fit_settings(args)
+    data, start, free = _load(args, settings)
     try:
-        data, base, contact = _load(args)
-        res = identify(
-            data,
-            base.replace(mu=args.init_mu, beta=args.init_beta),
-            free=("mu", "beta"),
-            model=args.model,
-            contact=contact,
-            max_iter=args.max_iter,
-            n_warmup=args.n_warmup,
-            verbose=not args.quiet,
+        res = _identify.identify(
+            data, start, free, profile_points=args.profiles, **settings
         )
     except ShootingError as err:
         print(f"rubjax: error: {err}", file=sys.stderr)
         return 1
     out = res.to_dict()
-    out.update(
-        model=args.model,
-        contact=args.contact,
-        kinds=list(data.kinds),
-        speeds_hz=data.speeds_hz.tolist(),
-        period=data.period,
-    )
+    out.update(model=args.model, contact=args.contact, data=args.data or "synthetic")
+    if hasattr(data, "kinds"):
+        out.update(kinds=list(data.kinds))
     if args.synthetic:
         out.update(
             true_mu=args.true_mu,
@@ -138,37 +158,15 @@ def _cmd_identify(args) -> int:
             speeds_s=_floats(args.speeds),
             seed=args.seed,
         )
-    if args.json:
-        print(json.dumps(out))
-    else:
-        print(
-            f"mu = {res.mu:.6g} +- {res.stderr[0]:.2g}, beta = {res.beta:.6g} "
-            f"+- {res.stderr[1]:.2g} (corr {res.correlation[0, 1]:+.2f}); "
-            f"{res.iterations} iterations, loss {res.loss:.4e}, {res.seconds:.1f} s; "
-            f"{res.message}"
-        )
+    print(json.dumps(out) if args.json else _summary(res))
     return 0 if res.converged else 1
 
 
-def register(sub) -> None:
-    """Add the `identify` subcommand."""
-    p = sub.add_parser(
-        "identify",
-        help="fit friction mu and stiffness ratio beta to steady-state responses",
-        description=(
-            "Fit mu and beta by Newton shooting + Levenberg-Marquardt (optimistix)."
-        ),
-        epilog=_DATA_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    src = p.add_argument_group("data")
+def _add_synthetic_options(src) -> None:
     src.add_argument(
         "--synthetic",
         action="store_true",
-        help="generate noisy data from --true-mu/--true-beta",
-    )
-    src.add_argument(
-        "--data", default=None, metavar="FILE.npz", help="measurements file"
+        help="generate noisy measurements from --true-mu/--true-beta",
     )
     src.add_argument("--true-mu", type=float, default=0.5)
     src.add_argument("--true-beta", type=float, default=0.04)
@@ -195,27 +193,44 @@ def register(sub) -> None:
         metavar="FILE.npz",
         help="also write the synthetic data in the --data format",
     )
+
+
+def register(sub) -> None:
+    """Add the `identify` subcommand, and `design` beside it."""
+    p = sub.add_parser(
+        "identify",
+        help="fit Table 1 parameters to a rig's recording or to steady-state "
+        "measurements",
+        description=(
+            "Fit any of Table 1's parameters by Newton shooting + "
+            "Levenberg-Marquardt (optimistix), with their standard errors, "
+            "correlations, identifiability and (--profiles) profile likelihoods."
+        ),
+        epilog=_DATA_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_synthetic_options(p.add_argument_group("synthetic data"))
     fit = p.add_argument_group("fit")
-    fit.add_argument("--init-mu", type=float, default=0.25)
-    fit.add_argument("--init-beta", type=float, default=0.08)
-    add_model_options(
-        fit,
-        model="lateral",
-        contact=FIT_CONTACT.name,
-        equations=False,
-        width_default=f"default for identify {float(FIT_CONTACT.width):g} m, "
-        "wider than elsewhere so that gradients are smooth",
-    )
-    fit.add_argument("--max-iter", type=int, default=40)
+    add_fit_options(fit, free_default="mu,beta")
     fit.add_argument(
-        "--n-warmup",
+        "--init-mu",
+        type=float,
+        default=None,
+        help=f"start of mu (as --set mu; --synthetic: {SYNTHETIC_START['mu']})",
+    )
+    fit.add_argument(
+        "--init-beta",
+        type=float,
+        default=None,
+        help=f"start of beta (as --set beta; --synthetic: {SYNTHETIC_START['beta']})",
+    )
+    fit.add_argument(
+        "--profiles",
         type=int,
-        default=150,
-        help="transient revolutions before the first Newton solve",
+        default=0,
+        metavar="N",
+        help="profile likelihood of each parameter on N values (default 0: none)",
     )
-    add_param_options(fit)
-    p.add_argument(
-        "--json", action="store_true", help="print one JSON object on stdout"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_output_options(p)
     p.set_defaults(func=_cmd_identify)
+    design.register(sub)

@@ -1,0 +1,164 @@
+"""What `identify` and `design` share: their fit options and data files.
+
+`add_fit_options` declares, once, the options of a fit (the data file, the
+free parameters, the recording's processing, the model, the parameters,
+output); `fit_settings` turns them into the keyword arguments of
+`rubjax._identify.identify`, and `load_data_file` reads `--data`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .._identify import FIT_CONTACT
+from ._common import (
+    CLIError,
+    add_model_options,
+    add_param_options,
+    check_data_file,
+    contact_from_args,
+)
+
+__all__ = [
+    "add_fit_options",
+    "add_output_options",
+    "fit_settings",
+    "free_from_args",
+    "load_data_file",
+    "user_terms",
+]
+
+DATA_HELP = (
+    "a rig's recording (.npz or .csv: two probes and a keyphasor, "
+    "docs/files.md) or steady-state measurements (.npz)"
+)
+
+
+def add_fit_options(p, *, free_default: str, data_required: bool = False) -> None:
+    """--data, --free, --fixed-phase, --points-per-rev, --max-period, --max-iter,
+    --n-warmup, the model (lateral, smooth 5e-8 m) and the parameters (--set)."""
+    p.add_argument(
+        "--data",
+        default=None,
+        required=data_required,
+        metavar="FILE",
+        help=DATA_HELP,
+    )
+    p.add_argument(
+        "--free",
+        default=free_default,
+        metavar="NAMES",
+        help="comma-separated parameters to fit, by their --set names "
+        f"(default {free_default}); starting values from --set, else Table 1",
+    )
+    p.add_argument(
+        "--fixed-phase",
+        action="store_true",
+        help="recordings: hold the unbalance angle from the keyphasor mark at "
+        "--set alpha instead of fitting it",
+    )
+    p.add_argument(
+        "--points-per-rev",
+        type=int,
+        default=32,
+        help="recordings: orbit points per revolution of the order tracking",
+    )
+    p.add_argument(
+        "--max-period",
+        type=int,
+        default=8,
+        help="recordings: largest period (revolutions) looked for in a dwell",
+    )
+    add_model_options(
+        p,
+        model="lateral",
+        contact=FIT_CONTACT.name,
+        equations=False,
+        width_default=f"default for identify {float(FIT_CONTACT.width):g} m, "
+        "wider than elsewhere so that gradients are smooth",
+    )
+    p.add_argument("--max-iter", type=int, default=40)
+    p.add_argument(
+        "--n-warmup",
+        type=int,
+        default=150,
+        help="transient revolutions before the first Newton solve",
+    )
+    add_param_options(p)
+
+
+def add_output_options(p) -> None:
+    """--json (one JSON object on stdout) and --quiet (no progress lines)."""
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object on stdout"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def free_from_args(args) -> tuple[str, ...]:
+    """The names of --free, checked (known to Params, distinct, at least one)."""
+    from .._identify.transforms import validate_free
+
+    try:
+        return validate_free(args.free)
+    except ValueError as err:
+        raise CLIError(f"--free: {err}") from None
+
+
+def fit_settings(args) -> dict:
+    """The keyword arguments of `identify` that come from the fit options."""
+    return dict(
+        phase=not args.fixed_phase,
+        points_per_rev=args.points_per_rev,
+        max_period=args.max_period,
+        model=args.model,
+        contact=contact_from_args(args, FIT_CONTACT),
+        max_iter=args.max_iter,
+        n_warmup=args.n_warmup,
+        verbose=not args.quiet,
+    )
+
+
+def user_terms(err: ValueError) -> str:
+    """A data-file error without numpy's advice about unpickling."""
+    text = str(err)
+    if "pickle" in text:
+        head = text.split(" (")[0] if " (" in text else "the data file"
+        return f"{head}: it holds object (pickled) data; data files are plain arrays"
+    return text
+
+
+def load_data_file(args):
+    """`--data`: a recording (.csv, or .npz with `time_s`), processed into its
+    dwells with --points-per-rev and --max-period, or `Measurements`.
+
+    Raises `CLIError` (one line, naming --data) for a missing or unreadable
+    file, or a recording that cannot be used.
+    """
+    from .._identify import load_measurements, load_recording, process_recording
+    from .._io import read_arrays
+
+    path = args.data
+    if Path(path).suffix == ".csv":
+        if not Path(path).is_file():
+            raise CLIError(f"--data: no such file: {path!r}")
+        reader = load_recording
+    else:
+        check_data_file(path)
+        try:
+            names = read_arrays(path, holds="data files")
+        except ValueError as err:
+            raise CLIError(f"--data: {user_terms(err)}") from None
+        reader = load_recording if "time_s" in names else load_measurements
+    try:
+        data = reader(path)  # its messages name the file
+    except ValueError as err:
+        raise CLIError(f"--data: {user_terms(err)}") from None
+    if reader is load_measurements:
+        return data
+    try:
+        return process_recording(
+            data, points_per_rev=args.points_per_rev, max_period=args.max_period
+        )
+    except ValueError as err:
+        raise CLIError(f"--data {path!r}: {err}") from None
