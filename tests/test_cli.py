@@ -35,6 +35,7 @@ SUBCOMMANDS = {
     "figure4",
     "figures",
     "identify",
+    "design",
     "analyse",
     "branches",
     "basins",
@@ -501,5 +502,6 @@ def test_identify_data_that_is_not_npz(cli, tmp_path, no_compute):
         code, _, err = cli(["identify", "--data", name])
         line = _one_error_line(code, err, match)
         assert "allow_pickle" not in line and "pickle.load" not in line, line
-    code, _, err = cli(["identify", "--data", "m.npz", "--set", "mu=0.3"])
-    _one_error_line(code, err, "mu is fitted")
+    argv = ["identify", "--data", "m.npz", "--set", "mu=0.3", "--init-mu", "0.2"]
+    code, _, err = cli(argv)
+    _one_error_line(code, err, "--set mu=... or --init-mu, not both")

@@ -90,9 +90,9 @@ def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
     # Every trial point after the initial one reports a failed shooting solve:
     # the fit must reject each (the loss is made infinite), never move off the
     # initial point, and stop with a message naming the failure.
-    from rubjax._identify import fit
+    from rubjax._identify import groups
 
-    real = fit.residuals_and_jacobian
+    real = groups.residuals_and_jacobian
     calls = []
 
     def failing(problem, theta, *a):
@@ -102,7 +102,7 @@ def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
             shots = shots._replace(ok=jnp.zeros_like(shots.ok))
         return r, J, shots
 
-    monkeypatch.setattr(fit, "residuals_and_jacobian", failing)
+    monkeypatch.setattr(groups, "residuals_and_jacobian", failing)
     seen = []
     res = identify(
         data2,
