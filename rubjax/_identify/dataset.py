@@ -7,9 +7,10 @@
   speed, so that the covariance's sigma is the relative noise;
 * a recording's `Dwell`s (`signal.process_recording`): the synchronous
   averages as orbits, one group per period, each dwell's residuals weighted
-  per axis by 1 / the standard error of its average (from the
-  revolution-to-revolution scatter), so that sigma is about 1 when the
-  scatter explains the misfit.
+  by the inverse standard error of its average (from the
+  revolution-to-revolution scatter: its 2x2 covariance whitens each
+  point's (x, y)), so that sigma is about 1 when the scatter explains the
+  misfit.
 
 It also reads back, from a fit's residuals, the model's orbits of a
 recording's dwells (`model_orbits`), the unbalance phase that best matches
@@ -28,7 +29,7 @@ from .._params import Params
 from .groups import FitProblem, Point
 from .measurements import Measurements
 from .recordings import Recording
-from .residuals import build_problem
+from .residuals import build_problem, unweigh
 from .signal import Dwell, process_recording
 
 __all__ = [
@@ -78,7 +79,7 @@ def fit_problem(
             period=int(k),
             orbits=np.stack([d.orbit for d in members]),
         )
-        weights = {"orbits": 1.0 / np.stack([d.stderr_m for d in members])[:, None]}
+        weights = {"orbits": np.stack([whitening(d.covariance_m2) for d in members])}
         groups.append(
             build_problem(measured, params0, free, weights=weights, **settings)
         )
@@ -86,12 +87,17 @@ def fit_problem(
     return FitProblem(tuple(groups), tuple(dwells))
 
 
+def whitening(covariance) -> np.ndarray:
+    """W with W^T W = covariance^-1, (2, 2): the inverse of its Cholesky factor."""
+    return np.linalg.inv(np.linalg.cholesky(covariance))
+
+
 def model_orbits(problem: FitProblem, point: Point) -> list[np.ndarray]:
     """The model's orbits at `point`, one (k P, 2) per dwell, in data order, m.
 
-    Each is the data plus the dwell's residual divided by its weight (the
-    residuals are (model - data) * weight), aligned with the data as the
-    fit compares them.
+    Each is the data plus the dwell's residual unweighted (the residuals are
+    W (model - data) per point), aligned with the data as the fit compares
+    them.
     """
     residuals = problem.lane_rows(point.residuals)
     out: dict[int, np.ndarray] = {}
@@ -100,7 +106,7 @@ def model_orbits(problem: FitProblem, point: Point) -> list[np.ndarray]:
         data, weights = group.data["orbits"], group.weights["orbits"]
         for i, dwell in enumerate(dwells):
             r = residuals[lane].reshape(data.shape[1:])
-            out[int(dwell)] = np.asarray(data[i]) + r / np.asarray(weights[i])
+            out[int(dwell)] = np.asarray(data[i]) + unweigh(r, np.asarray(weights[i]))
             lane += 1
     return [out[i] for i in sorted(out)]
 
@@ -111,8 +117,8 @@ def phase_shift_deg(problem: FitProblem, point: Point) -> float:
     A change of the unbalance angle by a shifts the steady state in time by
     a / Omega (the equations depend on t and alpha only through Omega t -
     alpha), so it multiplies the once-per-revolution Fourier coefficient of
-    x and of y by exp(-i a). The shift is the phase of the sum, over dwells
-    and axes, of model x conj(data), weighted by 1 / standard error^2.
+    x and of y by exp(-i a). The shift is the phase of the sum over dwells
+    of (W model) . conj(W data), with W each dwell's whitening matrix.
     """
     total = 0.0 + 0.0j
     lane = 0
@@ -122,9 +128,10 @@ def phase_shift_deg(problem: FitProblem, point: Point) -> float:
         data, weights = group.data["orbits"], group.weights["orbits"]
         for i in range(data.shape[0]):
             k = group.period
-            measured = np.fft.fft(np.asarray(data[i]), axis=0)[k]
-            model = np.fft.fft(modelled[order[lane]], axis=0)[k]
-            total += np.sum(model * np.conj(measured) * np.asarray(weights[i][0]) ** 2)
+            w = np.asarray(weights[i])
+            measured = w @ np.fft.fft(np.asarray(data[i]), axis=0)[k]
+            model = w @ np.fft.fft(modelled[order[lane]], axis=0)[k]
+            total += np.sum(model * np.conj(measured))
             lane += 1
     return math.degrees(float(np.angle(total)))
 

@@ -39,7 +39,9 @@ __all__ = [
     "make_loss",
     "residuals_and_jacobian",
     "rms_weights",
+    "unweigh",
     "warm_start",
+    "weigh",
 ]
 
 #: the default contact law for fitting: wide enough that the k-revolution map is
@@ -96,10 +98,13 @@ class Problem(eqx.Module):
         params0: the parameters; the `free` ones are replaced by the fit's values.
         speeds_hz: drive speeds, Hz, (n_speeds,).
         data: kind -> measured values (n_speeds, L, 2), m.
-        weights: kind -> 1 / the standard error of that measurement, 1/m,
-            broadcasting against its data: (n_speeds, 1, 1) for the RMS
-            weights of `Measurements`, (n_speeds, 1, 2) for a recording's
-            scatter per dwell and axis.
+        weights: kind -> how its residuals are weighted, per speed: scale
+            factors (n_speeds, 1, 1), 1 / the RMS of that measurement for
+            `Measurements`; or whitening matrices (n_speeds, 2, 2), 1/m,
+            applied to each point's (x, y) difference as W (f - d), with
+            W^T W the inverse covariance of a recording's averaged point
+            (its x and y noise are correlated unless the probes are
+            orthogonal and equally noisy).
         free: names of the fitted parameters.
         transforms: their transforms (`transforms.transform_for`).
         kinds: the measurement kinds, in residual order.
@@ -150,10 +155,25 @@ class Problem(eqx.Module):
         return out
 
     def weighted_residuals(self, features, data, weights):
-        """(features - data) * weights of every kind, flattened (one speed)."""
+        """The weighted features - data of every kind, flattened (one speed)."""
         return jnp.concatenate(
-            [((features[n] - data[n]) * weights[n]).ravel() for n in self.kinds]
+            [weigh(features[n] - data[n], weights[n]).ravel() for n in self.kinds]
         )
+
+
+def weigh(difference, weight):
+    """One speed's (L, 2) differences weighted: by a (1, 1) scale, or by a
+    (2, 2) whitening matrix W acting on each point's (x, y), as W d."""
+    if weight.shape == (2, 2):
+        return difference @ weight.T
+    return difference * weight
+
+
+def unweigh(residuals, weight):
+    """The differences (L, 2) behind one speed's weighted residuals (host)."""
+    if weight.shape == (2, 2):
+        return np.linalg.solve(weight, residuals.T).T
+    return residuals / weight
 
 
 def fit_steps_per_rev(
@@ -194,10 +214,9 @@ def build_problem(
 
     `natural=True` fits the natural values themselves (identity transforms:
     `make_loss`); otherwise each parameter gets the transform of its range.
-    `weights` (kind -> 1 / standard error, broadcasting against that kind's
-    (n_speeds, L, 2), 1/m) replaces the default 1 / RMS of each measurement
-    per speed: a recording's weights come from its revolution-to-revolution
-    scatter.
+    `weights` (kind -> per speed (1, 1) scales or (2, 2) whitening matrices,
+    see `Problem`) replaces the default 1 / RMS of each measurement per
+    speed: a recording's come from its revolution-to-revolution scatter.
     """
     free = validate_free(free)
     transforms = tuple("identity" if natural else transform_for(n) for n in free)

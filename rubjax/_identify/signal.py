@@ -23,8 +23,9 @@ For each dwell (`process_recording`):
 4. **Period and synchronous averaging** (`periodic_average`). The
    revolutions are grouped by their index modulo k and averaged over the
    R // k periods; the revolution-to-revolution scatter about that average
-   estimates the noise, and its standard error (scatter / sqrt(R // k)) per
-   axis weights the dwell's residuals. The period is the smallest k <=
+   estimates the noise: its 2x2 covariance of (x, y), divided by R // k, is
+   the covariance of an averaged point, whose inverse weights (whitens) the
+   dwell's residuals. The period is the smallest k <=
    `max_period` whose scatter is, within `PERIOD_SIGMAS` of its own sampling
    spread, the smallest of all k (`dwell_period`); the dwell is refused as
    not periodic when what is left after averaging is smooth in shaft angle
@@ -100,6 +101,9 @@ class Dwell:
         scatter_m: revolution-to-revolution standard deviation of a point,
             (2,) (x, y), m.
         stderr_m: standard error of the average's points, (2,), m.
+        covariance_m2: covariance of an averaged point's (x, y), (2, 2), m^2:
+            the pooled scatter covariance / (R // k). Its off-diagonal is
+            not small in general: each probe's noise enters both x and y.
         samples_per_rev: raw samples per revolution.
     """
 
@@ -110,6 +114,7 @@ class Dwell:
     orbit: Float[np.ndarray, "kP 2"]
     scatter_m: Float[np.ndarray, " 2"]
     stderr_m: Float[np.ndarray, " 2"]
+    covariance_m2: Float[np.ndarray, "2 2"]
     samples_per_rev: float
 
     @property
@@ -260,8 +265,10 @@ def _dwell(recording, xy, segment: int, points_per_rev: int, max_period: int):
     revolutions = order_track(t, xy, pulses, points_per_rev)
     k = dwell_period(revolutions, max_period, label)
     orbit, residuals, dof = periodic_average(revolutions, k)
-    scatter = np.sqrt(np.sum(residuals**2, axis=(0, 1)) / dof)
+    flat = residuals.reshape(-1, 2)
     n_periods = revolutions.shape[0] // k
+    covariance = flat.T @ flat / dof / n_periods
+    scatter = np.sqrt(np.diag(covariance) * n_periods)
     return Dwell(
         segment=segment,
         speed_hz=speed,
@@ -270,6 +277,7 @@ def _dwell(recording, xy, segment: int, points_per_rev: int, max_period: int):
         orbit=orbit.reshape(-1, 2),
         scatter_m=scatter,
         stderr_m=scatter / math.sqrt(n_periods),
+        covariance_m2=covariance,
         samples_per_rev=samples_per_rev,
     )
 
