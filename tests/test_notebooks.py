@@ -15,7 +15,8 @@ notebooks a second time.
 Cost on a 2-core CPU, mostly JIT compilation (measured with the machine to
 itself; several times longer when it is shared): about 20-25 s for the
 quickstart, 45-50 s for the paper figures on their reduced grids, 20 s for the
-parameter maps, 75-80 s for identification and 10 s for the explorer.
+parameter maps, 35-40 s for identification (with an empty compilation
+cache) and 10 s for the explorer.
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
 NAMES = tuple(sorted(p.name for p in NOTEBOOKS.glob("*.ipynb")))
 
-#: per-cell limit, s: generous against the ~70 s the slowest cell (the fit in
-#: 04_identification) takes on a loaded 2-core CPU, tight enough that a hung
-#: kernel fails the run
+#: per-cell limit, s: generous against the slowest cells (the paper figures'
+#: sweeps, the fit in 04_identification: tens of seconds on a loaded 2-core
+#: CPU), tight enough that a hung kernel fails the run
 CELL_TIMEOUT = 300
 
 #: executed copies, name -> notebook (outputs included, probe cell removed)

@@ -82,6 +82,8 @@ class Design:
         prior_information: the prior fit's, (p, p) (zero without one).
         scale: each parameter's unit of the relative information: its value,
             or 1 rad (in degrees) for an angle, (p,).
+        protocol: the settings of the candidates' steady states (model,
+            contact, points per revolution, period limit, steps, warm-up).
         seconds: wall time, s.
     """
 
@@ -99,6 +101,7 @@ class Design:
     information: Float[np.ndarray, "C p p"]
     prior_information: Float[np.ndarray, "p p"]
     scale: Float[np.ndarray, " p"]
+    protocol: dict
     seconds: float
 
     def log_det_of(self, speeds_hz) -> float:
@@ -130,6 +133,7 @@ class Design:
             params=self.params.to_dict(),
             noise_m=self.noise_m,
             revolutions=self.revolutions,
+            protocol=self.protocol,
             seconds=self.seconds,
         )
 
@@ -402,9 +406,13 @@ def design(
         if verbose:
             print(message, file=sys.stderr, flush=True)
 
-    candidates = _candidates(setup, make_model(model, contact), hz, log)
+    mdl = make_model(model, contact)
+    candidates = _candidates(setup, mdl, hz, log)
     design_ = _chosen(setup, candidates, n_dwells, prior, log)
-    return dataclasses.replace(design_, seconds=time.perf_counter() - t_start)
+    protocol = dict(mdl.to_dict(), **options)
+    return dataclasses.replace(
+        design_, protocol=protocol, seconds=time.perf_counter() - t_start
+    )
 
 
 def _chosen(setup: _Setup, cands: _Candidates, n_dwells: int, prior, log) -> Design:
@@ -446,5 +454,6 @@ def _chosen(setup: _Setup, cands: _Candidates, n_dwells: int, prior, log) -> Des
         information=information,
         prior_information=prior_info,
         scale=setup.scale,
+        protocol={},
         seconds=0.0,
     )
