@@ -79,6 +79,19 @@ def gradient_fit(data, contact, **kw):
     return res, vals
 
 
+def fd_least_squares(residuals, theta0):
+    """scipy least_squares (trf) with a 2-point finite-difference Jacobian."""
+    return least_squares(
+        residuals,
+        theta0,
+        jac="2-point",
+        method="trf",
+        xtol=1e-10,
+        ftol=1e-10,
+        gtol=1e-10,
+    )
+
+
 def baseline_fit(data, contact, n_rev: int):
     """scipy least_squares + FD Jacobian on forward simulations from rest."""
     params0 = rj.Params(**INIT)
@@ -114,15 +127,7 @@ def baseline_fit(data, contact, n_rev: int):
     residuals(jnp.asarray(theta0)).block_until_ready()
     t_compile = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = least_squares(
-        lambda th: np.asarray(residuals(jnp.asarray(th))),
-        theta0,
-        jac="2-point",
-        method="trf",
-        xtol=1e-10,
-        ftol=1e-10,
-        gtol=1e-10,
-    )
+    sol = fd_least_squares(lambda th: np.asarray(residuals(jnp.asarray(th))), theta0)
     t_run = time.perf_counter() - t0
     vals = dict(mu=float(np.exp(sol.x[0])), beta=float(to_natural("logit", sol.x[1])))
     return dict(
@@ -276,17 +281,13 @@ def recording_baseline(fit, dwells, contact):
     t0 = time.perf_counter()
     residuals(theta0)
     compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sol = least_squares(
-        residuals,
-        theta0,
-        jac="2-point",
-        method="trf",
-        xtol=1e-10,
-        ftol=1e-10,
-        gtol=1e-10,
-    )
-    run_s = time.perf_counter() - t0
+    times = []
+    for _ in range(3):  # the best of three: the machine is shared
+        state["u"], state["calls"] = np.asarray(warm), 0
+        t0 = time.perf_counter()
+        sol = fd_least_squares(residuals, theta0)
+        times.append(time.perf_counter() - t0)
+    run_s = min(times)
     values = natural_values(problem.transforms, sol.x)
     values[-1] = (values[-1] + 180.0) % 360.0 - 180.0
     # the standard errors the FD Jacobian gives, as identify computes them

@@ -35,15 +35,14 @@ from jaxtyping import Float, Int
 
 from .._checks import check_int, check_real
 from .._params import Params
-from .._shooting import detect_period
 from .._vector_field import make_model
+from .engine import detect_period
 from .groups import FitProblem
 from .measurements import Measurements
 from .residuals import (
     FIT_CONTACT,
-    Problem,
     build_problem,
-    fit_steps_per_rev,
+    forward_problem,
     warm_start,
 )
 from .signal import MAX_PERIOD, POINTS_PER_REV
@@ -156,22 +155,13 @@ def _checked_candidates(candidates_hz, n_dwells: int) -> np.ndarray:
 
 def _candidate_periods(model, params, hz, options):
     """Each candidate's period after the warm-up (None: not periodic) and states."""
-    P = options["points_per_rev"]
-    probe = Problem(
-        model=model,
-        params0=params,
-        speeds_hz=hz,
-        data={},
-        weights={},
-        free=(),
-        transforms=(),
+    probe = forward_problem(
+        model,
+        params,
+        hz,
         kinds=("orbits",),
-        period=1,
-        steps_per_rev=fit_steps_per_rev(
-            model, params, hz, options["steps_per_period"], P
-        ),
-        points_per_rev=P,
-        n_harmonics=None,
+        steps_per_period=options["steps_per_period"],
+        points_per_rev=options["points_per_rev"],
     )
     states, ends = warm_start(probe, options["n_warmup"])
     periods = [detect_period(e, max_period=options["max_period"]) for e in ends]

@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .._params import Params
-from .._shooting import ShootingError, detect_period
 from .dataset import as_data, contact_note, fit_problem, model_orbits, phase_shift_deg
+from .engine import ShootingError, detect_period
 from .groups import FitProblem, Point
 from .lm import Progress, Settings, iterate
 from .measurements import Measurements

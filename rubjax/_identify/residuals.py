@@ -19,13 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._contact import Smooth
-
-# The one import site of the lane shooting (all speeds as lanes of one state).
-from .._lane_shooting import lane_warmup, shoot_lanes
 from .._params import Params
 from .._program_cache import cached_jit, register_output
-from .._solve import resolve_steps
 from .._vector_field import AbstractModel, make_model
+from .engine import lane_warmup, resolve_steps, shoot_lanes
 from .measurements import Measurements
 from .transforms import to_natural, transform_for, validate_free
 
@@ -36,6 +33,7 @@ __all__ = [
     "Shots",
     "build_problem",
     "fit_steps_per_rev",
+    "forward_problem",
     "make_loss",
     "residuals_and_jacobian",
     "rms_weights",
@@ -186,6 +184,37 @@ def fit_steps_per_rev(
     s = 2.0 * np.pi * np.asarray(speeds_hz, dtype=float) / omega_s1
     return resolve_steps(
         model, params, s, None, steps_per_period, multiple_of=points_per_rev
+    )
+
+
+def forward_problem(
+    model,
+    params: Params,
+    speeds_hz,
+    *,
+    kinds: Sequence[str],
+    steps_per_period: int,
+    points_per_rev: int | None = None,
+    n_harmonics: int | None = None,
+) -> Problem:
+    """A `Problem` with no data and no free parameters, period 1: the model at
+    `params` (a warm-up, and the features once the period and data shapes are
+    set), as `synthesize` and a design's candidates need."""
+    return Problem(
+        model=model,
+        params0=params,
+        speeds_hz=np.asarray(speeds_hz, dtype=float),
+        data={},
+        weights={},
+        free=(),
+        transforms=(),
+        kinds=tuple(kinds),
+        period=1,
+        steps_per_rev=fit_steps_per_rev(
+            model, params, speeds_hz, steps_per_period, points_per_rev
+        ),
+        points_per_rev=points_per_rev,
+        n_harmonics=n_harmonics,
     )
 
 

@@ -9,13 +9,13 @@ import numpy as np
 
 from .._checks import check_real
 from .._params import Params
-from .._shooting import ShootingError, detect_period
 from .._vector_field import make_model
+from .engine import ShootingError, detect_period
 from .measurements import KINDS, Measurements
 from .residuals import (
     FIT_CONTACT,
     Problem,
-    fit_steps_per_rev,
+    forward_problem,
     residuals_and_jacobian,
     warm_start,
 )
@@ -129,19 +129,12 @@ def synthesize(
     kinds = _checked_kinds(kinds)
     orbit_points = points_per_rev if "orbits" in kinds else None
     spectrum_harmonics = n_harmonics if "spectra" in kinds else None
-    problem = Problem(
-        model=model,
-        params0=params,
-        speeds_hz=hz,
-        data={},
-        weights={},
-        free=(),
-        transforms=(),
+    problem = forward_problem(
+        model,
+        params,
+        hz,
         kinds=kinds,
-        period=1,
-        steps_per_rev=fit_steps_per_rev(
-            model, params, hz, steps_per_period, orbit_points
-        ),
+        steps_per_period=steps_per_period,
         points_per_rev=orbit_points,
         n_harmonics=spectrum_harmonics,
     )

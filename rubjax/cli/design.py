@@ -61,7 +61,7 @@ def _summary(result) -> str:
 
 def _cmd_design(args) -> int:
     from .. import _identify
-    from .._shooting import ShootingError
+    from .._identify.engine import ShootingError
 
     hz = parse_candidates(args.candidates)
     free = free_from_args(args)

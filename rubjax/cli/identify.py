@@ -135,7 +135,7 @@ def _summary(res) -> str:
 
 def _cmd_identify(args) -> int:
     from .. import _identify
-    from .._shooting import ShootingError
+    from .._identify.engine import ShootingError
 
     settings = fit_settings(args)
     data, start, free = _load(args, settings)

@@ -1,0 +1,20 @@
+"""What identification takes from the simulation engine, imported in one place.
+
+The shooting on lanes (`shoot_lanes`, `lane_warmup`), the one-orbit shooting's
+error and period test (`ShootingError`, `detect_period`) and the fixed-step
+policy (`resolve_steps`) live in modules that may move; every module of
+`rubjax._identify` (and the `identify` and `design` commands) imports them
+from here, so a move is one line to change.
+"""
+
+from .._lane_shooting import lane_warmup, shoot_lanes
+from .._shooting import ShootingError, detect_period
+from .._solve import resolve_steps
+
+__all__ = [
+    "ShootingError",
+    "detect_period",
+    "lane_warmup",
+    "resolve_steps",
+    "shoot_lanes",
+]
