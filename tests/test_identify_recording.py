@@ -111,6 +111,17 @@ def test_recovery_from_table1(fit):
     )
 
 
+def test_fixed_phase(recording):
+    # phase=False (--fixed-phase): alpha, the angle from the mark, is held at
+    # params0's value (here the true -77 deg) and the other four are fitted.
+    alpha = EXPECTED["alpha"]
+    held = identify(recording, rj.Params(alpha=alpha), FREE, phase=False)
+    assert held.free == ("mu", "beta", "zeta_l", "me") and held.converged
+    assert float(held.params.alpha) == alpha
+    for name, value, err in zip(held.free, held.values, held.stderr, strict=True):
+        assert abs(value - EXPECTED[name]) < 3 * err, name
+
+
 def test_profiles_agree_with_the_covariance(fit):
     # A well-identified case (standard errors 0.03-0.05 % of the values):
     # the profile must be the covariance's parabola. The Gauss-Newton

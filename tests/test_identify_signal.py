@@ -248,3 +248,27 @@ def test_other_dwell_problems():
     gap = {k: (v[keep] if v.size == keep.size else v) for k, v in gap.items()}
     with pytest.raises(ValueError, match="gap of"):
         process_recording(Recording(**gap))
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--candidates", "60:160:x", "--dwells", "2"], "--candidates expects"),
+        (["--candidates", "60,-5", "--dwells", "1"], "finite positive speeds"),
+        (["--candidates", "60:160:3", "--dwells", "4"], "--dwells must lie in [1, 3]"),
+        (["--candidates", "60:160:3", "--dwells", "2", "--free", "mu,nu"], "'nu'"),
+    ],
+)
+def test_design_arguments_refused_before_computing(capsys, untraced, argv, match):
+    assert cli.main(["design", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rubjax: error:") and err.count("\n") == 1 and match in err
+
+
+def test_fixed_phase_holds_alpha():
+    from rubjax.cli import build_parser
+    from rubjax.cli._identify_options import fit_settings
+
+    argv = ["identify", "--data", "rig.npz", "--fixed-phase", "--set", "alpha=-77"]
+    args = build_parser().parse_args(argv)
+    assert fit_settings(args)["phase"] is False

@@ -64,6 +64,11 @@ def _cmd_design(args) -> int:
     from .._identify.engine import ShootingError
 
     hz = parse_candidates(args.candidates)
+    if not 1 <= args.dwells <= hz.size:
+        raise CLIError(
+            f"--dwells must lie in [1, {hz.size}] (the number of candidates), "
+            f"got {args.dwells}"
+        )
     free = free_from_args(args)
     settings = fit_settings(args)
     params = params_from_args(args)
