@@ -125,10 +125,11 @@ def _summary(res) -> str:
     ):
         note = "" if ok else "  (not identifiable)"
         lines.append(f"{name} = {value:.6g} +- {err:.2g}{note}")
+    speeds = [round(float(v), 4) for v in res.speeds_hz]
     lines.append(
         f"{res.iterations} iterations, loss {res.loss:.4e}, sigma {res.sigma:.3g}, "
-        f"{res.seconds:.1f} s; speeds {[round(v, 4) for v in res.speeds_hz]} Hz, "
-        f"periods {list(res.period)}; {res.message}"
+        f"{res.seconds:.1f} s; speeds {speeds} Hz, periods {list(res.period)}; "
+        f"{res.message}"
     )
     return "\n".join(lines)
 
