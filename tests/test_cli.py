@@ -35,6 +35,7 @@ SUBCOMMANDS = {
     "figure4",
     "figures",
     "identify",
+    "design",
     "analyse",
     "branches",
     "basins",
@@ -271,7 +272,10 @@ def _api_functions():
 
 
 def _as_option_value(value):
-    """A library default as the option holds it (a contact law by its name)."""
+    """A library default as the option holds it (a contact law by its name, a
+    list of names comma-separated)."""
+    if isinstance(value, tuple) and all(isinstance(v, str) for v in value):
+        return ",".join(value)
     return getattr(value, "name", value)
 
 
@@ -617,5 +621,6 @@ def test_identify_data_that_is_not_npz(cli, tmp_path, no_compute):
         code, _, err = cli(["identify", "--data", name])
         line = _one_error_line(code, err, match)
         assert "allow_pickle" not in line and "pickle.load" not in line, line
-    code, _, err = cli(["identify", "--data", "m.npz", "--set", "mu=0.3"])
-    _one_error_line(code, err, "mu is fitted")
+    argv = ["identify", "--data", "m.npz", "--set", "mu=0.3", "--init-mu", "0.2"]
+    code, _, err = cli(argv)
+    _one_error_line(code, err, "--set mu=... or --init-mu, not both")

@@ -7,7 +7,10 @@
 * `simulate`, `sweep`, `figures`, `identify`, `analyse`, `runup`, and the
   folder commands `basins`, `branches`, `waterfall` (`_common.folder_command`):
   one module per subcommand (or family), each with `register(subparsers)`,
-  which adds its parsers and sets `func` to a handler `handler(args) -> int`.
+  which adds its parsers and sets `func` to a handler `handler(args) -> int`;
+  `identify` registers `design` (`design.py`: which speeds to measure next)
+  beside itself, and the two share their fit options through
+  `_identify_options`.
 * `_main`: `main`, which builds the parser from those modules and dispatches.
   Errors in arguments (and any `ValueError`/`TypeError`/`OSError` from the
   library's checks and writers) print one line and exit with status 2, never
