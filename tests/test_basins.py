@@ -74,3 +74,13 @@ def test_file_round_trip_and_plot(grid5, tmp_path):
     ax = plot_basins(back)
     ax.figure.savefig(tmp_path / "b.png")
     assert (tmp_path / "b.png").stat().st_size > 1000
+
+
+def test_no_periodic_start_is_one_class():
+    """A grid none of whose starts has settled (4 revolutions at s = 2.5, a
+    period-5 or period-2 attractor, looked for up to period 1) gives one
+    "not periodic" class holding every start, not an error."""
+    res = basins(P, 2.5, grid=2, n_rev=4, n_keep=3, max_period=1, floquet=False)
+    assert list(res.periods) == [0] and list(res.fractions) == [1.0]
+    np.testing.assert_array_equal(res.labels, np.zeros((2, 2), int))
+    assert res.table()[0]["class"] == "not periodic"

@@ -279,6 +279,8 @@ def _found(last, periods, ok, atol):
             found.append((int(k), q))
             todo &= ~near
     # the table's first-start order, as a start-by-start pass would build it
+    if not found:
+        return found, which
     firsts = [int(np.flatnonzero(which == i)[0]) for i in range(len(found))]
     order = np.argsort(firsts, kind="stable")
     renumber = np.empty(len(found), np.int64)

@@ -373,8 +373,8 @@ def design(
             median scatter, else 1e-7.
         revolutions: revolutions per dwell: the prior recording's median,
             else 30.
-        points_per_rev, max_period, model, contact, steps_per_period,
-            n_warmup: as for `identify`.
+        points_per_rev, max_period, model, contact, steps_per_period, n_warmup:
+            as for `identify`.
         verbose: progress lines on stderr.
 
     Returns:
