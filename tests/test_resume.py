@@ -32,15 +32,16 @@ import pytest
 from rubjax import SweepResult, _io, simulate, sweep
 from rubjax._sweep import Progress
 
-# A sweep whose chunks take ~0.5 s each (s = 0.005 needs 28 800 steps per
-# revolution), so a chunk file can be seen before the run ends.
+# A sweep of four one-point chunks of about half a second each (s = 0.005, the
+# costliest speeds, at 100 revolutions), so that a signal sent when the first
+# chunk file appears arrives while the run is still going.
 SLOW = [
     "--param",
     "s",
     "--values",
     "0.005,0.0051,0.0052,0.0053",
     "--n-rev",
-    "20",
+    "100",
     "--n-keep",
     "5",
     "--chunk-size",
