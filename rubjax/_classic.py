@@ -62,6 +62,7 @@ from ._methods import (
     run_point_on_lanes,
 )
 from ._params import Coefficients, Params
+from ._shapes import Scalar, ScalarInt
 from ._status import Status
 from ._stepper.pair import TABLEAUX, EmbeddedPair, PairState, stages
 from ._vector_field import AbstractModel, Torsional
@@ -268,10 +269,10 @@ class DopriResult(eqx.Module):
     """
 
     y_out: Float[Array, "n_out n"]
-    status: Int[Array, ""]
-    n_accepted: Int[Array, ""]
-    n_rejected: Int[Array, ""]
-    t_final: Float[Array, ""]
+    status: ScalarInt
+    n_accepted: ScalarInt
+    n_rejected: ScalarInt
+    t_final: Scalar
     steps_t: Float[Array, " n_record"]
     steps_h: Float[Array, " n_record"]
 

@@ -42,13 +42,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
-from jaxtyping import Array, Bool, Float, Int, PyTree
+from jaxtyping import Array, Float, Int, PyTree
 
 from ._checks import check_int, check_real
 from ._controller.base import AbstractController, Target, where_lanes
 from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
 from ._schedule import Layout, lane_count, make_layout, predicted_iterations
+from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt
 from ._status import Status, first_of
 from ._stepper.base import AbstractStepper
 
@@ -76,11 +77,11 @@ class PointData(eqx.Module):
         slot: the dense-orbit slot, -1 when the orbit is not recorded.
     """
 
-    n_steps: Int[Array, "..."]
-    n_rev: Int[Array, "..."]
-    n_trans: Int[Array, "..."]
-    nsub: Int[Array, "..."]
-    slot: Int[Array, "..."]
+    n_steps: PointInt
+    n_rev: PointInt
+    n_trans: PointInt
+    nsub: PointInt
+    slot: PointInt
 
 
 class LaneData(eqx.Module):
@@ -98,11 +99,11 @@ class Counts(eqx.Module):
     """Per lane, for its current point: revolutions done, instants done in
     this revolution, this iteration's status, tries accepted and rejected."""
 
-    rev: Int[Array, " B"]
-    sub: Int[Array, " B"]
-    code: Int[Array, " B"]
-    acc: Int[Array, " B"]
-    rej: Int[Array, " B"]
+    rev: LaneInt
+    sub: LaneInt
+    code: LaneInt
+    acc: LaneInt
+    rej: LaneInt
 
 
 class Lanes(eqx.Module):
@@ -117,14 +118,14 @@ class Lanes(eqx.Module):
         ctrl, step, rec: the controller's, stepper's and recorders' states.
     """
 
-    pt: Int[Array, " B"]
-    need: Bool[Array, " B"]
+    pt: LaneInt
+    need: LaneBool
     head: Int[Array, ""]
-    c: PyTree[Float[Array, " B"]]
-    T: Float[Array, " B"]
+    c: PyTree[LaneFloat]
+    T: LaneFloat
     point: PointData
-    y: Float[Array, "n B"]
-    y_end: Float[Array, "n B"]
+    y: LaneState
+    y_end: LaneState
     count: Counts
     ctrl: PyTree
     step: PyTree

@@ -89,6 +89,10 @@ def _as_float(value):
     return jnp.asarray(value, dtype=float)
 
 
+#: a parameter's value: a float, or an array of them (a batch of systems)
+Value = Float[Array, "..."]
+
+
 def _field(default: float):
     return eqx.field(default=default, converter=_as_float)
 
@@ -168,23 +172,23 @@ class Params(eqx.Module):
             "half" -> Lt = L/2 (drive at one bearing, disk at mid-span).
     """
 
-    E: Float[Array, "..."] = _field(210.0e9)
-    G: Float[Array, "..."] = _field(79.6e9)
-    L: Float[Array, "..."] = _field(0.800)
-    R0: Float[Array, "..."] = _field(1.0e-3)
-    d: Float[Array, "..."] = _field(0.040)
-    a: Float[Array, "..."] = _field(0.150)
-    h: Float[Array, "..."] = _field(0.030)
-    me: Float[Array, "..."] = _field(25.0e-6)
-    alpha: Float[Array, "..."] = _field(0.0)
-    beta: Float[Array, "..."] = _field(0.040)
-    delta: Float[Array, "..."] = _field(1.0e-3)
-    rho: Float[Array, "..."] = _field(7800.0)
-    mu: Float[Array, "..."] = _field(0.50)
-    zeta_t: Float[Array, "..."] = _field(0.01)
-    zeta_l: Float[Array, "..."] = _field(0.01)
-    rts: Float[Array, "..."] = _field(1.0)
-    Kt_ref: Float[Array, "..."] | None = eqx.field(
+    E: Value = _field(210.0e9)
+    G: Value = _field(79.6e9)
+    L: Value = _field(0.800)
+    R0: Value = _field(1.0e-3)
+    d: Value = _field(0.040)
+    a: Value = _field(0.150)
+    h: Value = _field(0.030)
+    me: Value = _field(25.0e-6)
+    alpha: Value = _field(0.0)
+    beta: Value = _field(0.040)
+    delta: Value = _field(1.0e-3)
+    rho: Value = _field(7800.0)
+    mu: Value = _field(0.50)
+    zeta_t: Value = _field(0.01)
+    zeta_l: Value = _field(0.01)
+    rts: Value = _field(1.0)
+    Kt_ref: Value | None = eqx.field(
         default=None, converter=lambda v: None if v is None else _as_float(v)
     )
     kt_length: str = eqx.field(default="shaft", static=True)

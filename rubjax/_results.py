@@ -26,13 +26,20 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from . import _io
 from ._status import Status
 
-__all__ = ["SweepResult", "check_shapes", "load_result", "save_result"]
+__all__ = [
+    "SavedInFolder",
+    "SweepResult",
+    "check_shapes",
+    "load_result",
+    "save_result",
+]
 
 
 # -- the files of every result class ---------------------------------------------
@@ -80,6 +87,32 @@ def save_result(
         with open(tmp, "wb") as f:
             np.savez(f, **payload)
     return path
+
+
+class SavedInFolder:
+    """A result written as `<kind>.npz`: under that name in a folder, or
+    under the `.npz` name given (mixed into the result dataclasses of
+    waterfalls and run-ups, which implement `file_meta` and `file_arrays`)."""
+
+    kind: ClassVar[str]
+
+    def save(self, path) -> Path:
+        """Write the result's arrays and JSON meta, atomically (never pickles).
+
+        Args:
+            path: an `.npz` file name, or a folder (any other path), in which
+                `<kind>.npz` is written.
+
+        Returns:
+            The path of the file written.
+        """
+        return save_result(
+            path,
+            self.file_meta(),
+            self.file_arrays(),
+            kind=self.kind,
+            folder_file=f"{self.kind}.npz",
+        )
 
 
 def load_result(

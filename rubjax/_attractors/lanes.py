@@ -48,7 +48,14 @@ from jaxtyping import Array, Bool, Float, Int
 from .._stepper import RK4, SolverStepper, Tangent, TangentState
 from .._stepping import fixed_steps
 
-__all__ = ["LaneOrbits", "lane_steps", "lane_warmup", "shoot_lanes"]
+__all__ = [
+    "NEWTON",
+    "LaneOrbits",
+    "NewtonSettings",
+    "lane_steps",
+    "lane_warmup",
+    "shoot_lanes",
+]
 
 #: RK4 with tangents in (state, coefficients) riding along
 _STEPPER = SolverStepper(RK4())
@@ -105,6 +112,24 @@ def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
     return y, ends
 
 
+class NewtonSettings(eqx.Module):
+    """Newton's settings on the scaled state z = u / scale (static).
+
+    A lane stops when both its step and its residual are below
+    atol + rtol |.| in the max-norm (optimistix's Cauchy termination), or
+    after `max_steps` iterations. `atol` is in units of the model's scales:
+    1e-10 means 1e-16 m for the rotor's displacements.
+    """
+
+    rtol: float = eqx.field(default=1e-10, static=True)
+    atol: float = eqx.field(default=1e-10, static=True)
+    max_steps: int = eqx.field(default=40, static=True)
+
+
+#: the default settings: far below any measurement, far above round-off
+NEWTON = NewtonSettings()
+
+
 class LaneOrbits(eqx.Module):
     """Periodic orbits on lanes and their derivatives in p parameters (SI units).
 
@@ -137,7 +162,7 @@ def _unit_tangents(n: int, shape):
     return jnp.broadcast_to(jnp.eye(n)[:, :, None], (n, n, *shape[1:]))
 
 
-def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
+def _newton(evaluate, z0, kept0, newton: NewtonSettings):
     """Per-lane Newton on phi(z) - z = 0, z (n, lanes); optimistix.Newton's test.
 
     `evaluate(z)` is one pass along the orbit from z: it returns `(f, df,
@@ -158,9 +183,11 @@ def _newton(evaluate, z0, kept0, rtol: float, atol: float, max_steps: int):
     def lanes_where(mask, a, b):
         return jax.tree_util.tree_map(lambda x, y: jnp.where(mask, x, y), a, b)
 
+    rtol, atol = newton.rtol, newton.atol
+
     def cond(carry):
         _, i, done, _, _, _ = carry
-        return (i < max_steps) & ~jnp.all(done)
+        return (i < newton.max_steps) & ~jnp.all(done)
 
     def body(carry):
         z, i, done, converged, steps, kept = carry
@@ -201,9 +228,7 @@ def shoot_lanes(
     u_guess,
     n_steps: int,
     k: int,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 40,
+    newton: NewtonSettings = NEWTON,
 ) -> LaneOrbits:
     """Period-k orbits on lanes by Newton shooting, with parameter sensitivities.
 
@@ -214,8 +239,7 @@ def shoot_lanes(
             directions, the same pytree with a leading axis p; None for none.
         u_guess: Newton's warm start, (n_state, lanes), SI.
         n_steps: fixed RK4 steps per revolution (static); k: revolutions.
-        rtol, atol, max_steps: Newton settings on the scaled state (atol in
-            units of the model's scales), as in `_shooting.periodic_core`.
+        newton: Newton's settings on the scaled state (`NewtonSettings`).
 
     Returns:
         A `LaneOrbits`.
@@ -241,7 +265,7 @@ def shoot_lanes(
         jnp.zeros((n_total, n + p, *u_guess.shape)),
     )
     z, dz_last, (orbit, d_orbit), steps, converged = _newton(
-        evaluate, u_guess / scale, shapes, rtol, atol, max_steps
+        evaluate, u_guess / scale, shapes, newton
     )
     return _orbits(z, dz_last, orbit, d_orbit, scale, n_steps, steps, converged)
 

@@ -59,7 +59,7 @@ from .._stepper.solver import SolverStepper
 from .._stepping import fixed_steps
 from .._steps import resolve_steps
 from .._vector_field import make_model, model_params
-from .lanes import shoot_lanes
+from .lanes import NEWTON, NewtonSettings, shoot_lanes
 
 __all__ = [
     "UNIT_TOL",
@@ -291,9 +291,7 @@ def newton_shoot(
     n_steps: int,
     k: int,
     *,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 40,
+    newton: NewtonSettings = NEWTON,
 ):
     """Concrete Newton shooting: one orbit on the lanes' Newton (`shoot_lanes`).
 
@@ -312,9 +310,7 @@ def newton_shoot(
     c = model.coefficients(params, jnp.asarray(s, dtype=float))
     c = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (1,)), c)
     u = jnp.asarray(u_guess, dtype=float)[:, None]
-    shot = shoot_lanes(
-        model, c, None, u, n_steps, k, rtol=rtol, atol=atol, max_steps=max_steps
-    )
+    shot = shoot_lanes(model, c, None, u, n_steps, k, newton)
     return (
         np.asarray(shot.state[:, 0]),
         np.asarray(shot.samples[..., 0]),
@@ -332,9 +328,7 @@ def periodic_core(
     n_steps: int,
     k: int,
     *,
-    rtol: float = 1e-10,
-    atol: float = 1e-10,
-    max_steps: int = 40,
+    newton: NewtonSettings = NEWTON,
 ):
     """Traceable shooting solve, differentiable in `c` implicitly (both AD modes).
 
@@ -344,9 +338,8 @@ def periodic_core(
         u_guess: warm start, shape (n_state,), SI (not differentiated).
         n_steps: fixed RK4 steps per revolution (static).
         k: period in revolutions (static).
-        rtol, atol: Newton tolerances on the scaled state (atol in units of the
-            scales: 1e-10 means 1e-16 m for displacements).
-        max_steps: Newton iteration limit.
+        newton: Newton's settings on the scaled state (`NewtonSettings`;
+            optimistix.Newton's rtol, atol and iteration limit).
 
     Returns:
         `(state, samples, orbit, residual, newton_steps, success)`, as in
@@ -363,10 +356,10 @@ def periodic_core(
     z0 = jax.lax.stop_gradient(u_guess) / scale
     sol = optx.root_find(
         F,
-        optx.Newton(rtol=rtol, atol=atol),
+        optx.Newton(rtol=newton.rtol, atol=newton.atol),
         z0,
         args=c,
-        max_steps=max_steps,
+        max_steps=newton.max_steps,
         adjoint=optx.ImplicitAdjoint(),
         throw=False,
     )
@@ -494,8 +487,10 @@ def periodic_orbit(
     c = mdl.coefficients(params, jnp.asarray(s, dtype=float))
     where = f"s={float(s):g}"
     y0, k = _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where)
-    newton = {"rtol": rtol, "atol": atol, "max_steps": max_steps}
-    u, ends, mono, res, nst, ok = newton_shoot(mdl, params, s, y0, n_steps, k, **newton)
+    newton = NewtonSettings(rtol=rtol, atol=atol, max_steps=max_steps)
+    u, ends, mono, res, nst, ok = newton_shoot(
+        mdl, params, s, y0, n_steps, k, newton=newton
+    )
     if throw and not ok:
         raise ShootingError(
             f"Newton shooting for the period-{k} orbit at {where} did not "

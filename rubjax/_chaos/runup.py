@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 from typing import ClassVar
 
 import equinox as eqx
@@ -47,7 +46,7 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._params import Coefficients, Params
-from .._results import load_result, save_result
+from .._results import SavedInFolder, load_result
 from .._status import Status
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
@@ -247,7 +246,7 @@ def make_ramp(model="lateral", rate=0.0, contact="switched", equations="printed"
 
 
 @dataclasses.dataclass(frozen=True)
-class RunupResult:
+class RunupResult(SavedInFolder):
     """A run-up or coast-down, per revolution of the drive (NumPy, SI units).
 
     Attributes:
@@ -280,6 +279,7 @@ class RunupResult:
     rate_hz_per_s: float
     meta: dict
 
+    kind: ClassVar[str] = "runup"
     _ARRAYS: ClassVar[tuple[str, ...]] = (
         "speeds_s",
         "rotation_hz",
@@ -295,20 +295,14 @@ class RunupResult:
         "phase_1x_y",
     )
 
-    def save(self, path) -> Path:
-        """Write runup.npz (arrays + JSON meta, atomically).
+    def file_meta(self) -> dict:
+        """The file's metadata: the run's, and the ramp rate."""
+        return {**self.meta, "rate_hz_per_s": self.rate_hz_per_s}
 
-        Args:
-            path: an `.npz` file name, or a folder (any other path), in which
-                `runup.npz` is written.
-
-        Returns:
-            The path of the file written.
-        """
-        meta = {**self.meta, "rate_hz_per_s": self.rate_hz_per_s}
+    def file_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays the file stores, by name."""
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
-        arrays = {"status": np.int32(self.status), **arrays}
-        return save_result(path, meta, arrays, kind="runup", folder_file="runup.npz")
+        return {"status": np.int32(self.status), **arrays}
 
     @classmethod
     def load(cls, path) -> RunupResult:

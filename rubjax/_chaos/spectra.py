@@ -26,8 +26,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import numpy as np
@@ -36,7 +35,7 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._recorder.dense import Dense
-from .._results import check_shapes, load_result, save_result
+from .._results import SavedInFolder, check_shapes, load_result
 from .._status import Status
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
 from .._vector_field import AbstractModel, make_model, point_coefficients
@@ -108,7 +107,7 @@ def _orbits(model, coeffs, n_steps, n_rev: int, n_keep: int):
 
 
 @dataclasses.dataclass(frozen=True)
-class WaterfallResult:
+class WaterfallResult(SavedInFolder):
     """Amplitude spectra of x and y over a speed sweep (NumPy arrays, SI units).
 
     Attributes:
@@ -133,21 +132,15 @@ class WaterfallResult:
     natural_hz: dict
     meta: dict
 
-    def save(self, path) -> Path:
-        """Write waterfall.npz (arrays + JSON meta, atomically).
+    kind: ClassVar[str] = "waterfall"
 
-        Args:
-            path: an `.npz` file name, or a folder (any other path), in which
-                `waterfall.npz` is written.
+    def file_meta(self) -> dict:
+        """The file's metadata: the run's, and the natural frequencies."""
+        return {**self.meta, "natural_hz": self.natural_hz}
 
-        Returns:
-            The path of the file written.
-        """
-        meta = {**self.meta, "natural_hz": self.natural_hz}
-        arrays = {k: getattr(self, k) for k in _FILE_ARRAYS}
-        return save_result(
-            path, meta, arrays, kind="waterfall", folder_file="waterfall.npz"
-        )
+    def file_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays the file stores, by name."""
+        return {k: getattr(self, k) for k in _FILE_ARRAYS}
 
     @classmethod
     def load(cls, path) -> WaterfallResult:

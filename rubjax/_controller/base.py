@@ -17,13 +17,16 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float, Int, PyTree
+from jaxtyping import Array, Int, PyTree
+
+from .._shapes import LaneBool, LaneInt, LaneState
 
 __all__ = [
     "AbstractController",
     "AbstractTryController",
     "Event",
     "Target",
+    "tried",
     "where_lanes",
 ]
 
@@ -36,12 +39,12 @@ class Target(eqx.Module):
     them is the revolution's end.
     """
 
-    rev: Int[Array, " B"]
-    sub: Int[Array, " B"]
-    nsub: Int[Array, " B"]
+    rev: LaneInt
+    sub: LaneInt
+    nsub: LaneInt
 
     @property
-    def last(self) -> Bool[Array, " B"]:
+    def last(self) -> LaneBool:
         """Whether the instant is the end of the revolution."""
         return self.sub + 1 >= self.nsub
 
@@ -59,13 +62,22 @@ class Event(eqx.Module):
         accepted, rejected: tries kept and thrown away.
     """
 
-    reached: Bool[Array, " B"]
-    at: Float[Array, "n B"]
-    check: Bool[Array, " B"]
-    check_y: Float[Array, "n B"]
-    code: Int[Array, " B"]
-    accepted: Int[Array, " B"]
-    rejected: Int[Array, " B"]
+    reached: LaneBool
+    at: LaneState
+    check: LaneBool
+    check_y: LaneState
+    code: LaneInt
+    accepted: LaneInt
+    rejected: LaneInt
+
+
+def tried(reached, at, accepted, rejected, y1, code) -> Event:
+    """The event of one try per lane: the failure test runs on the accepted
+    states `y1`; `accepted`, `rejected` are per-lane masks of the tries."""
+    return Event(
+        reached, at, accepted, y1, code, accepted.astype(jnp.int32),
+        rejected.astype(jnp.int32),
+    )  # fmt: skip
 
 
 class AbstractController(eqx.Module):
@@ -94,7 +106,7 @@ class AbstractController(eqx.Module):
     @abc.abstractmethod
     def advance(
         self, stepper, model, c, T, y, state, step_state, target: Target
-    ) -> tuple[Float[Array, "n B"], PyTree[Any], PyTree[Any], Event]:
+    ) -> tuple[LaneState, PyTree[Any], PyTree[Any], Event]:
         """Advance every lane towards `target`; `(y, state, step_state, event)`.
 
         A lane that reaches its target at the end of a revolution restarts
@@ -117,7 +129,7 @@ class AbstractController(eqx.Module):
         per kept revolution of each point (P,), and the recorders in use."""
 
 
-def where_lanes(mask: Bool[Array, " B"], new: PyTree, old: PyTree) -> PyTree:
+def where_lanes(mask: LaneBool, new: PyTree, old: PyTree) -> PyTree:
     """`new` where `mask`, else `old`, leaf by leaf; the lanes are each leaf's
     last axis."""
     return jax.tree_util.tree_map(

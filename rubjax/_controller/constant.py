@@ -22,9 +22,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
 
 from .._schedule import constant_block
+from .._shapes import LaneFloat, LaneInt
 from .._status import Status
 from .._steps import STEP_MULTIPLE
 from .base import AbstractController, Event
@@ -42,9 +42,9 @@ assert STEP_MULTIPLE % UNROLL == 0
 class ConstantState(eqx.Module):
     """Per lane: the step's index in the revolution, steps per revolution, h."""
 
-    k: Int[Array, " B"]
-    n: Int[Array, " B"]
-    h: Float[Array, " B"]
+    k: LaneInt
+    n: LaneInt
+    h: LaneFloat
 
 
 class ConstantSteps(AbstractController):

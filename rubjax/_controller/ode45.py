@@ -57,11 +57,12 @@ from typing import ClassVar, NamedTuple
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float
 
+from .._shapes import LaneFloat, LaneInt, LaneState
 from .._status import Status
 from .._stepper.pair import TABLEAUX, PairState, _combo, stages
-from .base import AbstractTryController, Event, where_lanes
+from .base import AbstractTryController, tried, where_lanes
 
 __all__ = [
     "FLAVORS",
@@ -299,15 +300,15 @@ class Ode45State(eqx.Module):
     Kahan compensation and last output time (Octave), and the last accepted
     step (for outputs that fall inside it)."""
 
-    t: Float[Array, " B"]
-    h: Float[Array, " B"]
-    count: Int[Array, " B"]
-    comp: Float[Array, " B"]
-    t_last: Float[Array, " B"]
-    tf: Float[Array, " B"]
-    hmax: Float[Array, " B"]
-    t_prev: Float[Array, " B"]
-    y_prev: Float[Array, "n B"]
+    t: LaneFloat
+    h: LaneFloat
+    count: LaneInt
+    comp: LaneFloat
+    t_last: LaneFloat
+    tf: LaneFloat
+    hmax: LaneFloat
+    t_prev: LaneFloat
+    y_prev: LaneState
 
 
 class Ode45(AbstractTryController):
@@ -400,27 +401,21 @@ class Ode45(AbstractTryController):
             t_prev=state.t,
             y_prev=y,
         )
-        tried = where_lanes(accepted, moved, state)
-        tried = eqx.tree_at(
+        moved_or_kept = where_lanes(accepted, moved, state)
+        moved_or_kept = eqx.tree_at(
             lambda s: (s.h, s.count, s.comp),
-            tried,
+            moved_or_kept,
             (
                 jnp.where(take, tr.h_next, state.h),
                 jnp.where(take, tr.count, state.count),
                 jnp.where(take, tr.comp, state.comp),
             ),
         )
-        tried = eqx.tree_at(
-            lambda s: s.t_last, tried, jnp.where(reached, goal, state.t_last)
+        moved_or_kept = eqx.tree_at(
+            lambda s: s.t_last, moved_or_kept, jnp.where(reached, goal, state.t_last)
         )  # Octave's floor: eps of the last output time
         y_new = jnp.where(accepted[None], tr.y1, y)
-        event = Event(
-            reached=reached,
-            at=jnp.where(pending[None], at_old, at_new),
-            check=accepted,
-            check_y=tr.y1,
-            code=jnp.where(take, tr.code, Status.OK).astype(jnp.int32),
-            accepted=accepted.astype(jnp.int32),
-            rejected=(take & ~tr.accepted).astype(jnp.int32),
-        )
-        return y_new, tried, where_lanes(accepted, tr.state, step_state), event
+        at = jnp.where(pending[None], at_old, at_new)
+        code = jnp.where(take, tr.code, Status.OK).astype(jnp.int32)
+        event = tried(reached, at, accepted, take & ~tr.accepted, tr.y1, code)
+        return y_new, moved_or_kept, where_lanes(accepted, tr.state, step_state), event

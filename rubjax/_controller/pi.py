@@ -24,9 +24,10 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._shapes import LaneFloat, LaneState
 from .._status import Status
 from .._stepper.switching import step_taken
-from .base import AbstractTryController, Event, where_lanes
+from .base import AbstractTryController, tried, where_lanes
 
 __all__ = ["ERROR_ORDER", "H_MIN_FRACTION", "PIController", "PIState"]
 
@@ -41,10 +42,10 @@ class PIState(eqx.Module):
     """Per lane: time since the revolution's start, step size, the log of the
     previous inverse error, and the absolute tolerance per component."""
 
-    t: Float[Array, " B"]
-    h: Float[Array, " B"]
-    lpe: Float[Array, " B"]
-    tol: Float[Array, "n B"]
+    t: LaneFloat
+    h: LaneFloat
+    lpe: LaneFloat
+    tol: LaneState
 
 
 def _leaf(v):
@@ -156,13 +157,4 @@ class PIController(AbstractTryController):
             jnp.where(accept, log_inv, state.lpe),
             state.tol,
         )
-        event = Event(
-            reached=reached,
-            at=y,
-            check=accept,
-            check_y=y,
-            code=code,
-            accepted=accept.astype(jnp.int32),
-            rejected=(~accept).astype(jnp.int32),
-        )
-        return y, state, step_state, event
+        return y, state, step_state, tried(reached, y, accept, ~accept, y, code)

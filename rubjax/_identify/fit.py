@@ -286,18 +286,32 @@ class _Fit:
     notes: tuple[str, ...]
 
 
-def _run(data, params0, free, options, settings: Settings, progress) -> _Fit:
+@dataclasses.dataclass(frozen=True)
+class _Options:
+    """How a fit runs: the model and its settings (see `identify`)."""
+
+    model: object
+    contact: object
+    steps_per_period: int
+    n_warmup: int
+    points_per_rev: int
+    max_period: int
+    free: tuple[str, ...]
+
+
+def _run(data, params0, options: _Options, settings: Settings, progress) -> _Fit:
     """Problem, first point, iteration and uncertainty (see `identify`)."""
+    free = options.free
     problem = fit_problem(
         data,
         params0,
         free,
-        model=options["model"],
-        contact=options["contact"],
-        steps_per_period=options["steps_per_period"],
+        model=options.model,
+        contact=options.contact,
+        steps_per_period=options.steps_per_period,
     )
     theta = _initial_theta(problem)
-    n_warmup = options["n_warmup"]
+    n_warmup = options.n_warmup
     if isinstance(data, Measurements) or "alpha" not in free:
         first, note = _first_point(problem, theta, n_warmup, progress.log)
     else:
@@ -315,7 +329,7 @@ def _run(data, params0, free, options, settings: Settings, progress) -> _Fit:
     return _Fit(problem, it, point, analysis, tuple(notes))
 
 
-def _result(fit: _Fit, data, options, profiled, t_start) -> IdentifyResult:
+def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyResult:
     problem, it, analysis = fit.problem, fit.it, fit.uncertainty
     values = _wrapped(problem.free, analysis.values)
     max_multiplier = _max_multiplier(fit.point)
@@ -338,7 +352,7 @@ def _result(fit: _Fit, data, options, profiled, t_start) -> IdentifyResult:
         seconds=time.perf_counter() - t_start,
         converged=it.done and max_multiplier < 1.0,
         message=_final_message(it, max_multiplier, fit.notes),
-        history=tuple(options["history"]),
+        history=tuple(progress.history),
         max_multiplier=max_multiplier,
         speeds_hz=np.array(_in_dwell_order(problem, problem.speeds_hz)),
         period=tuple(int(k) for k in _in_dwell_order(problem, problem.lane_periods)),
@@ -346,7 +360,7 @@ def _result(fit: _Fit, data, options, profiled, t_start) -> IdentifyResult:
         warnings=(*analysis.warnings, *fit.notes),
         profiles=profiled,
         model_orbits=orbits,
-        protocol=options["protocol"],
+        protocol=protocol,
     )
 
 
@@ -437,17 +451,10 @@ def identify(
         free = (*free, "alpha")
     transforms = tuple(transform_for(n) for n in free)
     progress = Progress(free, transforms, callback, verbose, t_start)
-    options = dict(
-        model=model,
-        contact=contact,
-        steps_per_period=steps_per_period,
-        n_warmup=n_warmup,
-        points_per_rev=points_per_rev,
-        max_period=max_period,
-        free=free,
+    options = _Options(
+        model, contact, steps_per_period, n_warmup, points_per_rev, max_period, free
     )
-    options.update(history=progress.history, protocol=_protocol(data, options))
-    fit = _run(data, params0, free, options, settings, progress)
+    fit = _run(data, params0, options, settings, progress)
     profiled = {}
     if profile_points:
         profiled = profiles(
@@ -458,7 +465,7 @@ def identify(
             settings,
             progress.log,
         )
-    result = _result(fit, data, options, profiled, t_start)
+    result = _result(fit, data, progress, _protocol(data, options), profiled, t_start)
     progress.log(
         f"identify: {result.message}; {result.evaluations} evaluations, "
         f"{result.seconds:.1f} s"
@@ -466,22 +473,22 @@ def identify(
     return result
 
 
-def _protocol(data, settings: dict) -> dict:
+def _protocol(data, options: _Options) -> dict:
     """How the data were processed and fitted, JSON-ready."""
-    contact = settings["contact"]
+    contact = options.contact
     out = dict(
         data="measurements" if isinstance(data, Measurements) else "recording",
-        model=settings["model"] if isinstance(settings["model"], str) else "custom",
+        model=options.model if isinstance(options.model, str) else "custom",
         contact=getattr(contact, "name", contact),
         contact_width_m=_json_number(getattr(contact, "width", np.nan)),
-        steps_per_period=settings["steps_per_period"],
-        n_warmup=settings["n_warmup"],
-        free=list(settings["free"]),
+        steps_per_period=options.steps_per_period,
+        n_warmup=options.n_warmup,
+        free=list(options.free),
     )
     if not isinstance(data, Measurements):
         out.update(
-            points_per_rev=settings["points_per_rev"],
-            max_period=settings["max_period"],
+            points_per_rev=options.points_per_rev,
+            max_period=options.max_period,
             phase="alpha is the unbalance angle from the keyphasor mark, degrees",
             revolutions=[d.n_revolutions for d in data],
             scatter_m=[d.scatter_m.tolist() for d in data],

@@ -15,7 +15,9 @@ from typing import Any, ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int, PyTree
+from jaxtyping import PyTree
+
+from .._shapes import LaneBool, LaneFloat, LaneInt, LaneState
 
 __all__ = [
     "AbstractRecorder",
@@ -56,21 +58,21 @@ class Moment(eqx.Module):
         accepted, rejected: the point's tries so far.
     """
 
-    pt: Int[Array, " B"]
-    slot: Int[Array, " B"]
-    at: Float[Array, "n B"]
-    instant: Bool[Array, " B"]
-    rev_end: Bool[Array, " B"]
-    kept: Bool[Array, " B"]
-    sample: Int[Array, " B"]
-    dense: Bool[Array, " B"]
-    dense_index: Int[Array, " B"]
-    done: Bool[Array, " B"]
-    code: Int[Array, " B"]
-    T: Float[Array, " B"]
-    n_keep: Int[Array, " B"]
-    accepted: Int[Array, " B"]
-    rejected: Int[Array, " B"]
+    pt: LaneInt
+    slot: LaneInt
+    at: LaneState
+    instant: LaneBool
+    rev_end: LaneBool
+    kept: LaneBool
+    sample: LaneInt
+    dense: LaneBool
+    dense_index: LaneInt
+    done: LaneBool
+    code: LaneInt
+    T: LaneFloat
+    n_keep: LaneInt
+    accepted: LaneInt
+    rejected: LaneInt
 
 
 def put(bufs: dict, mask, rows, values: dict, *index) -> dict:

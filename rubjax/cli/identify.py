@@ -163,37 +163,52 @@ def _cmd_identify(args) -> int:
     return 0 if res.converged else 1
 
 
+#: the options of synthetic data (the truth, the speeds, the noise, the file)
+_SYNTHETIC_OPTIONS = (
+    ("--true-mu", dict(type=float, default=0.5)),
+    ("--true-beta", dict(type=float, default=0.04)),
+    (
+        "--speeds",
+        dict(
+            default="0.75,0.9,1.05,1.2",
+            help="speed ratios s of the true system (synthetic data)",
+        ),
+    ),
+    (
+        "--noise",
+        dict(
+            type=float,
+            default=0.01,
+            help="relative noise (std / RMS of each measurement)",
+        ),
+    ),
+    ("--seed", dict(type=int, default=0)),
+    (
+        "--kinds",
+        dict(
+            default="samples,spectra",
+            help="synthetic measurement kinds: samples, orbits, spectra",
+        ),
+    ),
+    (
+        "--save-data",
+        dict(
+            default=None,
+            metavar="FILE.npz",
+            help="also write the synthetic data in the --data format",
+        ),
+    ),
+)
+
+
 def _add_synthetic_options(src) -> None:
     src.add_argument(
         "--synthetic",
         action="store_true",
         help="generate noisy measurements from --true-mu/--true-beta",
     )
-    src.add_argument("--true-mu", type=float, default=0.5)
-    src.add_argument("--true-beta", type=float, default=0.04)
-    src.add_argument(
-        "--speeds",
-        default="0.75,0.9,1.05,1.2",
-        help="speed ratios s of the true system (synthetic data)",
-    )
-    src.add_argument(
-        "--noise",
-        type=float,
-        default=0.01,
-        help="relative noise (std / RMS of each measurement)",
-    )
-    src.add_argument("--seed", type=int, default=0)
-    src.add_argument(
-        "--kinds",
-        default="samples,spectra",
-        help="synthetic measurement kinds: samples, orbits, spectra",
-    )
-    src.add_argument(
-        "--save-data",
-        default=None,
-        metavar="FILE.npz",
-        help="also write the synthetic data in the --data format",
-    )
+    for flag, kw in _SYNTHETIC_OPTIONS:
+        src.add_argument(flag, **kw)
 
 
 def register(sub) -> None:
@@ -213,18 +228,14 @@ def register(sub) -> None:
     _add_synthetic_options(p.add_argument_group("synthetic data"))
     fit = p.add_argument_group("fit")
     add_fit_options(fit)
-    fit.add_argument(
-        "--init-mu",
-        type=float,
-        default=None,
-        help=f"start of mu (as --set mu; --synthetic: {SYNTHETIC_START['mu']})",
-    )
-    fit.add_argument(
-        "--init-beta",
-        type=float,
-        default=None,
-        help=f"start of beta (as --set beta; --synthetic: {SYNTHETIC_START['beta']})",
-    )
+    for name in ("mu", "beta"):
+        fit.add_argument(
+            f"--init-{name}",
+            type=float,
+            default=None,
+            help=f"start of {name} (as --set {name}; --synthetic: "
+            f"{SYNTHETIC_START[name]})",
+        )
     fit.add_argument(
         "--profiles",
         type=int,
