@@ -32,6 +32,7 @@ from .._contact import CONTACTS, SMOOTH_WIDTH
 from .._controller.ode45 import FLAVORS
 from .._methods import FixedStep
 from .._params import KT_LENGTHS, PARAM_RANGES, Params, check_param_value
+from .._status import Status
 from .._vector_field import EQUATIONS, MODELS
 
 __all__ = [
@@ -967,8 +968,6 @@ def run_into_folder(
 
 
 def status_label(code: int) -> str:
-    from .._status import Status
-
     try:
         return Status(int(code)).label
     except ValueError:
@@ -978,7 +977,7 @@ def status_label(code: int) -> str:
 def report_status(status, label: str, keep_going: bool) -> int:
     """Print one line for failed grid points; the exit status they imply."""
     status = np.asarray(status)
-    bad = status != 0
+    bad = status != Status.OK
     if not bad.any():
         return 0
     kinds = ", ".join(

@@ -6,6 +6,7 @@ import time
 
 from .. import plot
 from .._chaos import runup as _runup
+from .._status import Status
 from . import _common as common
 
 __all__ = ["DEFAULTS", "FILES", "register"]
@@ -51,7 +52,7 @@ def _cmd_runup(args) -> int:
         f"{model.name} ramp s = {args.start:g} -> {args.stop:g} at {args.rate:g} Hz/s"
         f"{back}: {n_revs} revolutions, {time.perf_counter() - t0:.1f} s -> {out}"
     )
-    bad = [r for r in results if r.status != 0]
+    bad = [r for r in results if r.status != Status.OK]
     if bad:
         print(f"rubjax: runup: the run {common.status_label(bad[0].status)}")
         return 1

@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from .. import _solve
+from .._status import Status
 from . import _common as common
 
 __all__ = ["register"]
@@ -77,7 +78,7 @@ def _cmd_simulate(args) -> int:
         f"y in [{np.min(y):.4e}, {np.max(y):.4e}] m, status {status}, "
         f"{elapsed:.2f} s -> {args.out}"
     )
-    if int(sol.status) != 0:
+    if int(sol.status) != Status.OK:
         print(f"error: the run {status}; results marked in the file", file=sys.stderr)
         return 1
     return 0
