@@ -119,15 +119,26 @@ def _compare(a: Path, b: Path) -> dict:
         for key in fa.files:
             x, y = fa[key], fb[key]
             if key.endswith("_lyap"):
-                rel = np.abs(x - y) / np.maximum(np.abs(y), 1e-300)
-                out[key] = {"max_rel_diff": float(np.nanmax(rel))}
+                # Exponents cross zero along the sweep: differences are
+                # relative to the largest exponent of the sweep.
+                scale = max(float(np.nanmax(np.abs(y))), 1e-300)
+                diff = np.abs(x - y)
+                out[key] = {
+                    "identical": int(np.sum(x == y)),
+                    "of": int(x.size),
+                    "max_diff_over_max_abs": float(np.nanmax(diff) / scale),
+                    "worst_s_index": int(np.nanargmax(diff)),
+                }
                 continue
+            same = (x == y) | (np.isnan(x) & np.isnan(y))
             px, py = _periodic(x), _periodic(y)
             both = (px > 0) & (px == py)
             amp = np.max(np.abs(y), axis=-1)
             diff = np.max(np.abs(x - y), axis=-1) / np.maximum(amp, 1e-300)
             dx, dy = rj.distinct_values(x), rj.distinct_values(y)
             out[key] = {
+                "identical_speeds": int(np.sum(np.all(same, axis=-1))),
+                "of": int(x.shape[0]),
                 "periodic_both": int(both.sum()),
                 "period_differs": int(np.sum(px != py)),
                 "max_rel_diff_periodic": float(diff[both].max())

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import time
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -403,14 +404,28 @@ def _initial_buffers(prog: Program, sizes: Sizes) -> dict:
     return bufs
 
 
+#: wall time a compiled call should take at least, once the segments have
+#: grown: each call costs ~1 ms on the host (flattening the carry,
+#: dispatching, reading the status back), which is 10% of a 10 ms segment
+SEGMENT_S = 0.2
+
+
 def _run_segments(fn, prog, data, lanes, bufs, n_points, seg, expected, on_segment):
-    """Call the compiled loop until every lane is idle; (lanes, bufs, iterations)."""
-    seg = np.int32(seg)
+    """Call the compiled loop until every lane is idle; (lanes, bufs, iterations).
+
+    A segment that took less than half of `SEGMENT_S` is followed by one
+    twice as long (the loop's iterations are a traced argument: nothing is
+    recompiled, and the lanes' arithmetic does not depend on where the
+    segments end).
+    """
     iters = 0
     qlen = np.asarray(data.qlen)
     while True:
-        lanes, bufs, it = fn(prog, data, lanes, bufs, seg)
+        start = time.perf_counter()
+        lanes, bufs, it = fn(prog, data, lanes, bufs, np.int32(seg))
         it = int(np.max(np.asarray(it)))
+        if time.perf_counter() - start < SEGMENT_S / 2:
+            seg = min(2 * seg, 2**30)
         iters += it
         busy = bool(
             np.any(np.asarray(lanes.pt) >= 0) or np.any(np.asarray(lanes.head) < qlen)
@@ -475,8 +490,9 @@ def run_lanes(
             (default: all of them; no more are used than there are chains).
         dense: point index -> instants per kept revolution, for the points
             whose orbits a `Dense` recorder keeps.
-        segment_tries: tries per lane per compiled call (the loop's
-            iterations are converted from it); None: one call to the end.
+        segment_tries: tries per lane in the first compiled call (the loop's
+            iterations are converted from it; later calls grow to about
+            `SEGMENT_S` each); None: one call to the end.
         on_segment: `f(points_done, n_points, iterations_done,
             expected_iterations)` after each segment (the expectation from
             `cost`); may raise to stop.
@@ -565,7 +581,9 @@ def _lanes_and_devices(batch: _Batch, controller, n_devices: int, n_lanes):
     n_devices = min(int(n_devices), len(batch.chains))
     if n_lanes is None:
         per_device = controller.max_lanes_per_device
-        n_lanes = lane_count(batch.cost, n_devices, per_device, batch.chains)
+        n_lanes = lane_count(
+            batch.cost, n_devices, per_device, batch.chains, controller.simd_lanes
+        )
     if n_lanes % n_devices:
         raise ValueError(f"'n_lanes' ({n_lanes}) must be a multiple of n_devices")
     return n_devices, n_lanes

@@ -57,19 +57,23 @@ def _unit_costs(cost: np.ndarray, chains: Sequence[Sequence[int]]) -> np.ndarray
 
 
 def lane_count(
-    cost, n_devices: int, max_per_device: int, chains: Sequence[Sequence[int]]
+    cost,
+    n_devices: int,
+    max_per_device: int,
+    chains: Sequence[Sequence[int]],
+    simd: bool = True,
 ) -> int:
     """Lanes (total over devices) for chains of estimated cost.
 
     Enough lanes that the work spreads to the length of the costliest chain
     (which bounds the run time anyway) and no more, since every lane makes
     each lockstep iteration slower; capped per device, at least
-    `MIN_LANES_PER_DEVICE`.
+    `MIN_LANES_PER_DEVICE`; with `simd`, rounded up as `_round_lanes` does.
     """
     units = _unit_costs(np.asarray(cost, dtype=float), chains)
     balanced = int(np.ceil(units.sum() / max(units.max(), 1e-300)))
     per_dev = max(1, -(-min(balanced, len(units)) // n_devices))
-    per_dev = min(max_per_device, _round_lanes(per_dev))
+    per_dev = min(max_per_device, _round_lanes(per_dev) if simd else per_dev)
     return n_devices * max(MIN_LANES_PER_DEVICE, per_dev)
 
 

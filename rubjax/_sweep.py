@@ -275,7 +275,8 @@ def _chunk_task(plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, d
     )
 
 
-#: tries per lane per compiled call: ~0.1-0.5 s each, so progress is
+#: tries per lane in the first compiled call (a few ms to ~0.1 s); the
+#: engine lengthens later calls to `rubjax._lanes.SEGMENT_S`, so progress is
 #: reported often at little cost
 SEGMENT_TRIES = 4096
 

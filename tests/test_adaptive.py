@@ -33,7 +33,7 @@ import pytest
 
 import rubjax
 import rubjax as rj
-from rubjax import Status
+from rubjax import Status, _lanes
 from rubjax._controller import PIController
 from rubjax._methods import AdaptiveStep, adaptive_cost, run_method, run_point_on_lanes
 from rubjax._schedule import lane_count
@@ -225,14 +225,29 @@ def test_single_point_path_matches_the_batch(lateral, batch):
         assert one["status"] == 0 and one["accepted"] == r["accepted"][p]
 
 
-def test_segments_give_the_same_bits(lateral, batch):
+def test_segments_give_the_same_bits(lateral, batch, monkeypatch):
     c, y0, r = batch
+    # Segments of 500 tries throughout (the engine would lengthen quick ones).
+    monkeypatch.setattr(_lanes, "SEGMENT_S", 0.0)
     calls = []
     seg = _run(
         lateral, c, y0=y0, segment_tries=500, on_segment=lambda *a: calls.append(a)
     )
     _assert_same(seg, r)
     assert len(calls) > 3 and calls[-1][0] == len(y0)
+
+
+def test_lengthened_segments_give_the_same_bits(lateral, batch, monkeypatch):
+    c, y0, r = batch
+    # Every call counts as quick, so each segment is twice the one before.
+    monkeypatch.setattr(_lanes, "SEGMENT_S", 1e9)
+    calls = []
+    seg = _run(
+        lateral, c, y0=y0, segment_tries=20, on_segment=lambda *a: calls.append(a)
+    )
+    _assert_same(seg, r)
+    iterations = [a[2] for a in calls]
+    assert iterations[:3] == [20, 60, 140]
 
 
 def test_results_do_not_depend_on_the_device_count(tmp_path):

@@ -153,7 +153,9 @@ def lyapunov_points(
     work = np.broadcast_to(np.asarray(n_rev), (P,)) * n_steps
     n_dev = min(len(jax.devices()), P)
     chains = [[p] for p in range(P)]
-    n_lanes = lane_count(work, n_dev, max(2, lanes // n_dev), chains)
+    n_lanes = lane_count(
+        work, n_dev, max(2, lanes // n_dev), chains, ConstantSteps.simd_lanes
+    )
     out = run_lanes(
         model,
         stepper,

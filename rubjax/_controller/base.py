@@ -12,7 +12,7 @@ queue). A stepper (`rubjax._stepper`) takes the steps.
 from __future__ import annotations
 
 import abc
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -89,11 +89,14 @@ class AbstractController(eqx.Module):
 
     Attributes (class variables):
         max_lanes_per_device: most lanes per device worth running side by side.
+        simd_lanes: whether lane counts are rounded up to the SIMD width
+            (`rubjax._schedule.lane_count`).
         check_every_step: whether the model's failure test runs on every
             accepted state (else only at revolution ends).
     """
 
     max_lanes_per_device: eqx.AbstractClassVar[int]
+    simd_lanes: ClassVar[bool] = True
 
     @abc.abstractmethod
     def init(

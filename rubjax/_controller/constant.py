@@ -62,6 +62,10 @@ class ConstantSteps(AbstractController):
     #: past ~32 lanes per device XLA:CPU's cost per lane-step stops falling
     #: while each iteration keeps getting longer (benchmarks/results/designs.md)
     max_lanes_per_device: ClassVar[int] = 32
+    #: the fixed-step loop is as fast on 10 lanes as on 16, so rounding up
+    #: only adds idle lanes (Figure 3's torsional sweep: 20 lanes where 32
+    #: ran ~25% longer; benchmarks/results/engine.md)
+    simd_lanes: ClassVar[bool] = False
 
     def max_tries(self):
         return jnp.int32(2**31 - 1)
