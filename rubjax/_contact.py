@@ -20,6 +20,7 @@ import dataclasses
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -132,6 +133,15 @@ class Switched(AbstractKinkedContact):
         return jnp.where(touching, (K2 - K1) * depth, 0.0)
 
 
+def _as_array(value):
+    """A number as a 0-d NumPy array; JAX arrays (and tracers) as they are.
+
+    Not `jnp.asarray`: a law built at import (a default argument) would start
+    JAX's backend before the command line can ask for one device per core.
+    """
+    return value if isinstance(value, jax.Array) else np.asarray(value, dtype=float)
+
+
 class Smooth(AbstractContact):
     """Bilinear law with the kink rounded over a width `width` (m).
 
@@ -150,7 +160,7 @@ class Smooth(AbstractContact):
     """
 
     name: ClassVar[str] = "smooth"
-    width: Float[Array, ""] = eqx.field(default=SMOOTH_WIDTH, converter=jnp.asarray)
+    width: Float[Array, ""] = eqx.field(default=SMOOTH_WIDTH, converter=_as_array)
 
     def __check_init__(self):
         check_real("width", self.width, lo=0.0)

@@ -73,9 +73,11 @@ class Progress:
         every: float = 1.0,
         stream=None,
         enabled: bool = True,
+        unit: str = "points",
     ):
         self.total = total_points
         self.label = label
+        self.unit = unit
         self.every = every
         self.stream = sys.stderr if stream is None else stream
         self.enabled = enabled
@@ -95,8 +97,8 @@ class Progress:
         eta = elapsed * (1 - frac) / frac if frac > 0 else math.inf
         eta_s = f"{eta:6.1f} s" if math.isfinite(eta) else "   ?  "
         print(
-            f"\r{self.label}: {points}/{self.total} points, {elapsed:6.1f} s elapsed, "
-            f"ETA {eta_s}",
+            f"\r{self.label}: {points}/{self.total} {self.unit}, "
+            f"{elapsed:6.1f} s elapsed, ETA {eta_s}",
             end="\n" if final else "",
             file=self.stream,
             flush=True,

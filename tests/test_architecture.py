@@ -6,12 +6,16 @@
   `rubjax._lanes` (shown by making the loop's compiled program raise before
   anything is compiled, so the check costs no compilation), and no other
   module runs a `lax.while_loop` but the two single-problem loops documented
-  there (`dopri_solve`'s steps of one ODE, the lanes' Newton).
+  there (`dopri_solve`'s steps of one ODE, the lanes' Newton);
+* importing rubjax and its command line starts no JAX backend, so the
+  command line can still make every core a device (`use_all_cores`).
 """
 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -140,3 +144,18 @@ def _entry_points():
 def test_every_batched_entry_point_reaches_the_lane_loop(lane_loop_raises, name):
     with pytest.raises(Reached):
         _entry_points()[name]()
+
+
+def test_importing_rubjax_starts_no_jax_backend():
+    """A JAX computation at import (e.g. `jnp.asarray` in a default argument)
+    would fix the device count at one before `rubjax` asks for one per core:
+    every command would then run on a single core."""
+    code = (
+        "import jax._src.xla_bridge as xb\n"
+        "import rubjax, rubjax.cli._main\n"
+        "from rubjax.cli import _main\n"
+        "_main.build_parser()\n"
+        "assert not xb._backends, 'a JAX backend started at import'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]

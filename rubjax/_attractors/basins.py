@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import jax
@@ -51,6 +50,7 @@ from .._recorder.periods import Periods
 from .._results import check_shapes, load_result, save_result
 from .._status import Status
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from .._sweep import SEGMENT_TRIES, Progress
 from .._vector_field import make_model, model_params, point_coefficients
 from .shooting import STABILITY_CODES, newton_shoot, sorted_eigvals, stability_code
 
@@ -68,12 +68,13 @@ _KEPT = ("lag_diff", "last", "amplitude", "status", "final")
 
 
 def _run_starts(
-    model, c, U, n_steps: int, n_rev: int, n_keep: int, max_period, on_chunk
+    model, c, U, n_steps: int, n_rev: int, n_keep: int, max_period, progress
 ):
     """Every start of `U` (B, n_state) on the lane engine, chunk by chunk.
 
     Returns the `Periods` recorder's outputs and each start's `status` and
-    `final` state, in start order (NumPy).
+    `final` state, in start order (NumPy). `progress` (a `rubjax._sweep.
+    Progress` over B starts) is updated between the engine's segments.
     """
     B = U.shape[0]
     parts = FixedStep().lane_parts(model)
@@ -84,6 +85,10 @@ def _run_starts(
         coeffs = jax.tree_util.tree_map(
             lambda a, n=hi - lo: np.broadcast_to(np.asarray(a, float), (n,)), c
         )
+
+        def on_segment(done, n, iterations, expected, lo=lo):
+            progress.update(lo + done, lo + n * min(iterations / expected, 1.0))
+
         r = parts.run(
             coeffs,
             n_steps=n_steps,
@@ -91,10 +96,12 @@ def _run_starts(
             n_keep=n_keep,
             recorders=(recorder,),
             y0=U[lo:hi],
+            segment_tries=SEGMENT_TRIES,
+            on_segment=on_segment,
         )
         for k in _KEPT:
             out.setdefault(k, []).append(r[k])
-        on_chunk(hi, B)
+    progress.update(B, B, final=True)
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -382,7 +389,8 @@ def basins(
             Newton shooting (default True).
         reference: an earlier result whose labels to keep (same s and model);
             None (default) for canonical labels.
-        progress: print a line per chunk of starts to stderr (default False).
+        progress: show the starts done, the time elapsed and an estimate of
+            the time left on stderr (default False).
 
     Returns:
         A `BasinResult`: `labels` (N, N), the attractor table (`periods`,
@@ -398,11 +406,9 @@ def basins(
     c = point_coefficients(mdl, params, np.asarray([float(s)]))
     c = jax.tree_util.tree_map(lambda a: a[0], c)
 
-    def on_chunk(done, total):
-        if progress:
-            print(f"basins: {done}/{total} starts", file=sys.stderr, flush=True)
-
-    runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, on_chunk)
+    shown = Progress(U.shape[0], label="basins", enabled=progress, unit="starts")
+    shown.total_work = U.shape[0]
+    runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, shown)
     labels, table = _classify(runs, n_keep, tol, reference)
     fractions = np.array([np.mean(labels == i) for i in range(len(table))], float)
     periods, points, modulus, stable = _attractors(

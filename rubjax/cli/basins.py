@@ -35,6 +35,7 @@ def _compute(args, params, model):
         params,
         args.s,
         model=model,
+        progress=not args.quiet,
         **common.api_kwargs(
             args, "x0", "y0", "grid", "n_rev", "n_keep", "tol", "max_period"
         ),
@@ -78,6 +79,7 @@ def _options(p) -> None:
     )
     common.add_max_period_option(p, DEFAULTS)
     common.add_physics_options(p, DEFAULTS, contact_help=common.ATTRACTOR_CONTACT)
+    common.add_quiet_option(p)
 
 
 #: adds the `basins` subcommand
