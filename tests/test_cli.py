@@ -316,7 +316,7 @@ def test_attractor_commands_say_which_contact_law_and_why():
     for name in ("analyse", "basins", "branches"):
         text = found[name].help
         assert text.startswith("default switched: the paper's law"), name
-        assert "periodic_orbit" in text and "smooth" in text, name
+        assert "cut at the switch" in text and "smooth" in text, name
     assert found["simulate"].help == "default switched"
 
 

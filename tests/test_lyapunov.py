@@ -135,15 +135,25 @@ def test_chaotic_point_positive_and_stable(rotor_runs):
     short, long = rotor_runs
     lam_125, lam_250 = short.exponents[1], long
     assert lam_125 > 10.0 and lam_250 > 10.0
-    # A chaotic average over 125 or 250 revolutions fluctuates by a few per
-    # cent between lengths (docs/chaos.md); 15 % bounds it.
-    assert abs(lam_250 / lam_125 - 1) < 0.15
+    # A finite-time average over a chaotic orbit is itself a random number:
+    # over 24 starts 1e-9 m apart it came out 54 +- 18 /s over 125 kept
+    # revolutions and 52 +- 8 over 500 (docs/chaos.md). The two lengths here
+    # agree within twice that spread.
+    assert abs(lam_250 / lam_125 - 1) < 0.66
 
 
 def test_samples_are_simulates(table1, rotor_runs):
-    """The run behind the exponent is simulate's run (same fixed-step arithmetic)."""
+    """The run behind the exponent is simulate's run with the same steps (fixed,
+    cut at the contact switch)."""
     short, _ = rotor_runs
-    sol = rubjax.simulate(table1, S_PERIODIC, model="lateral", n_rev=500, n_keep=125)
+    sol = rubjax.simulate(
+        table1,
+        S_PERIODIC,
+        model="lateral",
+        n_rev=500,
+        n_keep=125,
+        method=rubjax.FixedStep(events=True),
+    )
     np.testing.assert_allclose(short.samples[0], np.asarray(sol.state), atol=1e-15)
 
 

@@ -135,13 +135,22 @@ def test_orbit_from_a_solution(switched_orbit):
 
 
 def test_smooth_multipliers_converge_to_switched(switched_orbit):
+    """Two implementations of the contact force on the same discrete map: the
+    smooth law's steps, like the plain fixed-step map's, straddle the kink (a
+    width of 1e-9 m is far below one step's travel), so its limit as the width
+    shrinks is the switched law without events, step for step."""
     p, _, sw = switched_orbit
-    ref = np.sort_complex(sw.multipliers())
+    plain = periodic_orbit(
+        p, 1.4, contact="switched", period=1, y0=sw.state, record=False,
+        events=False, check_steps=False,
+    )  # fmt: skip
+    ref = np.sort_complex(plain.multipliers())
     err = []
     for w in (1e-9, 1e-10, 1e-11):
         po = periodic_orbit(
-            p, 1.4, contact=rj.Smooth(width=w), period=1, y0=sw.state, record=False
-        )
+            p, 1.4, contact=rj.Smooth(width=w), period=1, y0=sw.state,
+            record=False, check_steps=False,
+        )  # fmt: skip
         err.append(np.max(np.abs(np.sort_complex(po.multipliers()) - ref)))
     # measured 1.0e-6, 1.0e-7, 1.0e-8: first order in the width
     assert err[2] < 1e-6

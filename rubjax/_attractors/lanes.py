@@ -45,23 +45,47 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from .._stepper import RK4, SolverStepper, Tangent, TangentState
+from .._stepper import RK4, SolverStepper, Switching, Tangent, TangentState
 from .._stepping import fixed_steps
 
 __all__ = [
     "NEWTON",
+    "PLAIN_STEPPER",
+    "STEPPER",
     "LaneOrbits",
     "NewtonSettings",
     "lane_steps",
     "lane_warmup",
     "shoot_lanes",
+    "shooting_stepper",
 ]
 
-#: RK4 with tangents in (state, coefficients) riding along
-_STEPPER = SolverStepper(RK4())
+#: the shooting's steps: RK4 (the same straight-line solver as `simulate`'s:
+#: no stage loop, so forward mode for Newton's Jacobians and reverse mode for
+#: `jax.grad` alike), its steps cut at the contact switch so that the
+#: monodromy converges at RK4's order (`rubjax._stepper.switching`), as
+#: `FixedStep(events=True)` runs do
+STEPPER = Switching(SolverStepper(RK4()))
+
+#: the plain fixed-step map of `FixedStep()`: steps straddle the switch
+PLAIN_STEPPER = SolverStepper(RK4())
 
 
-def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=None):
+def shooting_stepper(events: bool):
+    """`STEPPER` (steps cut at the switch) or `PLAIN_STEPPER`."""
+    return STEPPER if events else PLAIN_STEPPER
+
+
+def lane_steps(
+    model,
+    c,
+    y0,
+    n_steps: int,
+    n_revs: int,
+    record: bool,
+    tangents=None,
+    stepper=STEPPER,
+):
     """`n_revs` revolutions of `n_steps` fixed RK4 steps, on lanes.
 
     Args:
@@ -75,6 +99,7 @@ def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=N
             (`rubjax._stepper.Tangent`: the forward derivative of each step,
             batched over the D directions, so JAX transforms one step rather
             than the loop).
+        stepper: the steps (`STEPPER`, or `PLAIN_STEPPER`).
 
     Returns:
         `(y, dy, ys, dys)`: the final state (n_state, lanes) and its tangents
@@ -83,16 +108,16 @@ def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=N
         n_state, lanes). Entries that were not asked for are None.
     """
     if tangents is None:
-        y, _, _, every = fixed_steps(model, _STEPPER, c, y0, n_steps, n_revs, record)
+        y, _, _, every = fixed_steps(model, stepper, c, y0, n_steps, n_revs, record)
         return y, None, None if every is None else every[0], None
     dy0, dc = tangents
-    stepper = Tangent(_STEPPER, spectrum=True)
     h = model.period(c) / n_steps
-    inner = _STEPPER.init(model, c, jnp.zeros_like(h), h, y0)
+    inner = stepper.init(model, c, jnp.zeros_like(h), h, y0)
     state = TangentState(inner, jnp.moveaxis(dy0, 0, 1), dc)
     y, state, _, every = fixed_steps(
-        model, stepper, c, y0, n_steps, n_revs, record, state=state
-    )
+        model, Tangent(stepper, spectrum=True), c, y0, n_steps, n_revs, record,
+        state=state,
+    )  # fmt: skip
     dy = jnp.moveaxis(state.V, 1, 0)
     if not record:
         return y, dy, None, None
@@ -101,14 +126,14 @@ def lane_steps(model, c, y0, n_steps: int, n_revs: int, record: bool, tangents=N
 
 
 @eqx.filter_jit
-def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
+def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int, stepper=STEPPER):
     """`n_warm` revolutions from `y0`, then `n_tail` more keeping their ends.
 
     Returns the final state (n_state, lanes) and the tail's revolution-end
     states (n_tail, n_state, lanes).
     """
-    y, _, _, _ = fixed_steps(model, _STEPPER, c, y0, n_steps, n_warm)
-    y, _, ends, _ = fixed_steps(model, _STEPPER, c, y, n_steps, n_tail)
+    y, _, _, _ = fixed_steps(model, stepper, c, y0, n_steps, n_warm)
+    y, _, ends, _ = fixed_steps(model, stepper, c, y, n_steps, n_tail)
     return y, ends
 
 
@@ -229,6 +254,7 @@ def shoot_lanes(
     n_steps: int,
     k: int,
     newton: NewtonSettings = NEWTON,
+    stepper=STEPPER,
 ) -> LaneOrbits:
     """Period-k orbits on lanes by Newton shooting, with parameter sensitivities.
 
@@ -240,6 +266,8 @@ def shoot_lanes(
         u_guess: Newton's warm start, (n_state, lanes), SI.
         n_steps: fixed RK4 steps per revolution (static); k: revolutions.
         newton: Newton's settings on the scaled state (`NewtonSettings`).
+        stepper: the steps (`STEPPER`: cut at the contact switch; or
+            `PLAIN_STEPPER`).
 
     Returns:
         A `LaneOrbits`.
@@ -256,7 +284,9 @@ def shoot_lanes(
     dirs = _directions(c, c_tangents, scale, n, p)
 
     def evaluate(z):
-        _, _, orbit, d_orbit = lane_steps(model, c, z * scale, n_steps, k, True, dirs)
+        _, _, orbit, d_orbit = lane_steps(
+            model, c, z * scale, n_steps, k, True, dirs, stepper
+        )
         return orbit[-1] / scale, d_orbit[-1, :n] / scale, (orbit, d_orbit)
 
     n_total = k * n_steps

@@ -26,18 +26,19 @@ scaling; the conditioning does). Nothing here assumes a rotor: the map, the
 period, the scales and the coefficients all come from the model contract, so
 the Mathieu and Lorenz examples work as well.
 
-How the monodromy crosses the kink of the switched contact law. The shooting
-map is the composition of fixed RK4 steps, and forward AD differentiates each
-stage of each step on the branch of `max(0, r - R0)` that the stage's state is
-on (at an exact tie, `jnp.maximum` splits the derivative evenly, a set of
-measure zero). That is the exact derivative of the discrete map wherever no
-stage sits on the kink. The contact force is continuous across r = R0 (only
-its stiffness jumps), so the flow's saltation matrix is the identity and the
-flow's monodromy is the limit of these branch-wise products as the step
-shrinks: no correction term is missing, only the step at which the contact
-starts or ends is integrated with a one-sided stiffness. With the smooth law
-the multipliers converge to the switched law's as the width shrinks
-(tests/test_periodic.py measures it, docs/attractors.md quotes the numbers).
+How the monodromy crosses the contact switch. The shooting map's fixed RK4
+steps are cut where they cross r = R0 (`rubjax._stepper.Switching`), so that
+each part is taken on one smooth piece of the switched law and forward AD
+through the cut (the crossing time differentiated) gives the flow's
+derivative at the method's order; the saltation matrix is the identity since
+both sides' fields agree on the surface (tests/test_switching.py shows it).
+Without the cut (`events=False`) the step that straddles the switch is
+integrated with the stiffness of whichever side each stage lands on, and the
+multipliers converge only at first order: at s = 2.60 on the torsional
+period-2 orbit the largest is -1.36 at 56 steps a revolution against a
+converged -1.1507 (-1.1507 with the cut). Every orbit's multipliers are
+checked against a re-solve at twice the steps (`rubjax._attractors.
+convergence`), and a change above `STEP_TOL` warns.
 """
 
 from __future__ import annotations
@@ -54,12 +55,12 @@ from jaxtyping import Array, Bool, Float, Int
 from .._checks import check_int, check_real
 from .._params import Params
 from .._solve import Solution
-from .._stepper.rk4 import RK4
-from .._stepper.solver import SolverStepper
 from .._stepping import fixed_steps
 from .._steps import resolve_steps
 from .._vector_field import make_model, model_params
-from .lanes import NEWTON, NewtonSettings, shoot_lanes
+from .convergence import StepCheck, sorted_eigvals
+from .convergence import check_steps as _check
+from .lanes import NEWTON, STEPPER, NewtonSettings, shoot_lanes, shooting_stepper
 
 __all__ = [
     "UNIT_TOL",
@@ -123,6 +124,9 @@ class PeriodicOrbit(eqx.Module):
         floquet: the Floquet multipliers (eigenvalues of the monodromy of the
             k-period map), complex (n_state,), largest modulus first; None when
             built without them.
+        step_check: the multipliers again with twice the steps per
+            revolution, and how much they moved (`StepCheck`; `.converged`
+            when below `STEP_TOL`); None when not checked.
     """
 
     state: Float[Array, " n_state"]
@@ -134,9 +138,10 @@ class PeriodicOrbit(eqx.Module):
     period: int = eqx.field(static=True)
     steps_per_rev: int = eqx.field(static=True)
     floquet: np.ndarray | None = eqx.field(default=None, static=False)
+    step_check: StepCheck | None = None
 
     def multipliers(
-        self, params=None, s=None, *, model="lateral", contact="smooth"
+        self, params=None, s=None, *, model="lateral", contact="switched"
     ) -> np.ndarray:
         """Floquet multipliers (eigenvalues of dPhi_k/du at the orbit), complex (n,).
 
@@ -149,7 +154,7 @@ class PeriodicOrbit(eqx.Module):
                 returns the stored ones (`ValueError` if there are none).
             s: speed ratio for the recomputation (None: 1.0).
             model, contact: the model and contact law of the recomputation
-                (defaults "lateral" and "smooth"; names or instances).
+                (defaults "lateral" and "switched"; names or instances).
 
         The orbit is stable when all have modulus < 1; a multiplier leaving the
         unit circle at -1 is a period doubling, at +1 a fold, as a complex pair a
@@ -181,40 +186,40 @@ class PeriodicOrbit(eqx.Module):
         return self.stability == "stable"
 
 
-#: RK4, the same straight-line solver (and arithmetic) as `simulate`'s: with no
-#: stage loop it supports forward mode (Newton's and the fit's Jacobians) and
-#: reverse mode (`jax.grad` of `make_loss`) alike.
-_STEPPER = SolverStepper(RK4())
-
-
-def _k_rev_map(model, c, u, n_steps: int, k: int, record: bool):
-    y, _, ends, every = fixed_steps(model, _STEPPER, c, u, n_steps, k, record)
+def _k_rev_map(model, c, u, n_steps: int, k: int, record: bool, stepper=STEPPER):
+    y, _, ends, every = fixed_steps(model, stepper, c, u, n_steps, k, record)
     return y, ends, None if every is None else every[0]
 
 
 @eqx.filter_jit
-def monodromy(model, c, u, n_steps: int, k: int):
-    """Jacobian of the k-revolution map at `u` (n_state, n_state), by forward AD."""
-    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False)[0])(u)
+def monodromy(model, c, u, n_steps: int, k: int, events: bool = True):
+    """Jacobian of the k-revolution map at `u` (n_state, n_state), by forward AD
+    (steps cut at the contact switch unless `events` is False)."""
+    stepper = shooting_stepper(events)
+    return jax.jacfwd(lambda v: _k_rev_map(model, c, v, n_steps, k, False, stepper)[0])(
+        u
+    )
 
 
 @eqx.filter_jit
-def _scaled_monodromy(model, c, u, n_steps: int, k: int):
+def _scaled_monodromy(model, c, u, n_steps: int, k: int, events: bool):
     scale = model.scales(c)
+    stepper = shooting_stepper(events)
     mono = jax.jacfwd(
-        lambda z: _k_rev_map(model, c, z * scale, n_steps, k, False)[0] / scale
+        lambda z: _k_rev_map(model, c, z * scale, n_steps, k, False, stepper)[0] / scale
     )(u / scale)
     return mono
 
 
-def floquet(model, c, u, n_steps: int, k: int) -> np.ndarray:
+def floquet(model, c, u, n_steps: int, k: int, events: bool = True) -> np.ndarray:
     """Floquet multipliers of the k-period map at `u`, complex (n_state,).
 
     The eigenvalues of the monodromy dPhi_k/du (forward AD of the fixed-step
-    RK4 map, on the model's scaled state), sorted by decreasing modulus.
+    RK4 map, its steps cut at the contact switch unless `events` is False, on
+    the model's scaled state), sorted by decreasing modulus.
     """
     return sorted_eigvals(
-        _scaled_monodromy(model, c, jnp.asarray(u, float), n_steps, k)
+        _scaled_monodromy(model, c, jnp.asarray(u, float), n_steps, k, events)
     )
 
 
@@ -277,12 +282,6 @@ def map_and_jacobian(model, params, s, param: str, z, p, scale, n_steps: int, k:
     return phi, jac, ends
 
 
-def sorted_eigvals(mono) -> np.ndarray:
-    """Eigenvalues of a (scaled) monodromy, largest modulus first."""
-    ev = np.linalg.eigvals(np.asarray(mono))
-    return ev[np.argsort(-np.abs(ev), kind="stable")]
-
-
 def newton_shoot(
     model,
     params,
@@ -292,6 +291,7 @@ def newton_shoot(
     k: int,
     *,
     newton: NewtonSettings = NEWTON,
+    stepper=STEPPER,
 ):
     """Concrete Newton shooting: one orbit on the lanes' Newton (`shoot_lanes`).
 
@@ -310,7 +310,7 @@ def newton_shoot(
     c = model.coefficients(params, jnp.asarray(s, dtype=float))
     c = jax.tree_util.tree_map(lambda a: jnp.reshape(a, (1,)), c)
     u = jnp.asarray(u_guess, dtype=float)[:, None]
-    shot = shoot_lanes(model, c, None, u, n_steps, k, newton)
+    shot = shoot_lanes(model, c, None, u, n_steps, k, newton, stepper)
     return (
         np.asarray(shot.state[:, 0]),
         np.asarray(shot.samples[..., 0]),
@@ -378,15 +378,15 @@ def periodic_core(
 
 
 @eqx.filter_jit
-def warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int):
+def warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int, stepper=STEPPER):
     """Run `n_warm` periods from `y0`, then `n_tail` more, keeping their ends.
 
     Returns the final state (n_state,) and the tail's period-end states
     (n_tail, n_state): a transient before Newton, and samples to read a
     period from.
     """
-    y, _, _, _ = fixed_steps(model, _STEPPER, c, y0, n_steps, n_warm)
-    y, _, ends, _ = fixed_steps(model, _STEPPER, c, y, n_steps, n_tail)
+    y, _, _, _ = fixed_steps(model, stepper, c, y0, n_steps, n_warm)
+    y, _, ends, _ = fixed_steps(model, stepper, c, y, n_steps, n_tail)
     return y, ends
 
 
@@ -421,7 +421,7 @@ def periodic_orbit(
     s=1.0,
     *,
     model="lateral",
-    contact="smooth",
+    contact="switched",
     equations: str = "printed",
     period: int | None = None,
     y0=None,
@@ -435,6 +435,8 @@ def periodic_orbit(
     multipliers: bool = True,
     record: bool = True,
     throw: bool = True,
+    events: bool = True,
+    check_steps: bool = True,
 ) -> PeriodicOrbit:
     """A period-k orbit by Newton shooting, with its Floquet multipliers.
 
@@ -446,9 +448,11 @@ def periodic_orbit(
             is the model's default (Table 1 `Params` for the rotor).
         s: speed ratio, dimensionless, >= 0 (default 1.0; models without one,
             like Mathieu, ignore it).
-        model, contact, equations: as in `simulate` (lateral, smooth by default:
-            the smooth law makes the k-revolution map differentiable; the
-            switched law works too, see the module docstring).
+        model, contact, equations: as in `simulate` (defaults "lateral",
+            "switched", "printed"). With the switched law the steps are cut
+            at the switch (`events`); the smooth law's ramp (5 nm by default)
+            is far shorter than a step, so its multipliers converge only at
+            first order until the steps resolve it (`step_check` shows it).
         period: k in forcing periods; None detects it from the warm-up run (or
             from the samples of a `Solution` passed as `y0`). Default None.
         y0: the start: None (a run of `n_warmup` periods from rest), a state
@@ -470,6 +474,14 @@ def periodic_orbit(
             default True.
         throw: raise `ShootingError` if Newton fails (else check `converged`);
             default True.
+        events: cut the steps where the orbit crosses the contact switch
+            (default True), so that the multipliers converge at RK4's order;
+            False gives the plain fixed-step map of `FixedStep()` (steps
+            straddle the switch: first order).
+        check_steps: also compute the multipliers with twice the steps per
+            revolution (the orbit re-solved there) and report the change in
+            `orbit.step_check`, warning (`StepConvergenceWarning`) when it
+            exceeds `STEP_TOL` (default True; only with `multipliers`).
 
     Returns:
         A `PeriodicOrbit`; `.multipliers()`, `.moduli`, `.stability`, `.stable`
@@ -486,10 +498,13 @@ def periodic_orbit(
     n_steps = resolve_steps(mdl, params, s, steps_per_rev, steps_per_period)
     c = mdl.coefficients(params, jnp.asarray(s, dtype=float))
     where = f"s={float(s):g}"
-    y0, k = _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where)
+    stepper = shooting_stepper(events)
+    y0, k = _newton_start(
+        mdl, c, y0, period, n_steps, n_warmup, max_period, where, stepper
+    )
     newton = NewtonSettings(rtol=rtol, atol=atol, max_steps=max_steps)
     u, ends, mono, res, nst, ok = newton_shoot(
-        mdl, params, s, y0, n_steps, k, newton=newton
+        mdl, params, s, y0, n_steps, k, newton=newton, stepper=stepper
     )
     if throw and not ok:
         raise ShootingError(
@@ -497,8 +512,14 @@ def periodic_orbit(
             f"converge ({nst} steps, residual {res:.2e} of the state "
             "scale): use a longer warm-up or another period"
         )
-    orbit = _record_jit(mdl, c, jnp.asarray(u), n_steps, k) if record else None
+    orbit = _record_jit(mdl, c, jnp.asarray(u), n_steps, k, stepper) if record else None
     mult = sorted_eigvals(mono) if multipliers else None
+    checked = None
+    if mult is not None and check_steps and ok:
+        checked = _check(
+            mdl, c, jnp.asarray(u), n_steps, k, mult,
+            where=f"of the orbit at {where}", stepper=stepper,
+        )  # fmt: skip
     return PeriodicOrbit(
         jnp.asarray(u),
         jnp.asarray(ends),
@@ -509,10 +530,11 @@ def periodic_orbit(
         k,
         n_steps,
         mult,
+        checked,
     )
 
 
-def _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where):
+def _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where, stepper):
     """Newton's guess (n_state,) and the period k, from what `periodic_orbit` got.
 
     A `Solution` gives its last sample (and its samples' period when `period`
@@ -538,7 +560,9 @@ def _newton_start(mdl, c, y0, period, n_steps, n_warmup, max_period, where):
     elif y0 is None or period is None:
         start = jnp.zeros(mdl.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
         warm = n_warmup if y0 is None else 0
-        y0, ends = warmup(mdl, c, start, n_steps, warm, max(16, 2 * max_period))
+        y0, ends = warmup(
+            mdl, c, start, n_steps, warm, max(16, 2 * max_period), stepper
+        )
         if period is None:
             period = _period_of(
                 np.asarray(ends),
@@ -566,5 +590,5 @@ def _period_of(samples, max_period: int, failure: str) -> int:
 
 
 @eqx.filter_jit
-def _record_jit(model, c, u, n_steps: int, k: int):
-    return _k_rev_map(model, c, u, n_steps, k, True)[2]
+def _record_jit(model, c, u, n_steps: int, k: int, stepper=STEPPER):
+    return _k_rev_map(model, c, u, n_steps, k, True, stepper)[2]

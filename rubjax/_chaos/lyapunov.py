@@ -55,6 +55,7 @@ from .._recorder.samples import Samples
 from .._schedule import lane_count
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
+from .._stepper.switching import Switching
 from .._stepper.tangent import Tangent
 from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
 from .._vector_field import make_model, model_params, point_coefficients
@@ -146,7 +147,9 @@ def lyapunov_points(
     """
     lanes = check_int("lanes", lanes, minimum=1)
     check_choice("estimator", estimator, ESTIMATORS)
-    stepper = Tangent(SolverStepper(RK4() if solver is None else solver), spectrum)
+    # Steps cut at the contact switch: tangents converge at the solver's order.
+    inner = Switching(SolverStepper(RK4() if solver is None else solver))
+    stepper = Tangent(inner, spectrum)
     n_steps = np.asarray(n_steps, dtype=np.int64).ravel()
     P = n_steps.size
     coeffs = _broadcast(coeffs, P)

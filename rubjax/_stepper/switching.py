@@ -12,14 +12,15 @@ there: from t to t + tau on the first side, from t + tau to t + h on the
 other. A step still ends at t + h, so fixed steps keep their grid and samples
 their instants.
 
-Locating the crossing. tau solves g(step(y, tau)) = 0, with g the model's
-switching function and `step` the wrapped stepper on the first side: the
-crossing of the discrete map itself, not of an interpolant. A secant guess
-from the step's ends, then Newton iterations (d/dtau by forward AD) with no
-derivative carried, then one last Newton update with it, so that forward AD
-through the located tau gives the implicit-function derivative
-dtau = -dg / (dg/dtau) at the root: the derivative of the crossing time that
-the flow's derivative through the surface needs.
+Locating the crossing. On the first part's cubic Hermite interpolant (the
+step's two ends and the first side's field at them): a secant guess from the
+values of g at the ends, then Newton iterations on the cubic, all of them
+differentiated, so that forward AD through the located cut gives the
+derivative of the crossing time, dtau = -dg / (dg/dtau) at the root, to the
+interpolant's accuracy (O(h^4), above the order of RK4's local error). The
+interpolant only places the cut: with fixed steps the part up to the cut is
+then a real step of the wrapped stepper, and the rest a second one from there
+on the other side's field.
 
 Saltation. Across the surface the flow's derivative is multiplied by
 S = I + (f+ - f-) grad g^T / (grad g . f-). For the rotor both sides' fields
@@ -135,10 +136,16 @@ class Switching(AbstractStepper):
         return y1, err, SwitchState(inner, side, jnp.ones_like(g1))
 
     def _split(self, model, c, t, h, y, state, y1, g1, inner1):
-        """The step in two parts, at the located crossing."""
+        """The step in two parts, at the located crossing.
+
+        Each part is a step of the wrapped stepper (the interpolant only
+        places the cut), so the state at the crossing has the stepper's own
+        local error rather than the interpolant's.
+        """
         first = model.on_side(state.side)
-        theta, yc = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
+        theta, _ = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
         tau = theta * h
+        yc, _, _ = self.stepper.step(first, c, t, tau, y, state.inner)
         other = model.on_side(~state.side)
         inner = self.stepper.init(other, c, t + tau, h - tau, yc)
         return self.stepper.step(other, c, t + tau, h - tau, yc, inner)

@@ -248,8 +248,9 @@ def add_param_options(
 #: why the attractor commands (analyse, basins, branches) integrate the
 #: switched law unless told otherwise, for their --contact help
 ATTRACTOR_CONTACT = (
-    "the paper's law, which the branch tool follows; rubjax.periodic_orbit "
-    "alone defaults to smooth, whose shooting map is differentiable"
+    "the paper's law, with the shooting's steps cut at the switch so that "
+    "multipliers converge at RK4's order; the smooth law's narrow ramp is "
+    "not resolved by the steps"
 )
 
 
