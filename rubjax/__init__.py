@@ -21,6 +21,8 @@ from ._runtime import use_compilation_cache as _use_compilation_cache  # noqa: E
 if not jax.config.jax_compilation_cache_dir:
     _use_compilation_cache()
 from ._attractors.basins import BasinResult, basins  # noqa: E402
+from ._attractors.bifset import BifSet, bifset  # noqa: E402
+from ._attractors.classmap import ClassMap, class_map  # noqa: E402
 from ._attractors.continuation import BranchResult, continuation  # noqa: E402
 from ._attractors.shooting import (  # noqa: E402
     PeriodicOrbit,
@@ -91,7 +93,9 @@ __all__ = [
     "Adaptive",
     "AdaptiveStep",
     "BasinResult",
+    "BifSet",
     "BranchResult",
+    "ClassMap",
     "Classic",
     "Classification",
     "Coefficients",
@@ -115,6 +119,8 @@ __all__ = [
     "Torsional",
     "WaterfallResult",
     "basins",
+    "bifset",
+    "class_map",
     "classify",
     "continuation",
     "design",

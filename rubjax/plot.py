@@ -5,7 +5,7 @@ it, and sets nothing globally. Displacements are passed in metres (SI, as
 every rubjax result holds them) and drawn in µm. Without an `ax`,
 `bifurcation` and `orbit` open a new pyplot figure (6 x 4 in); the chaos,
 spectra and attractor plots (`lyapunov`, `waterfall`, `runup`, `basins`,
-`branches`) make a new `matplotlib.figure.Figure` (never pyplot's global
+`branches`, `bifset`) make a new `matplotlib.figure.Figure` (never pyplot's global
 state). Grid points whose runs failed (a status other than `Status.OK`) are
 left out of the data and marked along the bottom axis with red crosses, so a
 gap in a diagram is never mistaken for a quiet speed.
@@ -21,6 +21,7 @@ __all__ = [
     "CLASS_COLORS",
     "LABELS",
     "basins",
+    "bifset",
     "bifurcation",
     "branches",
     "lyapunov",
@@ -440,4 +441,4 @@ def runup(results, *, component="y", axes=None, labels=None, title=None):
 
 
 # Attractor plots live in their own module; they are part of this namespace.
-from ._attractors.plot import basins, branches  # noqa: E402
+from ._attractors.plot import basins, bifset, branches  # noqa: E402

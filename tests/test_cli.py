@@ -38,6 +38,7 @@ SUBCOMMANDS = {
     "design",
     "analyse",
     "branches",
+    "bifset",
     "basins",
     "waterfall",
     "runup",

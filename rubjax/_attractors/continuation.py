@@ -24,13 +24,20 @@ curve of such points in (u, p):
   passes +1 (a fold, or a branch point), det(F_z + 2 I) = prod(m_i + 1)
   where one passes -1 (a period doubling); a change in the number of complex
   multipliers outside the unit circle marks a Neimark-Sacker point, whose
-  test function is |m| - 1 of the complex pair nearest the circle; a sign
-  change of the tangent's parameter component (a turning point) is a fold
-  too, even where the switched law's Jacobian jumps so that no multiplier
-  sits at +1 there. Each sign
+  test function is |m| - 1 of the complex pair nearest the circle; a
+  change in the number of crossings of the contact switch per period marks a
+  grazing, whose test function is the switching function at the orbit's
+  extremum nearest zero (`rubjax._attractors.grazing`). A turning point of
+  the branch (the tangent's parameter component changes sign) is a fold only
+  if a multiplier sits at +1 there; one without (a non-smooth fold, where an
+  orbit grazes) is reported with the grazing it belongs to. Each sign
   change is located by the Illinois (regula falsi) method on the arclength
   between the two points, every trial point corrected back onto the branch,
   to |delta p| < `locate_tol` (relative to p_scale);
+* step check: at every located bifurcation the orbit is re-solved at twice
+  the steps per revolution (`rubjax._attractors.convergence`); the change of
+  the critical multiplier and the parameter shift it implies (that change
+  over the multiplier's slope along the branch) are saved with the point;
 * branch switching: at a period doubling the period-2k branch starts from the
   doubling point along the eigenvector of the multiplier -1 (a step
   `switch_step` in the scaled state), and is continued in turn.
@@ -55,7 +62,9 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._results import check_shapes, load_result, save_result
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
-from .._vector_field import make_model, model_params
+from .._vector_field import AbstractSwitchedModel, make_model, model_params
+from .convergence import check_steps
+from .grazing import contact_profile
 from .shooting import (
     STABLE,
     UNIT_TOL,
@@ -70,7 +79,7 @@ from .shooting import (
 
 __all__ = ["BIFURCATION_TYPES", "BranchResult", "continuation"]
 
-BIFURCATION_TYPES = ("fold", "period-doubling", "neimark-sacker")
+BIFURCATION_TYPES = ("fold", "period-doubling", "neimark-sacker", "grazing")
 
 #: a branch ends where its scaled state exceeds this (10 mm for the rotor)
 MAX_NORM = 1e4
@@ -107,9 +116,21 @@ class BranchResult:
         bif_state: (m, n_state) the orbit's state there.
         bif_multiplier: (m,) complex, the critical multiplier there.
         bif_smooth: (m,) bool: the critical multiplier is within
-            `CRITICAL_TOL` of +1, -1 or the unit circle. False marks a turning
-            point of the branch where the switched law's Jacobian jumps (a
-            non-smooth fold: the fixed-step map is only piecewise smooth).
+            `CRITICAL_TOL` of +1, -1 or the unit circle (False for a
+            grazing, which is not a multiplier crossing).
+        crossings: (n,) int, crossings of the contact switch per period of
+            each point's orbit (0 for a model that does not switch).
+        bif_crossings: (m, 2) int, the crossings per period on either side of
+            each bifurcation (before, after, in the order traced).
+        bif_detail: (m,) str, what happens there: for a grazing, the
+            crossings and the stability on either side ("0->2 crossings,
+            stable->stable"; "the branch turns" when it is also a non-smooth
+            fold); the stability change otherwise.
+        bif_step_change: (m,) float, how much the critical multiplier moved
+            when the orbit was re-solved at twice the steps (the step check).
+        bif_param_shift: (m,) float, the parameter shift that change implies
+            (the change over the multiplier's slope along the branch; NaN for
+            a grazing, located from the orbit itself).
         state_names: names of the state components.
         meta: parameters, model, method, protocol (JSON-ready dict).
     """
@@ -130,8 +151,24 @@ class BranchResult:
     state_names: tuple[str, ...]
     meta: dict
     bif_smooth: np.ndarray | None = None
+    crossings: np.ndarray | None = None
+    bif_crossings: np.ndarray | None = None
+    bif_detail: np.ndarray | None = None
+    bif_step_change: np.ndarray | None = None
+    bif_param_shift: np.ndarray | None = None
 
     def __post_init__(self):
+        m, n = len(self.bif_param), len(self.values)
+        defaults = {
+            "crossings": np.zeros(n, np.int64),
+            "bif_crossings": np.zeros((m, 2), np.int64),
+            "bif_detail": np.full(m, "", dtype="U64"),
+            "bif_step_change": np.full(m, np.nan),
+            "bif_param_shift": np.full(m, np.nan),
+        }
+        for name, value in defaults.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
         if self.bif_smooth is None:
             smooth = np.array(
                 [
@@ -165,11 +202,12 @@ class BranchResult:
 
         Returns:
             `values`, `state`, `points`, `multipliers`, `stability` and
-            `period` restricted to that branch's n_b points (leading axis
-            n_b; other axes as in the attributes).
+            `period`, `crossings` restricted to that branch's n_b points
+            (leading axis n_b; other axes as in the attributes).
         """
         m = self.branch == branch
         return {
+            "crossings": self.crossings[m],
             "values": self.values[m],
             "state": self.state[m],
             "points": self.points[m],
@@ -196,7 +234,9 @@ class BranchResult:
 
         Returns:
             One dict per bifurcation (m in all): `type`, `param` (the
-            parameter value), `branch`, `multiplier` ([re, im]) and `smooth`.
+            parameter value), `branch`, `multiplier` ([re, im]), `smooth`,
+            `crossings` ([before, after]), `detail`, `step_change` and
+            `param_shift` (NaN as None).
         """
         return [
             {
@@ -205,13 +245,21 @@ class BranchResult:
                 "branch": int(b),
                 "multiplier": [float(m.real), float(m.imag)],
                 "smooth": bool(sm),
+                "crossings": [int(x) for x in cr],
+                "detail": str(d),
+                "step_change": _finite_or_none(ch),
+                "param_shift": _finite_or_none(sh),
             }
-            for t, p, b, m, sm in zip(
+            for t, p, b, m, sm, cr, d, ch, sh in zip(
                 self.bif_type,
                 self.bif_param,
                 self.bif_branch,
                 self.bif_multiplier,
                 self.bif_smooth,
+                self.bif_crossings,
+                self.bif_detail,
+                self.bif_step_change,
+                self.bif_param_shift,
                 strict=True,
             )
         ]
@@ -243,6 +291,11 @@ class BranchResult:
             "bif_multiplier_re": self.bif_multiplier.real.copy(),
             "bif_multiplier_im": self.bif_multiplier.imag.copy(),
             "bif_smooth": np.asarray(self.bif_smooth, dtype=bool),
+            "crossings": self.crossings.astype(np.int64),
+            "bif_crossings": self.bif_crossings.astype(np.int64).reshape(-1, 2),
+            "bif_detail": np.asarray(self.bif_detail, dtype="U64"),
+            "bif_step_change": self.bif_step_change.astype(float),
+            "bif_param_shift": self.bif_param_shift.astype(float),
         }
 
     def save(self, path) -> Path:
@@ -287,10 +340,26 @@ class BranchResult:
             state_names=names,
             meta=meta,
             bif_smooth=arrays.get("bif_smooth"),
+            **{name: arrays.get(name) for name in _OPTIONAL_ARRAYS},
         )
 
 
-#: the arrays every branches file holds (`bif_smooth` is optional)
+def _finite_or_none(x):
+    return float(x) if np.isfinite(x) else None
+
+
+#: arrays of newer files; a file without them loads with their defaults
+_OPTIONAL_ARRAYS = (
+    "crossings",
+    "bif_crossings",
+    "bif_detail",
+    "bif_step_change",
+    "bif_param_shift",
+)
+
+
+#: the arrays every branches file holds (`bif_smooth` and `_OPTIONAL_ARRAYS`
+#: are optional)
 _FILE_ARRAYS = (
     "values",
     "state",
@@ -330,6 +399,14 @@ def _check_file_shapes(where: str, arrays: dict, ns: int) -> None:
     m = (arrays["bif_param"].shape[0],)
     keys = ("bif_type", "bif_branch", "bif_multiplier_re", "bif_multiplier_im")
     check_shapes(where, arrays, dict.fromkeys(keys, m))
+    optional = {
+        "crossings": (n,),
+        "bif_crossings": (m[0], 2),
+        "bif_detail": m,
+        "bif_step_change": m,
+        "bif_param_shift": m,
+    }
+    check_shapes(where, arrays, {k: v for k, v in optional.items() if k in arrays})
 
 
 # ---------------------------------------------------------------------------
@@ -343,6 +420,21 @@ class _Point:
     mono: np.ndarray  # (n, n) scaled monodromy
     ends: np.ndarray  # (k, n) SI
     mult: np.ndarray  # (n,) complex
+    crossings: int = 0  # crossings of the contact switch per period
+    graze: float = math.nan  # g at the orbit's extremum nearest zero, m
+
+
+@dataclasses.dataclass
+class _Bif:
+    """A located bifurcation, between the branch points `before` and `after`."""
+
+    kind: str
+    branch: int
+    prob: _Problem
+    pt: _Point
+    before: _Point
+    after: _Point
+    detail: str = ""
 
 
 class _Problem:
@@ -354,9 +446,10 @@ class _Problem:
         self.p_scale, self.scale, self.n_steps, self.k = p_scale, scale, n_steps, k
         self.n = int(scale.shape[0])
         self.tol, self.tol_p = tol, tol_p
+        self.switches = isinstance(model, AbstractSwitchedModel) and model.switches()
 
-    def eval(self, X):
-        phi, jac, ends = map_and_jacobian(
+    def _args(self, X):
+        return (
             self.model,
             self.params,
             self.s,
@@ -367,6 +460,16 @@ class _Problem:
             self.n_steps,
             self.k,
         )
+
+    def contact(self, X) -> tuple[int, float]:
+        """(crossings per period, graze value) of the orbit at X."""
+        if not self.switches:
+            return 0, math.nan
+        crossings, graze = contact_profile(*self._args(X))
+        return int(crossings), float(graze)
+
+    def eval(self, X):
+        phi, jac, ends = map_and_jacobian(*self._args(X))
         jac = np.array(jac)
         jac[:, -1] *= self.p_scale
         F = np.asarray(phi) - X[:-1]
@@ -401,7 +504,7 @@ class _Problem:
         t /= np.linalg.norm(t)
         if t @ t_ref < 0:
             t = -t
-        return _Point(X, t, mono, ends, sorted_eigvals(mono))
+        return _Point(X, t, mono, ends, sorted_eigvals(mono), *self.contact(X))
 
     def state(self, X):
         return np.asarray(X[:-1] * self.scale)
@@ -429,6 +532,7 @@ def _tests(pt: _Point) -> dict[str, float]:
         "fold": float(np.linalg.det(pt.mono - eye)),
         "period-doubling": float(np.linalg.det(pt.mono + eye)),
         "neimark-sacker": ns,
+        "grazing": pt.graze,
         "turn": float(pt.t[-1]),
     }
 
@@ -443,6 +547,8 @@ def _ns_test(mult) -> float:
 
 
 def _changed(kind, a: _Point, b: _Point, ta, tb) -> bool:
+    if kind == "grazing":
+        return a.crossings != b.crossings and np.isfinite(ta) and np.isfinite(tb)
     if kind == "neimark-sacker":
         oa, ca = _complex_outside(a.mult)
         ob, cb = _complex_outside(b.mult)
@@ -452,6 +558,8 @@ def _changed(kind, a: _Point, b: _Point, ta, tb) -> bool:
 
 
 def _critical(kind, mult):
+    if kind == "grazing":
+        return mult[0]  # the largest: whose stability the grazing may change
     if kind in ("fold", "turn"):
         return mult[np.argmin(np.abs(mult - 1.0))]
     if kind == "period-doubling":
@@ -506,7 +614,7 @@ def _locate(prob: _Problem, kind: str, a: _Point, ds: float, fa: float, fb: floa
         f = _tests(pt)[kind]
         best = pt
         far = abs(_critical(kind, pt.mult) - _target(kind, pt.mult)) > 0.05
-        if kind != "turn" and it >= 5 and far:
+        if kind not in ("turn", "grazing") and it >= 5 and far:
             return pt  # converging on a jump of the test function, not a zero
         if not np.isfinite(f) or f == 0.0:
             return pt
@@ -525,15 +633,31 @@ def _locate(prob: _Problem, kind: str, a: _Point, ds: float, fa: float, fb: floa
     return best
 
 
+def _stability_change(a: _Point, b: _Point) -> str:
+    names = {1: "stable", 0: "neutral", -1: "unstable"}
+    sa, sb = stability_code(a.mult), stability_code(b.mult)
+    return f"{names[sa]}->{names[sb]}"
+
+
+def _grazing_detail(a: _Point, b: _Point, turns: bool) -> str:
+    """Crossings and stability on either side; whether the branch turns."""
+    ma, mb = a.mult[0], b.mult[0]
+    text = f"{a.crossings}->{b.crossings} crossings, {_stability_change(a, b)}"
+    if stability_code(a.mult) != stability_code(b.mult):
+        text += f" (|m| {abs(ma):.3f}->{abs(mb):.3f})"
+    return text + (", the branch turns" if turns else "")
+
+
 def _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif):
     """Locate and report every test-function sign change between two points.
 
     A turning point of the branch (the tangent's parameter component changes
-    sign) is a fold even where the switched law's Jacobian jumps, so that no
-    multiplier sits at +1 there ("fold", with its multiplier as found); it is
-    reported once if the determinant test found the same fold.
+    sign) is a fold only with a multiplier at +1 there; one without, where
+    the orbit's contact changes, is a non-smooth fold and is reported with
+    the grazing (its detail says "the branch turns"); elsewhere it counts as
+    a jump of the test function.
     """
-    fold_found = False
+    fold_found, grazing = False, None
     for kind in (*BIFURCATION_TYPES, "turn"):
         fa, fb = tests_prev[kind], tests_new[kind]
         if kind == "turn":
@@ -541,18 +665,25 @@ def _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif):
                 continue
         elif not _changed(kind, prev, new, fa, fb):
             continue
-        if kind == "neimark-sacker":
+        if kind in ("neimark-sacker", "grazing"):
             fb = fb if np.sign(fb) != np.sign(fa) else -fa
         loc = _locate(prob, kind, prev, ds, fa, fb)
         if loc is None or not cfg.lo <= prob.value(loc.X) <= cfg.hi:
             continue
-        if kind == "turn":
-            on_bif("fold", loc)
-        elif _is_crossing(kind, loc.mult):
-            on_bif(kind, loc)
+        if kind == "grazing":
+            grazing = _Bif(kind, -1, prob, loc, prev, new)
+        elif kind == "turn" and _is_crossing("fold", loc.mult):
+            on_bif(_Bif("fold", -1, prob, loc, prev, new))
+        elif kind == "turn" and grazing is not None:
+            grazing.detail = "turns"
+        elif kind != "turn" and _is_crossing(kind, loc.mult):
+            on_bif(_Bif(kind, -1, prob, loc, prev, new))
             fold_found |= kind == "fold"
         else:
-            on_bif("jump", loc)
+            on_bif(_Bif("jump", -1, prob, loc, prev, new))
+    if grazing is not None:
+        grazing.detail = _grazing_detail(prev, new, grazing.detail == "turns")
+        on_bif(grazing)
 
 
 @dataclasses.dataclass
@@ -781,10 +912,8 @@ class _Run:
     branches: list[tuple[int, _Problem, list[_Point]]] = dataclasses.field(
         default_factory=list
     )
-    #: (type, branch index, problem, point) of each located bifurcation
-    bifs: list[tuple[str, int, _Problem, _Point]] = dataclasses.field(
-        default_factory=list
-    )
+    #: each located bifurcation, in the order found
+    bifs: list[_Bif] = dataclasses.field(default_factory=list)
     #: how each branch ended (the protocol's "branch_ends")
     ends: list[dict] = dataclasses.field(default_factory=list)
     #: test-function zeros that were jumps of the switched law, not bifurcations
@@ -820,17 +949,17 @@ def _continue_branches(
 
 def _record_branch(run: _Run, prob: _Problem, first: _Point, bid: int, cfg):
     """Trace one branch into `run`; returns its period-doubling points, in order."""
-    found: list[tuple[str, _Point]] = []
-    pts, reason = _trace(prob, first, cfg, lambda kind, pt: found.append((kind, pt)))
+    found: list[_Bif] = []
+    pts, reason = _trace(prob, first, cfg, found.append)
     run.branches.append((bid, prob, pts))
     last = prob.value(pts[-1].X) if pts else None
     run.ends.append(
         {"branch": bid, "period": prob.k, "end": reason, "last_value": last}
     )
-    run.jumps += sum(kind == "jump" for kind, _ in found)
-    found = [(kind, pt) for kind, pt in found if kind != "jump"]
-    run.bifs.extend((kind, bid, prob, pt) for kind, pt in found)
-    return [pt for kind, pt in found if kind == "period-doubling"]
+    run.jumps += sum(b.kind == "jump" for b in found)
+    found = [dataclasses.replace(b, branch=bid) for b in found if b.kind != "jump"]
+    run.bifs.extend(found)
+    return [b.pt for b in found if b.kind == "period-doubling"]
 
 
 def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
@@ -889,14 +1018,7 @@ def _assemble(mdl, params, param, period, branches, bifs, protocol):
     stab = np.array([stability_code(p.mult) for _, _, p in rows], dtype=np.int64)
     branch = np.array([b for b, _, _ in rows], dtype=np.int64)
     per = np.array([prob.k for _, prob, _ in rows], dtype=np.int64)
-    m = len(bifs)
-    bif_param = np.array([prob.value(p.X) for _, _, prob, p in bifs], dtype=float)
-    bif_type = np.array([kind for kind, _, _, _ in bifs], dtype="U16")
-    bif_branch = np.array([b for _, b, _, _ in bifs], dtype=np.int64)
-    bif_state = np.array([prob.state(p.X) for _, _, prob, p in bifs]).reshape(m, ns)
-    bif_mult = np.array(
-        [_critical(kind, p.mult) for kind, _, _, p in bifs], dtype=complex
-    ).reshape(m)
+    crossings = np.array([p.crossings for _, _, p in rows], dtype=np.int64)
     meta = _io.metadata(params, model=mdl, method=FixedStep(), protocol=protocol)
     return BranchResult(
         param=param,
@@ -907,11 +1029,64 @@ def _assemble(mdl, params, param, period, branches, bifs, protocol):
         stability=stab,
         branch=branch,
         period=per,
-        bif_param=bif_param,
-        bif_type=bif_type,
-        bif_branch=bif_branch,
-        bif_state=bif_state,
-        bif_multiplier=bif_mult,
         state_names=tuple(mdl.state_names),
         meta=meta,
+        crossings=crossings,
+        **_bif_arrays(mdl, bifs),
     )
+
+
+def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
+    """The `bif_*` fields of a `BranchResult`, each bifurcation step-checked."""
+    m, ns = len(bifs), mdl.n_state
+    checks = [_step_check(mdl, b) for b in bifs]
+    return {
+        "bif_param": np.array([b.prob.value(b.pt.X) for b in bifs], dtype=float),
+        "bif_type": np.array([b.kind for b in bifs], dtype="U16"),
+        "bif_branch": np.array([b.branch for b in bifs], dtype=np.int64),
+        "bif_state": np.array([b.prob.state(b.pt.X) for b in bifs]).reshape(m, ns),
+        "bif_multiplier": np.array(
+            [_critical(b.kind, b.pt.mult) for b in bifs], dtype=complex
+        ).reshape(m),
+        "bif_smooth": np.array(
+            [b.kind != "grazing" and _is_crossing(b.kind, b.pt.mult) for b in bifs],
+            dtype=bool,
+        ),
+        "bif_crossings": np.array(
+            [(b.before.crossings, b.after.crossings) for b in bifs], dtype=np.int64
+        ).reshape(m, 2),
+        "bif_detail": np.array(
+            [b.detail or _stability_change(b.before, b.after) for b in bifs],
+            dtype="U64",
+        ),
+        "bif_step_change": np.array([c[0] for c in checks], dtype=float),
+        "bif_param_shift": np.array([c[1] for c in checks], dtype=float),
+    }
+
+
+def _measure(kind: str, m: complex) -> float:
+    """What the test function watches of the critical multiplier."""
+    return abs(m) if kind == "neimark-sacker" else m.real
+
+
+def _step_check(mdl, b: _Bif) -> tuple[float, float]:
+    """(change of the critical multiplier at twice the steps, the parameter
+    shift it implies); NaNs for a grazing, whose place the orbit fixes."""
+    if b.kind == "grazing":
+        return math.nan, math.nan
+    prob, value = b.prob, b.prob.value(b.pt.X)
+    prm, sv = with_param(prob.params, prob.s, prob.param, jnp.asarray(value))
+    c = mdl.coefficients(prm, sv)
+    where = f"at the {b.kind} at {prob.param} = {value:.7g}"
+    check = check_steps(
+        mdl, c, prob.state(b.pt.X), prob.n_steps, prob.k, b.pt.mult, where=where
+    )
+    crit = _critical(b.kind, b.pt.mult)
+    doubled = check.doubled[np.argmin(np.abs(check.doubled - crit))]
+    change = _measure(b.kind, doubled) - _measure(b.kind, crit)
+    dp = prob.value(b.after.X) - prob.value(b.before.X)
+    dm = _measure(b.kind, _critical(b.kind, b.after.mult)) - _measure(
+        b.kind, _critical(b.kind, b.before.mult)
+    )
+    shift = -change * dp / dm if dm != 0 and dp != 0 else math.nan
+    return float(abs(doubled - crit)), float(shift)

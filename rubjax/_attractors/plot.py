@@ -1,4 +1,5 @@
-"""Plots of attractors: continued branches over a bifurcation diagram, basin maps.
+"""Plots of attractors: continued branches over a bifurcation diagram, basin maps,
+two-parameter class maps.
 
 Each function draws into a given matplotlib `Axes`, or into a new
 `matplotlib.figure.Figure` (never pyplot's global state), and returns the
@@ -11,13 +12,39 @@ import numpy as np
 
 from .shooting import STABLE
 
-__all__ = ["BIF_MARKERS", "PERIOD_COLORS", "basins", "branches"]
+__all__ = [
+    "BIF_MARKERS",
+    "CLASS_MAP_COLORS",
+    "CODIM2_MARKERS",
+    "CURVE_STYLES",
+    "PERIOD_COLORS",
+    "basins",
+    "bifset",
+    "branches",
+    "draw_class_map",
+]
 
 #: (matplotlib marker, colour) of each bifurcation type of `BranchResult.bif_type`
 BIF_MARKERS = {
     "fold": ("s", "tab:blue"),
     "period-doubling": ("o", "tab:red"),
     "neimark-sacker": ("D", "tab:green"),
+    "grazing": ("v", "tab:gray"),
+}
+
+#: (line style, colour) of each curve type of a `BifSet`
+CURVE_STYLES = {
+    "fold": ("-", "tab:blue"),
+    "period-doubling": ("-", "tab:red"),
+    "neimark-sacker": ("--", "tab:green"),
+    "grazing": (":", "white"),
+}
+
+#: (marker, colour) of each codimension-two point of a `BifSet`
+CODIM2_MARKERS = {
+    "cusp": ("^", "yellow"),
+    "grazing": ("o", "white"),
+    "pd-ns": ("s", "magenta"),
 }
 
 _PARAM_LABELS = {
@@ -39,6 +66,29 @@ PERIOD_COLORS = {
     6: "tab:brown",
     8: "tab:pink",
     10: "tab:olive",
+}
+
+
+#: the colour of each class of a `ClassMap` (`classmap.CLASS_NAMES`): periods
+#: 1-8 in distinct hues (tab10), 9-12 in their light tab20 partners, the
+#: non-periodic classes in greys (chaotic darkest), failed points red
+CLASS_MAP_COLORS = {
+    "failed": "tab:red",
+    "period-1": "tab:blue",
+    "period-2": "tab:orange",
+    "period-3": "tab:green",
+    "period-4": "tab:purple",
+    "period-5": "tab:brown",
+    "period-6": "tab:pink",
+    "period-7": "tab:olive",
+    "period-8": "tab:cyan",
+    "period-9": "#aec7e8",
+    "period-10": "#ffbb78",
+    "period-11": "#98df8a",
+    "period-12": "#c5b0d5",
+    "quasi-periodic": "0.6",
+    "chaotic": "0.12",
+    "unresolved": "0.85",
 }
 
 
@@ -266,4 +316,133 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
     ax.set_xlabel(r"$x_0$ (µm)")
     ax.set_ylabel(r"$y_0$ (µm)")
     ax.set_title(title if title is not None else f"basins at s = {result.s:g}")
+    return ax
+
+
+def _cell_edges(v) -> np.ndarray:
+    """(n + 1,) cell edges around the (n,) monotonic grid `v`: the midpoints,
+    and half a step beyond each end."""
+    v = np.asarray(v, dtype=float)
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def draw_class_map(ax, cmap, *, legend: bool = True):
+    """A two-parameter class map: one cell per grid point, coloured by class.
+
+    Args:
+        ax: the axes to draw in; None makes a new 6.4 x 4.2 in `Figure`.
+        cmap: a `ClassMap` (`rubjax._attractors.classmap`); cells are centred
+            on its grid points, x and y in each parameter's own unit.
+        legend: add a legend of the classes present (default True), outside
+            the axes on the right.
+
+    Colours are fixed per class (`CLASS_MAP_COLORS`), so two maps compare by
+    eye: periods in distinct hues, quasi-periodic mid grey, unresolved light
+    grey, chaotic near black, failed red. The axes are labelled with the
+    parameter names.
+
+    Returns:
+        `(mesh, legend)`: the `QuadMesh` drawn and the `Legend` (None without).
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+
+    from .classmap import CLASS_NAMES
+
+    ax = _new_axes(ax)
+    n = len(CLASS_NAMES)
+    colours = [CLASS_MAP_COLORS[name] for name in CLASS_NAMES]
+    mesh = ax.pcolormesh(
+        _cell_edges(cmap.x),
+        _cell_edges(cmap.y),
+        np.asarray(cmap.code),
+        cmap=ListedColormap(colours),
+        norm=BoundaryNorm(np.arange(n + 1) - 0.5, n),
+        shading="flat",
+        rasterized=True,
+    )
+    xname, yname = cmap.names
+    ax.set_xlabel(_PARAM_LABELS.get(xname, xname))
+    ax.set_ylabel(_PARAM_LABELS.get(yname, yname))
+    leg = None
+    if legend:
+        handles = [
+            Patch(facecolor=colours[int(c)], edgecolor="0.3", label=CLASS_NAMES[int(c)])
+            for c in np.unique(cmap.code)
+        ]
+        leg = ax.legend(
+            handles=handles,
+            fontsize="small",
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            borderaxespad=0.0,
+        )
+    return mesh, leg
+
+
+def bifset(result, *, ax=None, title=None):
+    """A two-parameter chart: the bifurcation curves over the class map.
+
+    Args:
+        result: a `BifSet` (`rubjax.bifset`); its class map, if any, is the
+            background (`draw_class_map`), its curves lines (`CURVE_STYLES`,
+            each labelled with its type and the period of the orbit that
+            bifurcates), its codimension-two points markers
+            (`CODIM2_MARKERS`).
+        ax: the axes to draw in; None makes a new 8 x 4.8 in `Figure`.
+        title: optional title.
+
+    Returns:
+        The `Axes`, x the first parameter, y the second, each in its unit.
+    """
+    import matplotlib.patheffects as pe
+
+    ax = _new_axes(ax, size=(8.0, 4.8))
+    classes = None
+    if result.class_map is not None:
+        _, classes = draw_class_map(ax, result.class_map)
+    halo = [pe.withStroke(linewidth=3.0, foreground="0.2")]
+    base = int(result.meta.get("protocol", {}).get("period", 0))
+    for i, (kind, k) in enumerate(
+        zip(result.curve_type, result.curve_period, strict=True)
+    ):
+        c = result.curve(i)
+        ls, col = CURVE_STYLES.get(str(kind), ("-", "k"))
+        if int(k) != base and ls == "-":
+            ls = "--"  # a curve of a switched branch (a doubled period)
+        ax.plot(
+            c["p1"],
+            c["p2"],
+            ls,
+            color=col,
+            lw=1.8,
+            marker=".",
+            ms=4,
+            path_effects=halo,
+            label=f"{kind} (period {int(k)})",
+        )
+    for kind, p1, p2 in zip(
+        result.codim2_type, result.codim2_p1, result.codim2_p2, strict=True
+    ):
+        mk, col = CODIM2_MARKERS.get(str(kind), ("x", "k"))
+        ax.plot([p1], [p2], mk, color=col, mec="k", ms=8, label=f"{kind} (codim 2)")
+    xname, yname = result.names
+    ax.set_xlabel(_PARAM_LABELS.get(xname, xname))
+    ax.set_ylabel(_PARAM_LABELS.get(yname, yname))
+    handles, labels = ax.get_legend_handles_labels()
+    keep = dict(zip(labels, handles, strict=True))
+    if classes is not None:
+        ax.add_artist(classes)  # a second legend would replace it
+    if keep:
+        ax.legend(
+            keep.values(),
+            keep.keys(),
+            fontsize="small",
+            loc="lower left",
+            bbox_to_anchor=(1.01, 0.0) if classes is not None else (0.0, 0.0),
+            borderaxespad=0.0,
+        )
+    if title:
+        ax.set_title(title)
     return ax

@@ -140,15 +140,22 @@ class Switching(AbstractStepper):
 
         Each part is a step of the wrapped stepper (the interpolant only
         places the cut), so the state at the crossing has the stepper's own
-        local error rather than the interpolant's.
+        local error rather than the interpolant's. An embedded pair's error
+        estimate is the larger of the two parts', component by component:
+        a controller that saw only the second part's would accept a first
+        part of any error (measured: spurious scatter at 6 of 407 Figure 3
+        speeds before it did).
         """
         first = model.on_side(state.side)
         theta, _ = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
         tau = theta * h
-        yc, _, _ = self.stepper.step(first, c, t, tau, y, state.inner)
+        yc, err1, _ = self.stepper.step(first, c, t, tau, y, state.inner)
         other = model.on_side(~state.side)
         inner = self.stepper.init(other, c, t + tau, h - tau, yc)
-        return self.stepper.step(other, c, t + tau, h - tau, yc, inner)
+        y2, err2, inner = self.stepper.step(other, c, t + tau, h - tau, yc, inner)
+        if err2 is not None:
+            err2 = jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2)
+        return y2, err2, inner
 
     def _locate(self, model, first, c, t, h, y, y1, g1, state, inner1):
         """The crossing `(theta, state there)`, at t + theta h, of the step on

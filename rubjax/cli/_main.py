@@ -19,6 +19,7 @@ from collections.abc import Iterator
 from . import (
     analyse,
     basins,
+    bifset,
     branches,
     figures,
     identify,
@@ -39,6 +40,7 @@ SUBCOMMAND_MODULES = (
     identify,
     analyse,
     branches,
+    bifset,
     basins,
     waterfall,
     runup,

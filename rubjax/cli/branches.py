@@ -78,10 +78,15 @@ def _summary(args, res, model) -> tuple[str, int]:
     lines = []
     for b in res.bifurcations():
         k = int(res.period[res.branch == b["branch"]][0])
-        note = "" if b["smooth"] else ", non-smooth"
+        step = (
+            ""
+            if b["param_shift"] is None
+            else f"; step check: multiplier {b['step_change']:.1e}, "
+            f"{args.param} {b['param_shift']:+.1e}"
+        )
         lines.append(
             f"  {b['type']} at {args.param} = {b['param']:.8g} "
-            f"(branch {b['branch']}, period {k}{note})"
+            f"(branch {b['branch']}, period {k}; {b['detail']}{step})"
         )
     lines.append(
         f"{model.name}: {len(res.values)} points on {res.n_branches} branch(es), "
