@@ -66,6 +66,20 @@ def test_period_doubling_where_a_converged_computation_puts_it(mu):
     assert pd[0]["detail"] == "stable->unstable"
     assert pd[0]["step_change"] < 1e-3 and abs(pd[0]["param_shift"]) < 1e-6
     assert np.all(res.crossings == 2)
+    if mu == 0.5:
+        # periodic_orbit agrees with the branch at one of its points
+        i = int(np.argmin(np.abs(res.values - 2.5875)))
+        po = rj.periodic_orbit(
+            rj.Params(mu=mu),
+            float(res.values[i]),
+            model="torsional",
+            period=2,
+            y0=res.state[i],
+            steps_per_rev=int(res.meta["protocol"]["steps_per_rev"]),
+            record=False,
+        )
+        assert np.allclose(po.state, res.state[i], rtol=0, atol=1e-12)
+        assert np.abs(po.floquet - res.multipliers[i]).max() < 1e-8
 
 
 def test_grazing_is_located_and_classified(tmp_path):

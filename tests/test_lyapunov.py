@@ -252,3 +252,25 @@ def test_sweep_adds_the_exponent_of_every_point(tmp_path):
     np.testing.assert_allclose(float(sol.lyapunov), alone, rtol=1e-12)
     path = res.save(tmp_path / "l.npz")
     np.testing.assert_array_equal(rj.SweepResult.load(path).lyapunov, res.lyapunov)
+
+
+def test_step_check_falls_at_rk4_order_at_a_periodic_point():
+    """At the lateral period-2 point s = 2.5 the exponent's change on
+    doubling the steps (tangent steps cut at the contact switch) falls by
+    at least 8 from 64 to 128 steps a revolution (order >= 3; RK4's is 4;
+    measured 2.9e-3 -> 1.8e-4 1/s over 250 revolutions, 16-fold)."""
+    changes = [
+        float(
+            lyapunov(
+                rubjax.Params(),
+                [2.5],
+                model="lateral",
+                n_rev=250,
+                n_keep=100,
+                check_steps=True,
+                steps_per_rev=n,
+            ).step_change[0]
+        )
+        for n in (64, 128)
+    ]
+    assert changes[0] < 5e-3 and changes[1] < changes[0] / 8, changes

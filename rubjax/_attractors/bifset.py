@@ -298,10 +298,10 @@ def _window(curve: list[_CurvePoint], p2: float, w_min: float):
     if len(curve) < 2 or curve[-2].p2 == b.p2:
         # no slope yet: a window wide enough for a curve that moves by a few
         # per cent of the p1 range over one slice
-        return b.p1, 10.0 * w_min
+        return b.p1, 5.0 * w_min
     a = curve[-2]
     pred = b.p1 + (b.p1 - a.p1) * (p2 - b.p2) / (b.p2 - a.p2)
-    return pred, max(4.0 * abs(pred - b.p1), w_min)
+    return pred, max(2.0 * abs(pred - b.p1), w_min)
 
 
 #: halvings of a slice's p2 step before a curve counts as lost
@@ -353,11 +353,18 @@ def _follow(slicer: _Slicer, seed: _CurvePoint, p2_values, k, side):
 
 def _slice(slicer: _Slicer, curve, kind, k, p2, side):
     """The curve's point at `p2` (None if not found), the grazings met and
-    the window's note."""
+    the window's note.
+
+    The window starts on `side`; for all but a fold (whose orbit exists on
+    one side only) it is tried from the other side too, before it is
+    widened: a window that has to pass a grazing next to the bifurcation
+    (where the corrector may stop) finds it from the other side.
+    """
     pred, w = _window(curve, p2, slicer.window_min)
     prev = curve[-1]
-    for widen in (1.0, 4.0):
-        a, b = pred + side * widen * w, pred - side * widen * w
+    sides = (side,) if kind == "fold" else (side, -side)
+    for widen, sd in ((x, y) for x in (1.0, 4.0) for y in sides):
+        a, b = pred + sd * widen * w, pred - sd * widen * w
         same, grazings, note = slicer.locate(kind, k, p2, prob_state(prev), a, b, pred)
         if same:
             bif = same[0]

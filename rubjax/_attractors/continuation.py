@@ -162,7 +162,7 @@ class BranchResult:
         defaults = {
             "crossings": np.zeros(n, np.int64),
             "bif_crossings": np.zeros((m, 2), np.int64),
-            "bif_detail": np.full(m, "", dtype="U64"),
+            "bif_detail": np.full(m, "", dtype="U96"),
             "bif_step_change": np.full(m, np.nan),
             "bif_param_shift": np.full(m, np.nan),
         }
@@ -293,7 +293,7 @@ class BranchResult:
             "bif_smooth": np.asarray(self.bif_smooth, dtype=bool),
             "crossings": self.crossings.astype(np.int64),
             "bif_crossings": self.bif_crossings.astype(np.int64).reshape(-1, 2),
-            "bif_detail": np.asarray(self.bif_detail, dtype="U64"),
+            "bif_detail": np.asarray(self.bif_detail, dtype="U96"),
             "bif_step_change": self.bif_step_change.astype(float),
             "bif_param_shift": self.bif_param_shift.astype(float),
         }
@@ -1038,8 +1038,9 @@ def _assemble(mdl, params, param, period, branches, bifs, protocol):
 
 def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
     """The `bif_*` fields of a `BranchResult`, each bifurcation step-checked."""
-    m, ns = len(bifs), mdl.n_state
     checks = [_step_check(mdl, b) for b in bifs]
+    bifs, checks = _folds_at_grazings(bifs, checks)
+    m, ns = len(bifs), mdl.n_state
     return {
         "bif_param": np.array([b.prob.value(b.pt.X) for b in bifs], dtype=float),
         "bif_type": np.array([b.kind for b in bifs], dtype="U16"),
@@ -1049,7 +1050,12 @@ def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
             [_critical(b.kind, b.pt.mult) for b in bifs], dtype=complex
         ).reshape(m),
         "bif_smooth": np.array(
-            [b.kind != "grazing" and _is_crossing(b.kind, b.pt.mult) for b in bifs],
+            [
+                b.kind != "grazing"
+                and _is_crossing(b.kind, b.pt.mult)
+                and not ch > FOLD_CHECK_TOL
+                for b, (ch, _) in zip(bifs, checks, strict=True)
+            ],
             dtype=bool,
         ),
         "bif_crossings": np.array(
@@ -1057,11 +1063,45 @@ def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
         ).reshape(m, 2),
         "bif_detail": np.array(
             [b.detail or _stability_change(b.before, b.after) for b in bifs],
-            dtype="U64",
+            dtype="U96",
         ),
         "bif_step_change": np.array([c[0] for c in checks], dtype=float),
         "bif_param_shift": np.array([c[1] for c in checks], dtype=float),
     }
+
+
+#: a located fold whose multiplier +1 moves by more than this at twice the
+#: steps is not a converged fold of the flow: a turning point where the
+#: orbit grazes (within a step, or at a located grazing next to it)
+FOLD_CHECK_TOL = 1e-2
+
+
+def _folds_at_grazings(bifs: list[_Bif], checks):
+    """Folds that fail their step check next to a grazing on the same branch
+    (within 1e-3 of the range) become that grazing's "the branch turns";
+    ones with no grazing near say in their detail that they failed it."""
+    keep, kept_checks = [], []
+    for b, ch in zip(bifs, checks, strict=True):
+        if b.kind == "fold" and ch[0] > FOLD_CHECK_TOL:
+            near = [
+                g
+                for g in bifs
+                if g.kind == "grazing"
+                and g.branch == b.branch
+                and abs(g.prob.value(g.pt.X) - b.prob.value(b.pt.X))
+                <= 1e-3 * b.prob.p_scale
+            ]
+            if near:
+                if not near[0].detail.endswith("the branch turns"):
+                    near[0].detail += ", the branch turns"
+                continue
+            b.detail = (
+                f"{_stability_change(b.before, b.after)}; not converged: the "
+                f"multiplier moves by {ch[0]:.2g} at twice the steps"
+            )
+        keep.append(b)
+        kept_checks.append(ch)
+    return keep, kept_checks
 
 
 def _measure(kind: str, m: complex) -> float:

@@ -79,6 +79,13 @@ class LyapunovResult:
         status: (P,) `Status` codes (0 ok).
         final: (P, n_state) state at the end of each run.
         n_steps: (P,) fixed steps per revolution used.
+        step_change: with `lyapunov(..., check_steps=True)`, (P,) or
+            (P, n_state): how far each exponent moved when the same run was
+            repeated with twice the steps per revolution, 1/s (None
+            otherwise). At a periodic point that is the step error; at a
+            chaotic one it also holds the finite-time estimate's own
+            scatter, since the doubled run's trajectory separates from the
+            first.
     """
 
     exponents: np.ndarray
@@ -86,6 +93,7 @@ class LyapunovResult:
     status: np.ndarray
     final: np.ndarray
     n_steps: np.ndarray
+    step_change: np.ndarray | None = None
 
 
 def growth_rate(logs, estimator: str = "fit"):
@@ -200,6 +208,7 @@ def lyapunov(
     solver=None,
     estimator: str = "fit",
     full_output: bool = False,
+    check_steps: bool = False,
 ):
     """Lyapunov exponents at one speed (or a 1-D array of speeds), in 1/s.
 
@@ -227,6 +236,11 @@ def lyapunov(
         estimator: "fit" (default) or "endpoint" (see `growth_rate`).
         full_output: return the whole `LyapunovResult` (samples, status);
             default False.
+        check_steps: also repeat the run with twice the steps per
+            revolution and keep how far each exponent moved
+            (`LyapunovResult.step_change`; implies `full_output`); default
+            False. The tangent steps are cut at the contact switch, so at a
+            periodic point the change falls at RK4's order.
 
     Returns:
         The largest exponent (a float; (P,) for an array of speeds), or the
@@ -249,18 +263,26 @@ def lyapunov(
     coeffs = point_coefficients(mdl, params, s_arr)
     if y0 is not None:
         y0 = np.broadcast_to(np.asarray(y0, dtype=float), (s_arr.size, mdl.n_state))
-    res = lyapunov_points(
-        mdl,
-        coeffs,
-        n_steps,
-        n_rev=n_rev,
-        n_keep=n_keep,
-        spectrum=spectrum,
-        y0=y0,
-        solver=solver,
-        lanes=min(DEFAULT_LANES, s_arr.size),
-        estimator=estimator,
-    )
+
+    def run(steps):
+        return lyapunov_points(
+            mdl,
+            coeffs,
+            steps,
+            n_rev=n_rev,
+            n_keep=n_keep,
+            spectrum=spectrum,
+            y0=y0,
+            solver=solver,
+            lanes=min(DEFAULT_LANES, s_arr.size),
+            estimator=estimator,
+        )
+
+    res = run(n_steps)
+    if check_steps:
+        doubled = run(2 * np.asarray(n_steps))
+        change = np.abs(doubled.exponents - res.exponents)
+        return dataclasses.replace(res, step_change=change)
     if full_output:
         return res
     out = res.exponents
