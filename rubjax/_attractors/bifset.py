@@ -61,7 +61,7 @@ from .continuation import (
     _trace,
     continuation,
 )
-from .shooting import check_param_name, with_param
+from .shooting import ShootingError, check_param_name, with_param
 
 __all__ = ["CODIM2_TYPES", "CURVE_TYPES", "BifSet", "bifset"]
 
@@ -250,12 +250,9 @@ class _CurvePoint:
 
 @dataclasses.dataclass
 class _Slicer:
-    """What a curve's slices share: the model, the base parameters, the
-    names, the compiled problems (one per period) and the settings."""
+    """What a curve's slices share: the names, the problems (one per period
+    and value of p2, all on one compiled map) and the settings."""
 
-    model: object
-    params: object
-    s: float
     names: tuple[str, str]
     p1_range: tuple[float, float]
     problem: Callable  # (k, p2) -> _Problem
@@ -278,7 +275,7 @@ class _Slicer:
             return [], [], "no orbit at the window's start"
         try:
             first = _first_point(prob, prob.state(res[0].X), p1_from, p1_to)
-        except Exception:  # the corrected start is off the branch
+        except (ShootingError, np.linalg.LinAlgError):  # off the branch
             return [], [], "no orbit at the window's start"
         found: list[_Bif] = []
         ds = abs(p1_to - p1_from) / prob.p_scale / 3.0
@@ -504,8 +501,7 @@ def bifset(
         max_switches=max_switches,
     )
     seeds = _seeds(seed, kinds, source, lo1, hi1)
-    slicer = _make_slicer(mdl, params, s, names, (lo1, hi1), seed)
-    slicer.progress = bool(progress)
+    slicer = _make_slicer(mdl, params, s, names, (lo1, hi1), seed, progress)
     grid2 = np.linspace(lo2, hi2, n_slices)
     curves = []
     for i, (kind, k, p1) in enumerate(seeds):
@@ -568,7 +564,7 @@ def _seeds(seed, kinds, source, lo1, hi1):
     return bifs
 
 
-def _make_slicer(mdl, params, s, names, p1_range, seed) -> _Slicer:
+def _make_slicer(mdl, params, s, names, p1_range, seed, progress) -> _Slicer:
     p1n, p2n = names
     n_steps = int(seed.meta["protocol"]["steps_per_rev"])
     p_scale = abs(p1_range[1] - p1_range[0])
@@ -583,7 +579,7 @@ def _make_slicer(mdl, params, s, names, p1_range, seed) -> _Slicer:
             mdl, base, s_fixed, p1n, p_scale, scale, n_steps, k, 1e-10, 1e-10
         )
 
-    return _Slicer(mdl, params, s, names, p1_range, problem, 2e-3 * p_scale)
+    return _Slicer(names, p1_range, problem, 2e-3 * p_scale, bool(progress))
 
 
 def _start_of(seed, kind, k, p1, w_min):

@@ -657,7 +657,7 @@ def _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif):
     the grazing (its detail says "the branch turns"); elsewhere it counts as
     a jump of the test function.
     """
-    fold_found, grazing = False, None
+    fold_found, grazing, turns = False, None, False
     for kind in (*BIFURCATION_TYPES, "turn"):
         fa, fb = tests_prev[kind], tests_new[kind]
         if kind == "turn":
@@ -675,14 +675,14 @@ def _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif):
         elif kind == "turn" and _is_crossing("fold", loc.mult):
             on_bif(_Bif("fold", -1, prob, loc, prev, new))
         elif kind == "turn" and grazing is not None:
-            grazing.detail = "turns"
+            turns = True
         elif kind != "turn" and _is_crossing(kind, loc.mult):
             on_bif(_Bif(kind, -1, prob, loc, prev, new))
             fold_found |= kind == "fold"
         else:
             on_bif(_Bif("jump", -1, prob, loc, prev, new))
     if grazing is not None:
-        grazing.detail = _grazing_detail(prev, new, grazing.detail == "turns")
+        grazing.detail = _grazing_detail(prev, new, turns)
         on_bif(grazing)
 
 
