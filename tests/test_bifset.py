@@ -51,6 +51,22 @@ def test_period_doubling_curve_where_converged_computations_put_it(chart):
     assert tuple(chart.curve_end[i]) == ("range", "range")
 
 
+def test_seed_branch_grazes_and_doubles_again(chart):
+    """The seed branch's period-4 orbit (switched onto at the doubling) gains
+    a third contact per period at a grazing, s = 2.597917 (4 -> 6 crossings,
+    located from the orbit itself, so without a step check), where it stays
+    stable, and doubles again at 2.598088; no fold is reported."""
+    seed = chart.meta["protocol"]["seed_bifurcations"]
+    kinds = [b["type"] for b in seed]
+    assert "fold" not in kinds
+    (g,) = [b for b in seed if b["type"] == "grazing"]
+    assert abs(g["param"] - 2.597917) < 1e-5 and g["crossings"] == [4, 6]
+    assert g["detail"] == "4->6 crossings, stable->stable" and not g["smooth"]
+    assert g["step_change"] is None
+    pd = sorted(b["param"] for b in seed if b["type"] == "period-doubling")
+    assert len(pd) == 2 and abs(pd[1] - 2.598088) < 1e-5
+
+
 def test_grazing_curve_is_followed(chart, tmp_path):
     """The period-4 orbit's graze (4 -> 6 crossings) at s = 2.59792 moves by
     less than 1e-5 over mu 0.4-0.6; the chart saves, loads and draws."""

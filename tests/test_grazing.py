@@ -4,22 +4,22 @@ The torsional model's period-2 branch near the chaotic window (Table 1): its
 period doubling at the default resolution against an independent, converged
 computation (Newton on two revolutions of a separate fine-step integrator,
 finite-difference Jacobian: the multiplier crosses -1 between s = 2.590 and
-2.592), and the period-4 branch born there, which grazes (its orbit gains a
-third contact per period) at s = 2.59792 before doubling again at 2.59809.
+2.592); the grazing test function on a sampled extremum. The period-4
+branch born at the doubling, which grazes at s = 2.59792, is checked in
+tests/test_bifset.py, whose chart continues it.
 
-Each branch starts from a state of its orbit (from a run of `rubjax
+The branch starts from a state of its orbit (from a run of `rubjax
 branches`) as Newton's guess, so no warm-up is compiled.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import rubjax as rj
 from rubjax._attractors.grazing import surface_extrema
 
-#: period-2 orbit at s = 2.5816 and period-4 orbit at s = 2.5975 (SI)
+#: a period-2 orbit at s = 2.5816 (SI)
 P2_GUESS = [
     -9.058182801695169e-07,
     1.344092903715199e-06,
@@ -27,14 +27,6 @@ P2_GUESS = [
     -0.0037272157692747757,
     -1.130842860259097e-05,
     0.007219642976245115,
-]
-P4_GUESS = [
-    -5.145173995846356e-07,
-    2.104091626111753e-06,
-    -0.0007369224832953888,
-    -0.004275518301812467,
-    -1.8529585596150762e-05,
-    0.00867416460598817,
 ]
 
 
@@ -52,53 +44,34 @@ def _branch(params, start, stop, period, guess):
     )
 
 
-@pytest.mark.parametrize("mu", [0.5, 0.4])
-def test_period_doubling_where_a_converged_computation_puts_it(mu):
-    """The doubling lies in 2.590-2.592 (mu = 0.5, Table 1, and mu = 0.4),
-    with a step check that moves it by less than 1e-6; no fold is reported,
-    and the orbit touches once per revolution (2 crossings per period)."""
-    res = _branch(rj.Params(mu=mu), 2.585, 2.595, 2, P2_GUESS)
-    kinds = list(res.bif_type)
-    assert "fold" not in kinds
+def test_period_doubling_where_a_converged_computation_puts_it(tmp_path):
+    """Table 1: the doubling lies in 2.590-2.592, with a step check that
+    moves it by less than 1e-6; no fold is reported, the orbit touches once
+    per revolution (2 crossings per period), `periodic_orbit` agrees with
+    the branch at one of its points, and the branch file keeps the
+    crossings. (mu = 0.4 and 0.6, and the period-4 grazing, are checked on
+    the two-parameter chart of tests/test_bifset.py.)"""
+    params = rj.Params()
+    res = _branch(params, 2.585, 2.595, 2, P2_GUESS)
+    assert "fold" not in list(res.bif_type)
     pd = [b for b in res.bifurcations() if b["type"] == "period-doubling"]
     assert len(pd) == 1
     assert 2.590 < pd[0]["param"] < 2.592
     assert pd[0]["detail"] == "stable->unstable"
     assert pd[0]["step_change"] < 1e-3 and abs(pd[0]["param_shift"]) < 1e-6
     assert np.all(res.crossings == 2)
-    if mu == 0.5:
-        # periodic_orbit agrees with the branch at one of its points
-        i = int(np.argmin(np.abs(res.values - 2.5875)))
-        po = rj.periodic_orbit(
-            rj.Params(mu=mu),
-            float(res.values[i]),
-            model="torsional",
-            period=2,
-            y0=res.state[i],
-            steps_per_rev=int(res.meta["protocol"]["steps_per_rev"]),
-            record=False,
-        )
-        assert np.allclose(po.state, res.state[i], rtol=0, atol=1e-12)
-        assert np.abs(po.floquet - res.multipliers[i]).max() < 1e-8
-
-
-def test_grazing_is_located_and_classified(tmp_path):
-    """On the period-4 branch the contact count goes from 4 to 6 per period
-    at a grazing (located to the continuation's tolerance: 2.597917 +- 1e-6
-    against the crossing counts on either side), where the orbit stays
-    stable; the period doubling after it is found too. The file keeps the
-    crossings, and loads back."""
-    res = _branch(rj.Params(), 2.5970, 2.5985, 4, P4_GUESS)
-    graze = [b for b in res.bifurcations() if b["type"] == "grazing"]
-    assert len(graze) == 1
-    g = graze[0]
-    assert abs(g["param"] - 2.597917) < 1e-5
-    assert g["crossings"] == [4, 6] and g["detail"].startswith("4->6 crossings")
-    assert "stable->stable" in g["detail"] and not g["smooth"]
-    before = res.values < g["param"]
-    assert np.all(res.crossings[before] == 4) and np.all(res.crossings[~before] == 6)
-    pd = [b for b in res.bifurcations() if b["type"] == "period-doubling"]
-    assert len(pd) == 1 and abs(pd[0]["param"] - 2.598088) < 1e-5
+    i = int(np.argmin(np.abs(res.values - 2.5875)))
+    po = rj.periodic_orbit(
+        params,
+        float(res.values[i]),
+        model="torsional",
+        period=2,
+        y0=res.state[i],
+        steps_per_rev=int(res.meta["protocol"]["steps_per_rev"]),
+        record=False,
+    )
+    assert np.allclose(po.state, res.state[i], rtol=0, atol=1e-12)
+    assert np.abs(po.floquet - res.multipliers[i]).max() < 1e-8
     back = rj.BranchResult.load(res.save(tmp_path / "branches.npz"))
     assert np.array_equal(back.crossings, res.crossings)
     assert back.bifurcations() == res.bifurcations()

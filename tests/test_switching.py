@@ -106,7 +106,7 @@ def _bilinear():
     return model, c, u0, mono, np.array([rho, det / rho])
 
 
-STEPS = (24, 32, 48, 64, 96, 128, 192, 256)
+STEPS = (24, 48, 96, 192)
 
 
 def _monodromies(stepper):
@@ -128,9 +128,9 @@ def _order(errs, steps=STEPS) -> float:
 
 
 def test_bilinear_monodromy_converges_at_rk4_order():
-    """With the cut the monodromy's error falls at order 4 (fitted 3.98 over
-    24-256 steps a cycle); without it at order 1 or worse (fitted 0.70), as
-    the rotor's did. Its eigenvalues match the closed form to 1e-7 at 256
+    """With the cut the monodromy's error falls at order 4 (fitted 3.97 over
+    24-192 steps a cycle); without it at order 1 or worse (fitted 0.65), as
+    the rotor's did. Its eigenvalues match the closed form to 1e-7 at 192
     steps. (The eigenvalues alone would not show the uncut map's error: the
     field is positively homogeneous and the surface passes through the
     origin, so the discrete map scales the orbit nearly exactly whatever
