@@ -116,8 +116,10 @@ class BranchResult:
         bif_state: (m, n_state) the orbit's state there.
         bif_multiplier: (m,) complex, the critical multiplier there.
         bif_smooth: (m,) bool: the critical multiplier is within
-            `CRITICAL_TOL` of +1, -1 or the unit circle (False for a
-            grazing, which is not a multiplier crossing).
+            `CRITICAL_TOL` of +1, -1 or the unit circle and converged: False
+            for a grazing (not a multiplier crossing) and for a fold whose
+            multiplier moves by more than `FOLD_CHECK_TOL` at twice the
+            steps.
         crossings: (n,) int, crossings of the contact switch per period of
             each point's orbit (0 for a model that does not switch).
         bif_crossings: (m, 2) int, the crossings per period on either side of
