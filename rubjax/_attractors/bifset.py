@@ -170,24 +170,16 @@ class BifSet:
             from .classmap import ClassMap
 
             cmap = ClassMap.from_arrays(arrays, meta.get("class_map", {}))
+        # every array field is stored under its own name, but the names
+        # (a tuple) and the multiplier (split into real and imaginary parts)
+        plain = {k: arrays[k] for k in _FILE_ARRAYS if k in _FIELDS}
         return cls(
             names=tuple(str(n) for n in arrays["names"]),
-            curve_type=arrays["curve_type"],
-            curve_period=arrays["curve_period"],
-            curve_end=arrays["curve_end"],
-            point_curve=arrays["point_curve"],
-            point_p1=arrays["point_p1"],
-            point_p2=arrays["point_p2"],
-            point_state=arrays["point_state"],
             point_multiplier=arrays["point_multiplier_re"]
             + 1j * arrays["point_multiplier_im"],
-            point_crossings=arrays["point_crossings"],
-            codim2_type=arrays["codim2_type"],
-            codim2_curve=arrays["codim2_curve"],
-            codim2_p1=arrays["codim2_p1"],
-            codim2_p2=arrays["codim2_p2"],
             meta=meta,
             class_map=cmap,
+            **plain,
         )
 
 
@@ -208,6 +200,9 @@ _FILE_ARRAYS = (
     "codim2_p1",
     "codim2_p2",
 )
+
+
+_FIELDS = {f.name for f in dataclasses.fields(BifSet)} - {"names", "point_multiplier"}
 
 
 def _check_file(where: str, arrays: dict) -> None:

@@ -110,12 +110,15 @@ def _ranges(args) -> tuple[dict, float]:
 def _compute(args, params, model):
     """The curves and the map (the names and ranges checked first)."""
     ranges, s = _ranges(args)
-    common.check_at_least(args, period=1, slices=3)
+    common.check_at_least(args, period=1, n_slices=3)
     nx, ny = args.map
     cmap = (
         {"skip": True}
         if nx == 0
         else {"nx": nx, "ny": ny, "n_rev": args.n_rev, "n_keep": args.n_keep}
+    )
+    options = common.api_kwargs(
+        args, "period", "source", "n_slices", "steps_per_rev", "n_warmup"
     )
     return _bifset.bifset(
         params,
@@ -123,13 +126,9 @@ def _compute(args, params, model):
         ranges,
         model=model,
         s=s,
-        period=args.period,
-        source=args.source,
-        n_slices=args.slices,
-        steps_per_rev=args.steps_per_rev,
-        n_warmup=args.n_warmup,
         class_map=cmap,
         progress=not args.quiet,
+        **options,
     )
 
 
@@ -209,7 +208,7 @@ def _options(p) -> None:
         help="follow only this bifurcation of the branch (e.g. period-doubling@2.591)",
     )
     p.add_argument(
-        "--slices",
+        "--n-slices",
         type=int,
         default=DEFAULTS["n_slices"],
         help=f"values of the second parameter (default {DEFAULTS['n_slices']})",
