@@ -9,10 +9,11 @@ change is reported with it: with the steps cut at the switch
 (`rubjax._stepper.Switching`) it falls 16-fold per doubling (RK4's order),
 and a change above `STEP_TOL` means the result is not converged.
 
-The doubled map runs with the step count as a traced argument (a
-`lax.while_loop` over the steps, which forward-mode AD goes through), so one
-compiled program serves every step count: the check costs one compilation
-per model and period, not one per resolution.
+The doubled map is `rubjax._stepping.fixed_steps` with the step count as a
+traced argument (its loop over the steps becomes a `lax.while_loop`, which
+forward-mode AD goes through), so one compiled program serves every step
+count: the check costs one compilation per model and period, not one per
+resolution.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._stepping import fixed_steps
 from .lanes import STEPPER
 
 __all__ = [
@@ -77,23 +79,6 @@ class StepCheck:
         }
 
 
-def _k_rev_map(model, c, u, n_steps, k: int, stepper):
-    """Phi_k(u) with a traced step count: k revolutions of `n_steps` steps."""
-    h = model.period(c) / n_steps
-    state = stepper.init(model, c, jnp.zeros_like(h), h, u)
-
-    def step(j, carry):
-        y, st = carry
-        y, _, st = stepper.step(model, c, j * h, h, y, st)
-        return y, st
-
-    def one_rev(_, carry):
-        return jax.lax.fori_loop(0, n_steps, step, carry)
-
-    y, _ = jax.lax.fori_loop(0, k, one_rev, (u, state))
-    return y
-
-
 @eqx.filter_jit
 def refined_monodromy(model, c, u, n_steps, k: int, iters: int = 3, stepper=STEPPER):
     """Newton on Phi_k(u) = u at `n_steps` (traced) from `u`; (u, scaled
@@ -102,7 +87,7 @@ def refined_monodromy(model, c, u, n_steps, k: int, iters: int = 3, stepper=STEP
     scale = model.scales(c)
 
     def phi(z):
-        out = _k_rev_map(model, c, z * scale, n_steps, k, stepper) / scale
+        out = fixed_steps(model, stepper, c, z * scale, n_steps, k)[0] / scale
         return out, out
 
     z = u / scale
