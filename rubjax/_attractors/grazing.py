@@ -48,7 +48,7 @@ def surface_extrema(g):
     is_ext = (d1 * d2 <= 0.0) & (curv != 0.0)
     safe = jnp.where(is_ext, curv, 1.0)
     vertex = g - (gp - gm) ** 2 / (8.0 * safe)
-    # a vertex beyond its neighbours' range is an artefact of a flat triple
+    # only the extrema compete for the one nearest zero
     vertex = jnp.where(is_ext, vertex, jnp.inf)
     i = jnp.argmin(jnp.abs(vertex))
     return jnp.where(jnp.any(is_ext), vertex[i], jnp.nan)
