@@ -81,6 +81,42 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _cpuinfo() -> tuple[float | None, set[str]]:
+    """The highest listed clock, MHz, and the CPU flags (Linux)."""
+    mhz, flags = None, set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "cpu MHz":
+                mhz = max(mhz or 0.0, float(value))
+            elif key.strip() == "flags":
+                flags = set(value.split())
+    except (OSError, ValueError):
+        pass
+    return mhz, flags
+
+
+def peak_gflops() -> dict:
+    """The machine's nominal float64 peak: cores x clock x flops per cycle.
+
+    Flops per cycle and core: 32 with AVX-512 (two 512-bit FMA units, 8
+    doubles, 2 flops each: the Xeon server parts), 16 with AVX2, else 4. The
+    clock is the listed one, not a turbo or AVX-licence frequency, so the
+    fraction of it a contender reaches is an estimate, good to about 1.5x.
+    """
+    mhz, flags = _cpuinfo()
+    per_cycle = 32 if "avx512f" in flags else 16 if "avx2" in flags else 4
+    cores = os.cpu_count() or 1
+    gflops = None if mhz is None else cores * per_cycle * mhz / 1e3
+    return dict(cores=cores, mhz=mhz, flops_per_cycle=per_cycle, gflops=gflops)
+
+
+def header(command: str) -> dict:
+    """What every results file starts with: when, the command, the machine
+    and the versions."""
+    return dict(date=now(), command=command, machine=machine(), versions=versions())
+
+
 def machine() -> dict:
     """CPU, core count, memory and load: the facts that set the timings."""
     try:
@@ -93,6 +129,7 @@ def machine() -> dict:
         memory_gib=_meminfo_total_gib(),
         platform=platform.platform(),
         load_average_1_5_15min=load,
+        peak=peak_gflops(),
     )
 
 

@@ -189,10 +189,7 @@ def run(cfg: dict, command: str) -> dict:
         parts = _contenders(cfg, spec, Path(tmpdir))
     del spec["reference"]
     result = dict(
-        date=common.now(),
-        command=command,
-        machine=common.machine(),
-        versions=common.versions(),
+        **common.header(command),
         config=cfg,
         spec=spec,
         parts=parts,

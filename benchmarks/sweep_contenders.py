@@ -13,6 +13,7 @@ Workers: `reference`, `rubjax_sweep`, `numba` (fixed RK4, one thread),
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import time
@@ -222,6 +223,85 @@ def _sweep_scaling(rj, timer, spec: dict, base: dict) -> list[dict]:
     return rows
 
 
+class _TryCounts:
+    """Keeps the accepted and rejected tries of the lane engine's calls
+    (`rubjax._sweep.run_method` returns them per point; `sweep` drops them)."""
+
+    def __enter__(self):
+        import rubjax._sweep as sweep_module
+
+        self._module, self._orig, self.tries = sweep_module, sweep_module.run_method, 0
+
+        def run_method(*args, **kw):
+            out = self._orig(*args, **kw)
+            if "accepted" in out:
+                self.tries += int(np.sum(out["accepted"]) + np.sum(out["rejected"]))
+            return out
+
+        sweep_module.run_method = run_method
+        return self
+
+    def __exit__(self, *exc):
+        self._module.run_method = self._orig
+
+
+def _rk4_step(model, c, t, h, y):
+    k1 = model(t, y, c)
+    k2 = model(t + h / 2, y + (h / 2) * k1, c)
+    k3 = model(t + h / 2, y + (h / 2) * k2, c)
+    k4 = model(t + h, y + h * k3, c)
+    return y + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def try_flops(rj, lanes: int = 64) -> dict:
+    """XLA's count of floating-point operations per lane: one field
+    evaluation, one RK4 step, and one try of each 5(4) pair (its stages and
+    error estimate; the controller's norm adds about 4 per state component).
+
+    Counted on rubjax's own vector field (its polynomial sin/cos included),
+    and used for every contender: all evaluate the same equations, so this is
+    the work a try needs, whatever code does it.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from rubjax._stepper.pair import EmbeddedPair, PairState
+
+    def flops(fn, *args):
+        cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        return float(cost.get("flops", 0.0)) / lanes
+
+    def field(mdl, c, t, h, y, k0):
+        return mdl(t, y, c)
+
+    def tsit5(mdl, c, t, h, y, k0):
+        return EmbeddedPair("tsit5").step(mdl, c, t, h, y, PairState(k0))[:2]
+
+    def dopri5(mdl, c, t, h, y, k0):
+        return EmbeddedPair("dopri5").step(mdl, c, t, h, y, PairState(k0))[:2]
+
+    def rk4(mdl, c, t, h, y, k0):
+        return _rk4_step(mdl, c, t, h, y)
+
+    out = {}
+    for model in MODELS:
+        mdl = rj.make_model(model)
+        c = mdl.coefficients(rj.Params(), jnp.full(lanes, 1.4))
+        t, h = jnp.zeros(lanes), jnp.full(lanes, 1e-4)
+        y = jnp.full((mdl.n_state, lanes), 1e-6)
+        # Everything an argument, so that nothing folds at compile time.
+        args = (c, t, h, y, mdl(t, y, c))
+        out[model] = {
+            name: flops(functools.partial(fn, mdl), *args)
+            for name, fn in (
+                ("field", field), ("rk4_step", rk4), ("tsit5_try", tsit5),
+                ("dopri5_try", dopri5),
+            )
+        }  # fmt: skip
+    return out
+
+
 def worker_rubjax_sweep(spec: dict) -> dict:
     """`rubjax.sweep` twice per model (compile+run, run), then the scaling study."""
     set_host_devices()
@@ -242,15 +322,17 @@ def worker_rubjax_sweep(spec: dict) -> dict:
     for model in MODELS:
         calls = []
         for _ in range(2):
-            with timer:
+            with timer, _TryCounts() as counts:
                 r = rj.sweep(params, {"s": s}, model=model, **kw)
             calls.append(timer.record())
         out["models"][model] = dict(
             first=calls[0],
             second=calls[1],
+            tries=counts.tries,
             n_failed=int(np.sum(np.asarray(r.status) != 0)),
             samples=_at_acc(np.asarray(r.samples), spec),
         )
+    out["flops"] = try_flops(rj)
     base = out["models"]["torsional"]["second"]
     out["scaling"] = _sweep_scaling(rj, timer, spec, base)
     return out

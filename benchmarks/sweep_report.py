@@ -59,6 +59,97 @@ def _e(x) -> str:
 
 
 # ---------------------------------------------------------------------------
+# per try, against the machine's peak
+
+
+def _try_rows(r: dict) -> list[dict]:
+    """(contender, model, tries, wall s, threads, flops per try) of each run
+    whose tries are known."""
+    parts, rows = r["parts"], []
+    sw = parts.get("rubjax_sweep", {}).get("result", {})
+    flops = sw.get("flops")
+    if not flops:
+        return rows
+    adaptive = sw.get("method") == "adaptive"
+    for m in MODELS:
+        d = sw["models"][m]
+        if "tries" in d:
+            rows.append(
+                dict(
+                    contender="rubjax.sweep (run only)", model=m, tries=d["tries"],
+                    wall=d["second"]["wall_s"], threads=len(sw["devices"]),
+                    flops=flops[m]["tsit5_try" if adaptive else "rk4_step"],
+                )
+            )  # fmt: skip
+    nb = parts.get("numba", {}).get("result")
+    for m in MODELS if nb else ():
+        rows.append(
+            dict(
+                contender="numba RK4", model=m, tries=total_steps(r["spec"]),
+                wall=nb["models"][m]["run_s"], threads=1, flops=flops[m]["rk4_step"],
+            )
+        )  # fmt: skip
+    for name, label in DP5_VARIANTS:
+        res = parts.get(name, {}).get("result")
+        for m in MODELS if res else ():
+            d = res["models"][m]
+            rows.append(
+                dict(
+                    contender=label, model=m, tries=d["accepted"] + d["rejected"],
+                    wall=d["run_s"], threads=res["threads"],
+                    flops=flops[m]["dopri5_try"],
+                )
+            )  # fmt: skip
+    return rows
+
+
+def section_per_try(r: dict) -> list[str]:
+    rows = _try_rows(r)
+    peak = r.get("machine", {}).get("peak") or {}
+    if not rows or not peak.get("gflops"):
+        return []
+    out = []
+    for row in rows:
+        rate = row["tries"] * row["flops"] / row["wall"] / 1e9
+        core_peak = peak["gflops"] / peak["cores"]
+        out.append(
+            dict(
+                row,
+                tries=f"{row['tries']:,}",
+                wall=f"{row['wall']:.2f}",
+                ns=f"{1e9 * row['wall'] / row['tries']:.0f}",
+                core_ns=f"{1e9 * row['wall'] * row['threads'] / row['tries']:.0f}",
+                flops=f"{row['flops']:.0f}",
+                rate=f"{rate:.2f}",
+                machine=f"{100 * rate / peak['gflops']:.2f} %",
+                cores=f"{100 * rate / (core_peak * row['threads']):.2f} %",
+            )
+        )
+    columns = [
+        ("contender", "contender"), ("model", "model"), ("tries", "tries"),
+        ("run s", "wall"), ("threads", "threads"), ("ns / try", "ns"),
+        ("core-ns / try", "core_ns"), ("flops / try", "flops"),
+        ("GFLOP/s", "rate"), ("of the machine's peak", "machine"),
+        ("of the cores used", "cores"),
+    ]  # fmt: skip
+    return [
+        "",
+        "### Per try, against the machine's peak",
+        "",
+        f"Peak: {peak['cores']} cores x {peak['mhz']:.0f} MHz x "
+        f"{peak['flops_per_cycle']} float64 flops per cycle = "
+        f"{peak['gflops']:.0f} GFLOP/s (`benchmarks._common.peak_gflops`: the "
+        "listed clock, two FMA units; an estimate). Flops per try: XLA's count "
+        "for rubjax's vector field (`sweep_contenders.try_flops`: a Tsit5 or "
+        "Dopri5 try, or an RK4 step), used for every contender, since all of "
+        "them evaluate the same equations. A try is an accepted step or a "
+        "rejected one; an RK4 step is one try.",
+        "",
+        render(columns, out),
+    ]
+
+
+# ---------------------------------------------------------------------------
 # workload and accuracy
 
 
@@ -527,6 +618,7 @@ SECTIONS = (
     section_workload,
     section_accuracy,
     section_wall,
+    section_per_try,
     section_targets,
     section_scaling,
     section_map,

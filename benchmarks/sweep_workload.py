@@ -84,8 +84,9 @@ def rubjax_method(spec: dict):
     """The `method=` the rubjax contenders pass to `rubjax.sweep`.
 
     `spec["rubjax_method"]`: "adaptive" (`rubjax.AdaptiveStep()`, the
-    default of `rubjax.sweep` and the CLI: per-lane Tsit5 at rtol = atol =
-    5e-7, the loosest setting that meets the gate with a 2x margin) or
+    default of `rubjax.sweep` and the CLI: per-lane Tsit5 at rtol 5e-7, the
+    loosest setting that meets the gate with a 2x margin, and atol 1e-8 of
+    each lane's response) or
     "fixed" (`rubjax.FixedStep()`: RK4 at 48 steps per period of the fastest
     mode). A spec without the key (older results) means "fixed".
     """

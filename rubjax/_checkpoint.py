@@ -130,7 +130,8 @@ class ChunkStore:
     def has(self, index: int) -> bool:
         return self._path(index).exists()
 
-    def save(self, index: int, points, samples, status, final) -> None:
+    def save(self, index: int, points, samples, status, final, revolutions=None):
+        """Write chunk `index` (atomically); `revolutions` (n,) if known."""
         meta = {
             "format": "rubjax",
             "format_version": _io.FORMAT_VERSION,
@@ -144,10 +145,13 @@ class ChunkStore:
             samples=samples,
             status=status,
             final=final,
+            **({} if revolutions is None else {"revolutions": revolutions}),
         )
 
     def load(self, index: int, points):
-        """The (samples, status, final) of chunk `index`, checked against `points`."""
+        """`(samples, status, final, {}, revolutions)` of chunk `index`, checked
+        against `points` (`revolutions` None in a file without them; `{}`:
+        chunks keep no dense orbits)."""
         path = self._path(index)
         try:
             arrays, meta = _io.load_npz(
@@ -177,4 +181,10 @@ class ChunkStore:
                 f"(samples {samples.shape}, status {status.shape}, final {final.shape} "
                 f"for {n} points); delete it to recompute"
             )
-        return samples, status, final
+        revolutions = arrays.get("revolutions")
+        if revolutions is not None and revolutions.shape != (n,):
+            raise ValueError(
+                f"checkpoint chunk {str(path)!r} has revolutions of shape "
+                f"{revolutions.shape} for {n} points; delete it to recompute"
+            )
+        return samples, status, final, {}, revolutions

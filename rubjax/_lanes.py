@@ -50,6 +50,7 @@ from ._controller.base import AbstractController, Target, where_lanes
 from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
 from ._schedule import Layout, lane_count, make_layout, predicted_iterations
+from ._settle import Settle, cycle_states
 from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt
 from ._status import Status, first_of
 from ._stepper.base import AbstractStepper
@@ -60,12 +61,13 @@ __all__ = ["Program", "run_lanes"]
 class Program(eqx.Module):
     """What the loop runs: a model and its plug-ins (numbers are traced
     leaves, so one compiled program serves every tolerance; the structure is
-    static)."""
+    static), and the settling rule, or None to run every revolution."""
 
     model: eqx.Module
     stepper: AbstractStepper
     controller: AbstractController
     recorders: tuple[AbstractRecorder, ...]
+    settle: Settle | None = None
 
 
 class PointData(eqx.Module):
@@ -117,6 +119,7 @@ class Lanes(eqx.Module):
         y: the state; y_end: the state at the end of the lane's last point.
         count: revolutions, instants, status and tries of the point.
         ctrl, step, rec: the controller's, stepper's and recorders' states.
+        ring: the last revolution-end states `(L, n, B)` (`Settle`), or None.
     """
 
     pt: LaneInt
@@ -131,6 +134,7 @@ class Lanes(eqx.Module):
     ctrl: PyTree
     step: PyTree
     rec: tuple
+    ring: Float[Array, "L n B"] | None = None
 
 
 def _like(new, old):
@@ -191,33 +195,50 @@ def _assign(prog: Program, data: LaneData, lanes: Lanes) -> Lanes:
         ctrl=ctrl,
         step=step,
         rec=rec,
+        ring=lanes.ring,
     )
     return _like(out, lanes)
 
 
-def _moment(lanes: Lanes, ev, target, count: Counts, y) -> Moment:
-    """The iteration's news for the recorders, from the controller's event."""
+def _moment(lanes: Lanes, ev, target, count: Counts, y, ring, period) -> Moment:
+    """The iteration's news for the recorders, from the controller's event;
+    `period` > 0 where a point settled on a cycle (`Settle`) this iteration."""
     active = lanes.pt >= 0
     pd, old = lanes.point, lanes.count
     failed = active & (count.code != Status.OK)
     instant = active & ev.reached & ~failed
     rev_end = instant & target.last
+    at = jnp.where(ev.reached[None], ev.at, y)
+    end, settled = at, False
+    if ring is None:
+        period = None
+    else:
+        # Points whose orbits are recorded run to the end (their orbit is not
+        # filled); the others end on the cycle, at revolution n_rev's phase.
+        period = jnp.where(rev_end & (count.rev < pd.n_rev) & (pd.slot < 0), period, 0)
+        cyc = cycle_states(ring, count.rev, period, pd.n_rev[:, None])[:, 0].T
+        settled = period > 0
+        end = jnp.where(settled[None], cyc, at)
     return Moment(
         pt=lanes.pt,
         slot=pd.slot,
-        at=jnp.where(ev.reached[None], ev.at, y),
+        at=at,
         instant=instant,
         rev_end=rev_end,
         kept=rev_end & (count.rev > pd.n_trans),
         sample=count.rev - pd.n_trans - 1,
         dense=instant & (pd.slot >= 0) & (old.rev >= pd.n_trans),
         dense_index=(old.rev - pd.n_trans) * pd.nsub + old.sub,
-        done=active & (failed | (rev_end & (count.rev >= pd.n_rev))),
+        done=active & (failed | (rev_end & (count.rev >= pd.n_rev)) | settled),
         code=count.code,
         T=lanes.T,
         n_keep=pd.n_rev - pd.n_trans,
         accepted=count.acc,
         rejected=count.rej,
+        rev=count.rev,
+        end=end,
+        period=period,
+        ring=ring,
     )
 
 
@@ -239,7 +260,8 @@ def _counts(lanes: Lanes, ev, target, model, controller) -> Counts:
 
 def _record(prog: Program, lanes: Lanes, m: Moment, bufs: dict, rec, step):
     """The loop's own buffers (status, final state) and the recorders'."""
-    out = put(bufs, m.done, lanes.pt, {"status": m.code, "final": m.at.T})
+    own = {"status": m.code, "final": m.end.T, "revolutions": m.rev}
+    out = put(bufs, m.done, lanes.pt, own)
     new = []
     for r, s in zip(prog.recorders, rec, strict=True):
         s, out, step = r.record(s, out, m, step, prog.model, lanes.c)
@@ -257,7 +279,8 @@ def _iterate(prog: Program, lanes: Lanes, bufs: dict) -> tuple[Lanes, dict]:
         target,
     )  # fmt: skip
     count = _counts(lanes, ev, target, prog.model, prog.controller)
-    m = _moment(lanes, ev, target, count, y)
+    ring, period = _settle(prog, lanes, ev, count)
+    m = _moment(lanes, ev, target, count, y, ring, period)
     # The scatters only in the iterations where some lane has news.
     bufs, rec, step = jax.lax.cond(
         jnp.any(m.instant | m.done),
@@ -268,12 +291,34 @@ def _iterate(prog: Program, lanes: Lanes, bufs: dict) -> tuple[Lanes, dict]:
     count = eqx.tree_at(
         lambda k: k.sub, count, jnp.where(m.rev_end, 0, old.sub + m.instant)
     )
-    out = eqx.tree_at(
-        lambda ln: (ln.y, ln.y_end, ln.count, ln.need, ln.ctrl, ln.step, ln.rec),
+    out = dataclasses.replace(
         lanes,
-        (y, jnp.where(m.done[None], m.at, lanes.y_end), count, m.done, ctrl, step, rec),
+        y=y,
+        y_end=jnp.where(m.done[None], m.end, lanes.y_end),
+        count=count,
+        need=m.done,
+        ctrl=ctrl,
+        step=step,
+        rec=rec,
+        ring=lanes.ring if ring is None else ring,
     )
     return _like(out, lanes), bufs
+
+
+def _settle(prog: Program, lanes: Lanes, ev, count: Counts):
+    """The ring of revolution-end states after this iteration, and the period
+    each lane's point settled on (0: none); `(None, 0)` without `Settle`."""
+    if prog.settle is None:
+        return None, 0
+    rev_end = count.rev > lanes.count.rev
+    return jax.lax.cond(
+        jnp.any(rev_end),
+        lambda r: prog.settle.update(
+            r, rev_end, count.rev, ev.at, prog.model.error_scales(lanes.c)
+        ),
+        lambda r: (r, jnp.zeros_like(count.rev)),
+        lanes.ring,
+    )
 
 
 def _segment(prog: Program, data: LaneData, lanes: Lanes, bufs: dict, n_iters):
@@ -390,6 +435,7 @@ def _initial_lanes(prog: Program, coeffs, sizes: Sizes) -> Lanes:
         ctrl=_zeros_like_struct(ctrl, d),
         step=_zeros_like_struct(step, d),
         rec=tuple(r.lane_state(sizes) for r in prog.recorders),
+        ring=None if prog.settle is None else prog.settle.ring(d, n, B),
     )
 
 
@@ -398,6 +444,7 @@ def _initial_buffers(prog: Program, sizes: Sizes) -> dict:
     bufs = {
         "status": np.full((d, P), -1, np.int32),  # -1: not finished
         "final": np.full((d, P, n), np.nan),
+        "revolutions": np.zeros((d, P), np.int32),
     }
     for r in prog.recorders:
         bufs.update(r.buffers(sizes))
@@ -464,6 +511,7 @@ def run_lanes(
     dense: dict[int, int] | None = None,
     segment_tries: int | None = None,
     on_segment: Callable[[int, int, int, int], None] | None = None,
+    settle: Settle | None = None,
 ) -> dict:
     """Run every point of `coeffs` on lanes; return what the recorders keep.
 
@@ -496,11 +544,17 @@ def run_lanes(
         on_segment: `f(points_done, n_points, iterations_done,
             expected_iterations)` after each segment (the expectation from
             `cost`); may raise to stop.
+        settle: end a point once its revolution-end states repeat
+            (`rubjax._settle.Settle`), filling the rest from the cycle;
+            None (default): every point runs all its revolutions. Points with
+            a dense orbit always run to the end.
 
     Returns:
         dict with `status (P,)`, `final (P, n)` (the state where each point
-        ended), each recorder's outputs, `iterations` (of the busiest device),
-        `n_lanes`, `n_devices`.
+        ended: with `settle`, the cycle's state at revolution n_rev),
+        `revolutions (P,)` (those integrated: fewer than n_rev where a point
+        settled or failed), each recorder's outputs, `iterations` (of the
+        busiest device), `n_lanes`, `n_devices`.
     """
     coeffs = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype=float), coeffs)
     n_points = int(jax.tree_util.tree_leaves(coeffs)[0].shape[0])
@@ -510,8 +564,14 @@ def run_lanes(
     nsub[list(dense)] = list(dense.values())
     n_devices, n_lanes = _lanes_and_devices(batch, controller, n_devices, n_lanes)
     recorders = tuple(recorders)
+    if settle is not None and not all(r.fills_settled for r in recorders):
+        names = [type(r).__name__ for r in recorders if not r.fills_settled]
+        raise ValueError(
+            f"'settle' ends points early, which {', '.join(names)} cannot fill "
+            "in: use settle=None with Lyapunov exponents"
+        )
     controller = controller.for_points(batch.n_steps, nsub, recorders)
-    prog = Program(model, stepper, controller, recorders)
+    prog = Program(model, stepper, controller, recorders, settle)
     dense_len = {p: int(batch.n_keep[p] * k) for p, k in dense.items()}
     layout = make_layout(batch.chains, batch.cost, n_devices, dense_len)
     sizes = Sizes(
@@ -537,7 +597,8 @@ def run_lanes(
         on_segment,
     )  # fmt: skip
     bufs = jax.device_get(bufs)
-    out = {k: gather_points(bufs[k], layout, n_points) for k in ("status", "final")}
+    own = ("status", "final", "revolutions")
+    out = {k: gather_points(bufs[k], layout, n_points) for k in own}
     for r in recorders:
         out.update(r.gather(bufs, layout))
     out.update(iterations=iters, n_lanes=n_lanes, n_devices=n_devices, layout=layout)

@@ -37,6 +37,7 @@ from ._lanes import run_lanes
 from ._recorder.dense import Dense
 from ._recorder.samples import Samples, StepCounts
 from ._schedule import MIN_LANES_PER_DEVICE
+from ._settle import Settle, make_settle
 from ._status import Status, first_failure
 from ._stepper.base import AbstractStepper
 from ._stepper.pair import TABLEAUX, EmbeddedPair
@@ -93,6 +94,7 @@ class LaneParts(eqx.Module):
         form: converts states to the lanes' form and back (`to_lanes(y,
             coeffs)`, `from_lanes(y, t, coeffs)`), or None.
         continuation: whether a point may start from the previous one's end.
+        settle: the settling rule (`rubjax._settle.Settle`), or None.
     """
 
     model: eqx.Module
@@ -100,10 +102,12 @@ class LaneParts(eqx.Module):
     controller: AbstractController
     form: Any = None
     continuation: bool = eqx.field(default=True, static=True)
+    settle: Settle | None = None
 
     def run(self, coeffs, **kw) -> dict:
         """`rubjax._lanes.run_lanes` with these plug-ins (states in the lanes'
         form: see `to_lanes`, `from_lanes`)."""
+        kw.setdefault("settle", self.settle)
         return run_lanes(self.model, self.stepper, self.controller, coeffs, **kw)
 
     def to_lanes(self, y, coeffs):
@@ -218,7 +222,8 @@ def run_method(
 
     Returns:
         dict with `samples (P, n_keep, n)`, `status (P,)`, `final (P, n)`,
-        `accepted (P,)`, `rejected (P,)`, `dense {point: (n_keep n_sub, n)}`,
+        `revolutions (P,)` (integrated; fewer where a point settled or
+        failed), `accepted (P,)`, `rejected (P,)`, `dense {point: (n_keep n_sub, n)}`,
         `iterations`, `n_lanes`, `n_devices`; states in the model's own form.
     """
     parts = method.lane_parts(model) if isinstance(method, AbstractMethod) else None
@@ -355,16 +360,26 @@ class FixedStep(AbstractMethod):
     Attributes:
         solver: the diffrax solver (default `RK4()`), its state threaded.
         steps_per_period: steps per period of the fastest natural mode.
+        events: cut steps at the contact switch (`rubjax._stepper.switching`).
+        settle: in sweeps, end a point once its revolution-end states repeat
+            with a period k <= 12 to this relative tolerance, and fill its
+            remaining samples from the cycle (`rubjax._settle`; the result's
+            `revolutions` says where each point ended); in (0, 1e-4], or
+            None (default) to integrate every revolution. With fixed steps a
+            stable cycle repeats to rounding, so 1e-9 is met early; `simulate`
+            always integrates every revolution.
     """
 
     solver: diffrax.AbstractSolver = RK4()
     steps_per_period: int = eqx.field(default=DEFAULT_STEPS_PER_PERIOD, static=True)
     events: bool = eqx.field(default=False, static=True)
+    settle: float | None = eqx.field(default=None, static=True)
 
     traceable: ClassVar[bool] = True
 
     def __check_init__(self):
         check_int("steps_per_period", self.steps_per_period, minimum=4)
+        make_settle(self.settle)
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -372,6 +387,7 @@ class FixedStep(AbstractMethod):
             "solver": type(self.solver).__name__,
             "steps_per_period": self.steps_per_period,
             "events": self.events,
+            "settle": self.settle,
         }
 
     def stepper(self) -> AbstractStepper:
@@ -379,7 +395,9 @@ class FixedStep(AbstractMethod):
         return with_events(SolverStepper(self.solver), self.events)
 
     def lane_parts(self, model) -> LaneParts:
-        return LaneParts(model, self.stepper(), ConstantSteps())
+        return LaneParts(
+            model, self.stepper(), ConstantSteps(), settle=make_settle(self.settle)
+        )
 
     def steps_per_rev(self, model, coeffs):
         return policy_steps(model, coeffs, self.steps_per_period)
@@ -412,14 +430,20 @@ def _positive(name, value, hi, *, lo_inclusive=False):
 class AdaptiveStep(AbstractStepControlMethod):
     """Per-lane error-controlled steps of an embedded 5(4) pair (sweeps and runs).
 
-    The defaults (Tsit5, rtol 5e-7, atol 5e-10, PI 0.4/0.3): rtol 5e-7 is the
+    The defaults (Tsit5, rtol 5e-7, atol 1e-8, PI 0.4/0.3): rtol 5e-7 is the
     cheapest measured setting that meets the 1e-3 accuracy gate at all six
-    periodic points of Figure 3 for both models with a margin (worst 4.4e-4);
-    atol 5e-10 (5e-16 m on the 1 µm displacement scale) keeps the sub-
-    nanometre responses below s ~ 0.25 periodic where they are: at atol 5e-7
-    the step sequence, which differs from revolution to revolution, blurred
-    them into spurious scatter (16 extra non-periodic speeds in Figure 3;
-    docs/model.md). It costs about twice the tries at the low speeds.
+    periodic points of Figure 3 for both models with a margin (worst 4.4e-4).
+    atol is relative to each lane's own response (`model.error_scales(c)`:
+    for the rotor the linear forced-response amplitude, capped at 1 µm), so
+    it means the same at every speed: at the slowest Figure 3 speed (a 6 nm
+    orbit) 6e-17 m, on micrometre orbits 1e-14 m. The slowest speeds' Poincaré
+    samples are picometres, and the step sequence, which differs from one
+    revolution to the next, blurs them into spurious scatter when atol is
+    loose: against a converged reference (Figure 3, 407 speeds, both models)
+    1e-8 leaves 4 and 3 speeds whose regime differs, as many as a 1-ulp change
+    in sin/cos moves (1e-7: 11 and 11; 5e-7: 18 and 16), in the tries of the
+    former fixed-scale default (atol 5e-10 of 1 µm) to 1 % (docs/model.md,
+    `benchmarks/results/scales.md`).
 
     Steps are clipped to end exactly on t = m T (and on the orbit's instants
     of a recorded point), so the samples carry no interpolation error.
@@ -427,8 +451,8 @@ class AdaptiveStep(AbstractStepControlMethod):
     Attributes:
         pair: "tsit5" (Tsitouras 5(4)) or "dopri5" (Dormand-Prince 5(4)).
         rtol: relative tolerance, in (0, 0.1].
-        atol: absolute tolerance, dimensionless: it multiplies the model's
-            natural scales (`model.scales(c)`), as `Adaptive` does; in (0, 0.1].
+        atol: absolute tolerance, dimensionless: it multiplies each lane's
+            response scale (`model.error_scales(c)`); in (0, 0.1].
         max_steps: most tries (accepted + rejected) per point; beyond it the
             point ends with `Status.MAX_STEPS`.
         pcoeff, icoeff: PI coefficients of diffrax's `PIDController` rule:
@@ -438,11 +462,17 @@ class AdaptiveStep(AbstractStepControlMethod):
             (accepted: [1, factormax], rejected: [factormin, safety]).
         h0_fraction: first trial step as a fraction of the fastest natural
             period `2 pi / model.fastest_rate(c)`.
+        events: cut tries at the contact switch (`rubjax._stepper.switching`).
+        settle: end a point early once its samples repeat, as for
+            `FixedStep`. The step sequence here differs from revolution to
+            revolution, so samples repeat only to about the integrator's error
+            (5e-5 of the amplitude, median over Figure 3): a tolerance far
+            below it rarely ends a point. Default None.
     """
 
     pair: str = eqx.field(default="tsit5", static=True)
     rtol: float = eqx.field(default=5e-7, static=True)
-    atol: float = eqx.field(default=5e-10, static=True)
+    atol: float = eqx.field(default=1e-8, static=True)
     max_steps: int = eqx.field(default=10_000_000, static=True)
     pcoeff: float = eqx.field(default=0.4, static=True)
     icoeff: float = eqx.field(default=0.3, static=True)
@@ -451,6 +481,7 @@ class AdaptiveStep(AbstractStepControlMethod):
     factormax: float = eqx.field(default=10.0, static=True)
     h0_fraction: float = eqx.field(default=1 / 64, static=True)
     events: bool = eqx.field(default=False, static=True)
+    settle: float | None = eqx.field(default=None, static=True)
 
     #: the embedded pairs this method offers
     PAIRS: ClassVar[tuple[str, ...]] = ("tsit5", "dopri5")
@@ -470,6 +501,7 @@ class AdaptiveStep(AbstractStepControlMethod):
             hi_inclusive=True,
         )  # fmt: skip
         _positive("h0_fraction", self.h0_fraction, 1.0)
+        make_settle(self.settle)
 
     def to_dict(self) -> dict[str, object]:
         return dict(
@@ -488,9 +520,10 @@ class AdaptiveStep(AbstractStepControlMethod):
                 factormax=self.factormax,
             ),
             h0_fraction=self.h0_fraction,
-            norm="rms(err / (atol * scales + rtol * max(|y0|, |y1|)))",
+            norm="rms(err / (atol * error_scales + rtol * max(|y0|, |y1|)))",
             sampling="steps clipped to end exactly on t = m T",
             events=self.events,
+            settle=self.settle,
         )
 
     def lane_parts(self, model) -> LaneParts:
@@ -506,7 +539,10 @@ class AdaptiveStep(AbstractStepControlMethod):
             max_steps=self.max_steps,
         )
         return LaneParts(
-            model, with_events(EmbeddedPair(self.pair), self.events), controller
+            model,
+            with_events(EmbeddedPair(self.pair), self.events),
+            controller,
+            settle=make_settle(self.settle),
         )
 
 

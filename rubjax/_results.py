@@ -17,6 +17,8 @@ layout, format version 1:
 * `n_steps` (*grid,): fixed steps per revolution used at each point;
 * `lyapunov` (*grid,) 1/s, or (*grid, n_state) (optional): the largest
   Lyapunov exponent, or the spectrum, when the sweep computed them;
+* `revolutions` (*grid,) int (optional): the revolutions each point
+  integrated, when the method settles (`FixedStep(settle=...)`);
 * `meta`: a JSON string (parameters, derived quantities, protocol, method,
   versions, `swept` names, `state_names`).
 """
@@ -169,6 +171,10 @@ class SweepResult:
         dense: {flat point index: (n_keep * 64, n_state)} whole orbits over the
             kept revolutions, for the points `sweep(..., dense=...)` named
             (kept in memory, not written to files); None otherwise.
+        revolutions: (*grid,) revolutions each point integrated, where the
+            method settles (`FixedStep(settle=...)`): fewer than n_rev where
+            a point ended early on a cycle (its later samples filled from it)
+            or failed; None for a method that integrates every revolution.
     """
 
     names: tuple[str, ...]
@@ -181,6 +187,7 @@ class SweepResult:
     meta: dict
     lyapunov: np.ndarray | None = None
     dense: dict | None = None
+    revolutions: np.ndarray | None = None
 
     @property
     def values(self) -> np.ndarray:
@@ -255,6 +262,8 @@ class SweepResult:
             out["theta"] = self.theta
         if self.lyapunov is not None:
             out["lyapunov"] = self.lyapunov
+        if self.revolutions is not None:
+            out["revolutions"] = self.revolutions
         return out
 
     def _meta(self) -> dict:
@@ -329,7 +338,9 @@ class SweepResult:
                 f"does not match the grid {shape} and state {state_names}"
             )
         check_shapes(where, {"final": final}, {"final": (*shape, n_state)})
-        for key in ("status", "n_steps"):
+        for key in ("status", "n_steps", "revolutions"):
+            if key not in arrays:  # only "revolutions" is optional (required=)
+                continue
             a = np.asarray(arrays[key])
             if a.shape != shape or a.dtype.kind not in "iu":
                 raise ValueError(
@@ -357,6 +368,9 @@ class SweepResult:
             state_names=state_names,
             meta=meta,
             lyapunov=lyap,
+            revolutions=(
+                np.asarray(arrays["revolutions"]) if "revolutions" in arrays else None
+            ),
         )
 
     def to_xarray(self):
@@ -364,8 +378,9 @@ class SweepResult:
 
         Returns:
             A dataset with dims `(*names, "revolution")`: one variable per
-            state component, `final_<name>`, `status`, `n_steps` and
-            `lyapunov` (when computed; extra dim "exponent" for a spectrum),
+            state component, `final_<name>`, `status`, `n_steps`,
+            `revolutions` (when the method settles) and `lyapunov` (when
+            computed; extra dim "exponent" for a spectrum),
             and the metadata as a JSON string in `attrs["meta"]`.
         """
         import xarray as xr
@@ -385,6 +400,8 @@ class SweepResult:
                 )
             )
             data["lyapunov"] = (dims_l, self.lyapunov)
+        if self.revolutions is not None:
+            data["revolutions"] = (self.names, self.revolutions)
         data["n_steps"] = (self.names, self.n_steps)
         coords = {n: a for n, a in zip(self.names, self.axes, strict=False)}
         coords["revolution"] = np.arange(self.samples.shape[-2])
@@ -424,8 +441,9 @@ class SweepResult:
             if missing or not names or not state_names:
                 raise ValueError(f"{str(path)!r} lacks the variables {missing}")
             arrays = {n: ds[n].values for n in (*names, "status", "n_steps")}
-            if "lyapunov" in ds.variables:
-                arrays["lyapunov"] = ds["lyapunov"].values
+            for name in ("lyapunov", "revolutions"):
+                if name in ds.variables:
+                    arrays[name] = ds[name].values
             samples = np.stack([ds[n].values for n in state_names], axis=-1)
             final = (
                 np.stack([ds[f"final_{n}"].values for n in state_names], axis=-1)

@@ -286,10 +286,11 @@ SEGMENT_TRIES = 4096
 def run_chunk_task(task: ChunkTask, on_fraction=None):
     """Run one chunk on the lane engine: in this process, or on a cluster worker.
 
-    Returns `(samples, status, final, dense)` for the task's points, in order,
-    `dense` mapping the task's local indices of `dense_points` to their
-    orbits; `on_fraction(points_done, fraction_of_work)` is called between
-    segments.
+    Returns `(samples, status, final, dense, revolutions)` for the task's
+    points, in order, `dense` mapping the task's local indices of
+    `dense_points` to their orbits, `revolutions` those each point
+    integrated; `on_fraction(points_done, fraction_of_work)` is called
+    between segments.
     """
     n_points = len(task.n_steps)
 
@@ -310,19 +311,21 @@ def run_chunk_task(task: ChunkTask, on_fraction=None):
         segment_tries=SEGMENT_TRIES,
         on_segment=on_segment,
     )
-    return out["samples"], out["status"], out["final"], out["dense"]
+    return out["samples"], out["status"], out["final"], out["dense"], out["revolutions"]
 
 
 def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
     """Run (or load from the checkpoint) every chunk.
 
-    Returns samples (P, n_keep, n_state), status (P,), final states (P, n_state)
-    and the dense orbits {point: (n_keep * DENSE_POINTS_PER_REV, n_state)}.
+    Returns samples (P, n_keep, n_state), status (P,), final states (P, n_state),
+    the dense orbits {point: (n_keep * DENSE_POINTS_PER_REV, n_state)} and the
+    revolutions integrated (P,) (n_rev where a chunk's file does not say).
     """
     n_points, n_state = plan.n_points, mdl.n_state
     samples = np.empty((n_points, kw["n_keep"], n_state))
     status = np.empty(n_points, dtype=np.int32)
     final = np.empty((n_points, n_state))
+    revolutions = np.full(n_points, kw["n_rev"], dtype=np.int64)
     dense = {}
     work = kw["n_rev"] * plan.n_steps
     points = [np.array([p for g in chunk for p in g]) for chunk in chunks]
@@ -330,9 +333,11 @@ def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
     def finished(ci, out):
         pts = points[ci]
         if store is not None and not store.has(ci):
-            store.save(ci, pts, *out[:3])
+            store.save(ci, pts, *out[:3], revolutions=out[4])
         samples[pts], status[pts], final[pts] = out[:3]
-        for local, orbit in (out[3] if len(out) > 3 else {}).items():
+        if out[4] is not None:
+            revolutions[pts] = out[4]
+        for local, orbit in out[3].items():
             dense[int(pts[local])] = orbit
         prog.base_points += len(pts)
         prog.base_work += float(np.sum(work[pts]))
@@ -358,7 +363,7 @@ def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
 
             finished(ci, run_chunk_task(task, on_fraction))
     prog.update(n_points, prog.total_work, final=True)
-    return samples, status, final, dense
+    return samples, status, final, dense, revolutions
 
 
 def _exponents(mdl, method, plan, final, status, lyapunov, n_rev, n_keep):
@@ -562,7 +567,7 @@ def sweep(
     store = _store(checkpoint, meta, plan, resume, chunk_size)
     dense = _dense_points(dense, method, plan.n_points)
     with _cluster(client) as dask_client:
-        samples, status, final, orbits = _run_chunks(
+        samples, status, final, orbits, revolutions = _run_chunks(
             mdl,
             method,
             plan,
@@ -593,4 +598,7 @@ def sweep(
         meta=meta,
         lyapunov=exponents,
         dense=orbits or None,
+        revolutions=(
+            revolutions.reshape(shape) if getattr(method, "settle", None) else None
+        ),
     )

@@ -62,6 +62,7 @@ from jaxtyping import Array, Bool, Float, Int, PyTree
 from ._checks import check_choice
 from ._contact import AbstractContact, AbstractKinkedContact, Switched, make_contact
 from ._params import Coefficients, Params
+from ._sincos import sincos
 from ._status import Status, first_of
 
 __all__ = [
@@ -93,6 +94,10 @@ DIVERGENCE_RADII = 100.0
 #: the length scale of the rotor's error control and Newton scaling, m: the
 #: responses of Table 1 are micrometres (unbalance eccentricity ~1.5 µm).
 LENGTH_SCALE = 1e-6
+
+#: the smallest per-lane response scale, as a fraction of LENGTH_SCALE (1e-12
+#: m): a lane at rest (s -> 0) keeps a finite absolute tolerance.
+RESPONSE_FLOOR = 1e-6
 
 
 class AbstractModel(eqx.Module):
@@ -143,6 +148,18 @@ class AbstractModel(eqx.Module):
         1e-6 m for x, y, 1e-6 m * sqrt(K2/M) for the velocities, and for
         theta, theta_dot those divided by the disk radius a.
         """
+
+    def error_scales(self, c) -> Float[Array, "n_state ..."]:
+        """The magnitude of each state component of the response at `c`: what
+        the adaptive engine's absolute tolerance is relative to.
+
+        Shape (n_state, *lanes), in the state's units. Unlike `scales`, which
+        is one natural unit for the whole grid (Newton scaling, Lyapunov
+        norms), this follows each lane's own response, so that `atol` means
+        the same relative accuracy at every point of a sweep. By default the
+        same as `scales`.
+        """
+        return self.scales(c)
 
     @abc.abstractmethod
     def failure(self, u: Float[Array, "n_state ..."], c) -> Int[Array, "..."]:
@@ -295,12 +312,30 @@ class AbstractRotorModel(AbstractSwitchedModel):
         return jnp.maximum(jnp.sqrt(c.K2 / c.M), jnp.sqrt(c.Kt / c.J))
 
     def scales(self, c: Coefficients):
+        return self._scales(c, LENGTH_SCALE)
+
+    def _scales(self, c: Coefficients, length):
+        """Scales of every component from a length, m: velocities at Omega2,
+        the twist over the disk radius."""
         w = jnp.sqrt(c.K2 / c.M)
-        length = LENGTH_SCALE
         s = [length, length, length * w, length * w]
         if self.n_state == 6:
             s += [length / c.a, length / c.a * w]
         return jnp.stack(jnp.broadcast_arrays(*s))
+
+    def error_scales(self, c: Coefficients):
+        # Each lane's forced response: the unbalance through the Jeffcott
+        # receptance on the free-rotor stiffness K1, the larger of the two
+        # (contact stiffens, so the actual orbit is no larger than this until
+        # nonlinear motion takes over, which grows it to micrometres: hence
+        # the cap at the grid-wide unit). The rest position is the origin for
+        # every delta (the constant terms of Fy cancel there), so there is no
+        # static offset to add. The floor keeps s -> 0 finite.
+        w = c.Omega
+        receptance = jnp.hypot(c.K1 - c.M * w**2, c.Cl * w)
+        amplitude = c.me * w**2 / receptance
+        ratio = jnp.clip(amplitude / LENGTH_SCALE, RESPONSE_FLOOR, 1.0)
+        return self._scales(c, LENGTH_SCALE * ratio)
 
     def failure(self, u, c: Coefficients):
         r = jnp.sqrt(u[0] ** 2 + (u[1] - c.delta) ** 2)
@@ -318,7 +353,8 @@ class AbstractRotorModel(AbstractSwitchedModel):
         vx, vy = u[2], u[3]
         psi = c.Omega * t + theta - c.alpha
         phi_d = c.Omega + omega
-        cos_psi, sin_psi = jnp.cos(psi), jnp.sin(psi)
+        # One vectorised reduction for both (XLA's own sin/cos are scalar calls).
+        sin_psi, cos_psi = sincos(psi)
         Ft = c.mu * Fc * Ft_sign
         if self.equations == "printed":
             # Friction on the rotor along +tangent (-ny, nx): the printed

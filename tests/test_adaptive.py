@@ -430,9 +430,10 @@ def test_run_validation(lateral):
 
 def test_default_keeps_the_slow_speeds_periodic():
     """Below s ~ 0.25 the Poincaré samples are picometres to nanometres; the
-    default atol (5e-10 of the 1 µm scale) resolves them, so the default sweep
-    finds the period-1 response the fixed-step engine finds there (at atol
-    5e-7 these speeds scattered over 40-100 distinct values)."""
+    default atol (1e-8 of each lane's own response, `error_scales`) resolves
+    them, so the default sweep finds the period-1 response the fixed-step
+    engine finds there (at a plain atol 5e-7 of 1 µm these speeds scattered
+    over 40-100 distinct values)."""
     s = [0.039, 0.078]
     res = rj.sweep(over={"s": s}, model="lateral", progress=False)
     ref = rj.sweep(

@@ -55,6 +55,26 @@ def test_linear_limit_matches_jeffcott(linear_params, jeffcott, model, s):
         np.testing.assert_array_equal(st[:, 4:], 0.0)
 
 
+@pytest.mark.parametrize("model", ["lateral", "torsional"])
+def test_error_scales_are_the_jeffcott_response(linear_params, jeffcott, model):
+    """The adaptive engine's per-lane scale is the closed-form response |Z|
+    (capped at the 1 µm unit, floored at 1e-12 m), for every state component
+    in proportion to the grid-wide `scales`; and in the linear limit the
+    orbit the engine finds has that radius (to the 1e-6 the run reaches)."""
+    mdl = rubjax.make_model(model)
+    s = np.array([0.02, 0.1, 0.5, 1.0, 2.0])
+    c = mdl.coefficients(linear_params, jnp.asarray(s))
+    amp = np.array([jeffcott(linear_params, v)[1] for v in s])
+    want = np.clip(amp, 1e-12, 1e-6) / 1e-6
+    # `scales` is one unit for the grid: (n_state,) when it does not vary.
+    ratio = np.asarray(mdl.error_scales(c)) / np.asarray(mdl.scales(c)).reshape(-1, 1)
+    np.testing.assert_allclose(ratio, np.broadcast_to(want, ratio.shape), rtol=1e-12)
+    sol = simulate(linear_params, 0.1, model=model, n_rev=200, n_keep=4,
+                   method=rubjax.AdaptiveStep())  # fmt: skip
+    radius = np.hypot(*np.asarray(sol.state)[:, :2].T)
+    np.testing.assert_allclose(radius, amp[1], rtol=1e-6)
+
+
 def test_linear_limit_steady_start(linear_params, jeffcott):
     """Started on the closed-form steady state, the run stays on it (tests y0)."""
     u, amp = jeffcott(linear_params, 2.0)

@@ -9,7 +9,8 @@ revolution's clock restarts at 0, or a dense instant), so the samples carry
 no interpolation error. After a clipped step the unclipped proposal is kept.
 
 Error norm: RMS over the components of
-`err / (atol * model.scales(c) + rtol * max(|y0|, |y1|))`; the step factor is
+`err / (atol * model.error_scales(c) + rtol * max(|y0|, |y1|))` (each lane's
+own response magnitude, `AbstractModel.error_scales`); the step factor is
 `safety * e^-(p + i)/k * e_prev^(p/k)` (k = 5, the error order of the 5(4)
 pairs), clipped to [1, factormax] after an accepted try and to
 [factormin, safety] after a rejected one: diffrax `PIDController`'s rule.
@@ -96,7 +97,7 @@ class PIController(AbstractTryController):
         h0 = self.h0_fraction * (2 * jnp.pi) / model.fastest_rate(c)
         h = jnp.minimum(h0, T)
         t = jnp.zeros_like(T)
-        state = PIState(t, h, jnp.zeros_like(T), self.atol * model.scales(c))
+        state = PIState(t, h, jnp.zeros_like(T), self.atol * model.error_scales(c))
         return state, stepper.init(model, c, t, h, y)
 
     def adapt(self, err, y0, y1, h, lpe, tol):

@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import PyTree
+from jaxtyping import Array, Float, PyTree
 
 from .._shapes import LaneBool, LaneFloat, LaneInt, LaneState
 
@@ -56,6 +56,13 @@ class Moment(eqx.Module):
         done: the lane finished its point (`code` its status).
         T: the point's period, s; n_keep: its kept revolutions.
         accepted, rejected: the point's tries so far.
+        rev: the point's revolutions done.
+        end: the state the point ends with, where `done` (`at`, or with
+            settling the cycle's state at revolution n_rev).
+        period: with settling (`rubjax._settle`), the period of the cycle
+            the lane's point settled on in this iteration (0: it did not);
+            `ring` the lanes' last revolution-end states `(L, n, B)`. Both
+            None without settling.
     """
 
     pt: LaneInt
@@ -73,6 +80,10 @@ class Moment(eqx.Module):
     n_keep: LaneInt
     accepted: LaneInt
     rejected: LaneInt
+    rev: LaneInt
+    end: LaneState
+    period: LaneInt | None = None
+    ring: Float[Array, "L n B"] | None = None
 
 
 def put(bufs: dict, mask, rows, values: dict, *index) -> dict:
@@ -96,13 +107,17 @@ def components(at, which: tuple[int, ...] | None):
 class AbstractRecorder(eqx.Module):
     """Keeps part of each point's run (abstract; recorders are final).
 
-    Attributes (class variable):
+    Attributes (class variables):
         needs_aligned_instants: the recorder changes the stepper's state at
             instants (the Lyapunov tangents' renormalisation), so every
             instant must fall on the end of an advance.
+        fills_settled: its outputs are complete for a point that ends early
+            on a cycle (`rubjax._settle`); the engine refuses settling with
+            a recorder that cannot.
     """
 
     needs_aligned_instants: ClassVar[bool] = False
+    fills_settled: ClassVar[bool] = False
 
     @abc.abstractmethod
     def buffers(self, sizes: Sizes) -> dict[str, np.ndarray]:

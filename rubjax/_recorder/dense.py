@@ -3,6 +3,8 @@ revolution (the steps end on them, or, for ode45, are interpolated there)."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import numpy as np
 
@@ -20,6 +22,9 @@ class Dense(AbstractStatelessRecorder):
     """
 
     components: tuple[int, ...] | None = eqx.field(default=None, static=True)
+
+    #: a point with a dense orbit never settles early (the engine's rule)
+    fills_settled: ClassVar[bool] = True
 
     def buffers(self, sizes):
         width = sizes.n_state if self.components is None else len(self.components)

@@ -32,6 +32,7 @@ from .._contact import CONTACTS, SMOOTH_WIDTH
 from .._controller.ode45 import FLAVORS
 from .._methods import FixedStep
 from .._params import KT_LENGTHS, PARAM_RANGES, Params, check_param_value
+from .._settle import SETTLE_MAX_TOL
 from .._status import Status
 from .._vector_field import EQUATIONS, MODELS
 
@@ -444,7 +445,17 @@ def add_method_options(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="A",
-        help="absolute tolerance, in natural scales of the state (same methods)",
+        help="absolute tolerance, relative to each point's response scale "
+        "(same methods)",
+    )
+    g.add_argument(
+        "--settle",
+        type=float,
+        default=None,
+        metavar="TOL",
+        help="end a point once its revolution-end states repeat (period <= 12) "
+        "to TOL, its remaining samples filled from the cycle (--method fixed or "
+        "adaptive; e.g. 1e-9 with fixed steps; default: every revolution)",
     )
     g.add_argument(
         "--steps-per-period",
@@ -493,6 +504,16 @@ def _check_method_options(args: argparse.Namespace) -> dict[str, float]:
     for k, v in tol.items():
         if not (math.isfinite(v) and 0 < v < hi[k]):
             raise CLIError(f"--{k} must lie in (0, {hi[k]:g}), got {v:g}")
+    settle = getattr(args, "settle", None)
+    if settle is not None:
+        if m not in ("fixed", "adaptive"):
+            raise CLIError(
+                f"--settle applies only with --method fixed or adaptive (not {m})"
+            )
+        if not (math.isfinite(settle) and 0 < settle <= SETTLE_MAX_TOL):
+            raise CLIError(
+                f"--settle must lie in (0, {SETTLE_MAX_TOL:g}], got {settle:g}"
+            )
     return tol
 
 
@@ -502,13 +523,11 @@ def method_from_args(args: argparse.Namespace):
 
     tol = _check_method_options(args)
     m = args.method
+    settle = {"settle": args.settle} if getattr(args, "settle", None) else {}
     if m == "fixed":
         spp = args.steps_per_period
-        return (
-            rubjax.FixedStep()
-            if spp is None
-            else rubjax.FixedStep(steps_per_period=spp)
-        )
+        spp = {} if spp is None else {"steps_per_period": spp}
+        return rubjax.FixedStep(**spp, **settle)
     if m == "reference":
         return rubjax.Adaptive(**tol)
     if m == "classic":
@@ -516,7 +535,7 @@ def method_from_args(args: argparse.Namespace):
         return rubjax.Classic(
             **tol, **{k: v for k, v in given.items() if v is not None}
         )
-    return rubjax.AdaptiveStep(**tol)
+    return rubjax.AdaptiveStep(**tol, **settle)
 
 
 # ---------------------------------------------------------------------------

@@ -58,6 +58,11 @@ def _save(args, sol, params, model, method) -> bool:
 def _cmd_simulate(args) -> int:
     common.check_out(args.out)
     params, model = common.physics_from_args(args)
+    if args.settle is not None:
+        raise common.CLIError(
+            "--settle applies to sweeps (sweep, figure3, figure4); simulate "
+            "integrates every revolution"
+        )
     method = common.method_from_args(args)
     t0 = time.perf_counter()
     sol = _solve.simulate(
