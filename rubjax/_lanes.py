@@ -216,9 +216,14 @@ def _moment(lanes: Lanes, ev, target, count: Counts, y, ring, period) -> Moment:
         # Points whose orbits are recorded run to the end (their orbit is not
         # filled); the others end on the cycle, at revolution n_rev's phase.
         period = jnp.where(rev_end & (count.rev < pd.n_rev) & (pd.slot < 0), period, 0)
-        cyc = cycle_states(ring, count.rev, period, pd.n_rev[:, None])[:, 0].T
         settled = period > 0
-        end = jnp.where(settled[None], cyc, at)
+
+        def on_cycle():
+            cyc = cycle_states(ring, count.rev, period, pd.n_rev[:, None])[:, 0].T
+            return jnp.where(settled[None], cyc, at)
+
+        # The gather only in the iterations where some point settled.
+        end = jax.lax.cond(jnp.any(settled), on_cycle, lambda: at)
     return Moment(
         pt=lanes.pt,
         slot=pd.slot,
