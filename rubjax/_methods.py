@@ -64,13 +64,16 @@ __all__ = [
 #: orbit points per revolution of `dense` runs on lanes (sweeps, `simulate`)
 DENSE_POINTS_PER_REV = 64
 
-#: the adaptive cost estimate: tries per revolution ~ COST_SCALE * sqrt(k), k
-#: the fast periods per revolution, fitted to Figure 3 (Tsit5, rtol = atol =
-#: 5e-7; both models measured 198 tries per revolution at s = 0.039 (k = 77),
-#: 161 at s = 0.14, 60 at s = 1, 21 at s = 4 (k = 0.75)). It only orders the
-#: queues and sizes the lane count: a poor estimate costs a little idling at
-#: the end, never a wrong result.
-COST_SCALE = 24.0
+#: the adaptive cost estimate: tries per revolution ~ COST_SCALE * k**COST_POWER,
+#: k the fast periods per revolution, fitted to Figure 3 under the default
+#: `AdaptiveStep()` (both models measured 887-901 tries per revolution at
+#: s = 0.039 (k = 77), 180 at s = 0.31 (k = 9.6), 88-90 at s = 0.62, 35 at
+#: s = 1.95, 22-23 at s = 4 (k = 0.75); the fit is within 30 % at these and
+#: 16-64 Hz). It orders the queues, sizes the lane count and drives progress
+#: estimates: a poor estimate costs a little idling at the end and a wrong
+#: ETA, never a wrong result.
+COST_SCALE = 27.0
+COST_POWER = 0.8
 
 
 class PointRun(NamedTuple):
@@ -125,7 +128,7 @@ def _fast_periods(model, coeffs):
 def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
     """Estimated tries per point (P,), from the fast periods per revolution."""
     k = np.asarray(_fast_periods(model, coeffs))
-    return np.asarray(n_rev) * COST_SCALE * np.sqrt(np.maximum(k, 0.0))
+    return np.asarray(n_rev) * COST_SCALE * np.maximum(k, 0.0) ** COST_POWER
 
 
 def with_events(stepper: AbstractStepper, events: bool) -> AbstractStepper:
