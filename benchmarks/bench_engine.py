@@ -19,7 +19,7 @@ amplitude, and the number of speeds whose distinct-value count differs.
 
 Run: python -m benchmarks.bench_engine --before /tmp/before [--repeat 2]
      (`git worktree add /tmp/before REV` makes the earlier checkout)
-Writes benchmarks/results/engine.json and engine.md.
+Writes benchmarks/results/engine.json and engine.md (NAME.* with --name NAME).
 """
 
 from __future__ import annotations
@@ -235,9 +235,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", required=True, help="an earlier checkout of rubjax")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument(
+        "--name", default="engine", help="results file name (default: engine)"
+    )
     args = ap.parse_args(argv)
     r = run(args.before, args.repeat)
-    common.write_results("engine", r, markdown(r))
+    common.write_results(args.name, r, markdown(r))
     print(markdown(r))
     return 0
 

@@ -4,8 +4,10 @@ What changed in the sweep engine, one variant at a time, on the Figure 3
 workload (`rubjax.figures.figure3_speeds`' grid without the orbit speeds:
 407 speeds 4..410 Hz, 500 revolutions from rest, 125 kept), both models:
 
-* `before`: the former default, `AdaptiveStep(atol=5e-10)` on the grid-wide
-  1 µm scale, with XLA's own `sin`/`cos` (the code before this change);
+* `before`: the former default's settings, `AdaptiveStep(atol=5e-10)` on
+  the grid-wide 1 µm scale, with XLA's own `sin`/`cos` (on today's engine
+  otherwise, its lane balance included: `bench_engine --before` compares
+  with the former commit itself);
 * `sincos`: the same with the vectorised polynomial `rubjax._sincos`;
 * `default`: `AdaptiveStep()` now, atol 1e-8 of each lane's own response
   (`model.error_scales`);
@@ -217,7 +219,7 @@ def markdown(r: dict) -> str:
     lines += [
         "",
         "`[libm]`: XLA's own sin/cos; `[unit]`: atol on the grid-wide 1 µm scale "
-        "(the code before this change).",
+        "(the former settings, on today's engine otherwise).",
         "",
         "Settling, against the same method without it:",
         "",

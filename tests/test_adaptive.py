@@ -326,6 +326,16 @@ def test_cost_estimate_orders_low_speeds_first(lateral):
     assert cost[0] > cost[1] > cost[2]
 
 
+def test_cost_estimate_is_within_2x_of_the_defaults_tries(lateral):
+    """The estimate sizes the lanes and drives the progress ETA: within a
+    factor 2 of the default's tries at speeds across Figure 3 (the fit is
+    within 30 % on its 500-revolution runs)."""
+    c = _coeffs(lateral, [0.04, 0.3, 1.0, 4.0])
+    r = _run(lateral, c, method=AdaptiveStep())
+    ratio = (r["accepted"] + r["rejected"]) / adaptive_cost(lateral, c, N_REV)
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+
+
 # ---------------------------------------------------------------------------
 # the pair against diffrax, accuracy
 
