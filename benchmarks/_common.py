@@ -111,6 +111,30 @@ def peak_gflops() -> dict:
     return dict(cores=cores, mhz=mhz, flops_per_cycle=per_cycle, gflops=gflops)
 
 
+class TryCounts:
+    """Counts the tries (accepted + rejected) of the lane engine's calls in a
+    `with` block: `rubjax._sweep.run_method` returns them per point, and
+    `sweep` drops them, so the wrapper keeps their sum in `tries`.
+    (`bench_events._Counts` keeps per-call statistics as well.)"""
+
+    def __enter__(self):
+        import rubjax._sweep as sweep_module
+
+        self._module, self._orig, self.tries = sweep_module, sweep_module.run_method, 0
+
+        def run_method(*args, **kw):
+            out = self._orig(*args, **kw)
+            if "accepted" in out:
+                self.tries += int(np.sum(out["accepted"]) + np.sum(out["rejected"]))
+            return out
+
+        sweep_module.run_method = run_method
+        return self
+
+    def __exit__(self, *exc):
+        self._module.run_method = self._orig
+
+
 def header(command: str) -> dict:
     """What every results file starts with: when, the command, the machine
     and the versions."""

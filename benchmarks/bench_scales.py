@@ -79,19 +79,12 @@ import numpy as np
 variant, method_src, patches, hz_step, out = sys.argv[1:6]
 import jax.numpy as jnp
 import rubjax as rj
-import rubjax._sweep as sweep_module
 import rubjax._vector_field as vf
+from benchmarks._common import TryCounts
 if "libm" in patches:
     vf.sincos = lambda x: (jnp.sin(x), jnp.cos(x))
 if "unit" in patches:
     vf.AbstractRotorModel.error_scales = vf.AbstractRotorModel.scales
-tries = []
-orig = sweep_module.run_method
-def run_method(*a, **k):
-    r = orig(*a, **k)
-    tries.append(int(np.sum(r["accepted"]) + np.sum(r["rejected"])))
-    return r
-sweep_module.run_method = run_method
 p = rj.Params()
 s = np.asarray(p.speed_ratio(np.arange(4.0, 411.0, int(hz_step))))
 method = eval(method_src)
@@ -99,9 +92,9 @@ res, arrays = {}, {}
 for model in ("lateral", "torsional"):
     kw = dict(over={"s": s}, model=model, method=method, progress=False)
     t0 = time.perf_counter(); rj.sweep(p, **kw); t1 = time.perf_counter()
-    tries.clear()
-    t2 = time.perf_counter(); r = rj.sweep(p, **kw); t3 = time.perf_counter()
-    res[model] = dict(first_s=t1 - t0, run_s=t3 - t2, tries=sum(tries))
+    with TryCounts() as counts:
+        t2 = time.perf_counter(); r = rj.sweep(p, **kw); t3 = time.perf_counter()
+    res[model] = dict(first_s=t1 - t0, run_s=t3 - t2, tries=counts.tries)
     arrays[model] = np.asarray(r.samples[..., :2])
     if r.revolutions is not None:
         arrays[model + "_revolutions"] = np.asarray(r.revolutions)

@@ -223,28 +223,6 @@ def _sweep_scaling(rj, timer, spec: dict, base: dict) -> list[dict]:
     return rows
 
 
-class _TryCounts:
-    """Keeps the accepted and rejected tries of the lane engine's calls
-    (`rubjax._sweep.run_method` returns them per point; `sweep` drops them)."""
-
-    def __enter__(self):
-        import rubjax._sweep as sweep_module
-
-        self._module, self._orig, self.tries = sweep_module, sweep_module.run_method, 0
-
-        def run_method(*args, **kw):
-            out = self._orig(*args, **kw)
-            if "accepted" in out:
-                self.tries += int(np.sum(out["accepted"]) + np.sum(out["rejected"]))
-            return out
-
-        sweep_module.run_method = run_method
-        return self
-
-    def __exit__(self, *exc):
-        self._module.run_method = self._orig
-
-
 def _rk4_step(model, c, t, h, y):
     k1 = model(t, y, c)
     k2 = model(t + h / 2, y + (h / 2) * k1, c)
@@ -322,7 +300,7 @@ def worker_rubjax_sweep(spec: dict) -> dict:
     for model in MODELS:
         calls = []
         for _ in range(2):
-            with timer, _TryCounts() as counts:
+            with timer, common.TryCounts() as counts:
                 r = rj.sweep(params, {"s": s}, model=model, **kw)
             calls.append(timer.record())
         out["models"][model] = dict(
