@@ -54,7 +54,7 @@ from scipy.optimize import least_squares
 
 import rubjax as rj
 from rubjax import _io
-from rubjax._identify import identify, make_loss, synthesize
+from rubjax._identify import FIT_CONTACT, identify, make_loss, synthesize
 from rubjax._identify.residuals import build_problem
 from rubjax._identify.transforms import to_natural
 from rubjax._solve import fixed_step_revs
@@ -74,7 +74,7 @@ def rel_err(values):
 
 
 def gradient_fit(data, contact, **kw):
-    res = identify(data, rj.Params(**INIT), contact=contact, **kw)
+    res = identify(data, rj.Params(**INIT), model="lateral", contact=contact, **kw)
     vals = dict(mu=res.mu, beta=res.beta)
     return res, vals
 
@@ -146,10 +146,15 @@ def baseline_fit(data, contact, n_rev: int):
 def gradient_check(contact, label):
     """AD gradient of the loss vs central FD at several relative steps."""
     data = synthesize(
-        rj.Params(**TRUE), speeds_hz((0.9, 1.2)), noise=0.01, seed=1, contact=contact
+        rj.Params(**TRUE),
+        speeds_hz((0.9, 1.2)),
+        noise=0.01,
+        seed=1,
+        contact=contact,
+        model="lateral",
     )
     v = jnp.array([0.4, 0.05])
-    f = make_loss(data, rj.Params(mu=0.4, beta=0.05), contact=contact)
+    f = make_loss(data, rj.Params(mu=0.4, beta=0.05), contact=contact, model="lateral")
     g = np.asarray(jax.grad(f)(v))
     rows = []
     for h in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
@@ -329,8 +334,10 @@ def calibration(n_seeds: int, free) -> dict:
             probe_angles_deg=rig.PROBE_ANGLES_DEG,
             noise=rig.NOISE,
             seed=1000 + seed,
+            model="lateral",
+            contact=FIT_CONTACT,
         )
-        res = identify(rec, rj.Params(), free)
+        res = identify(rec, rj.Params(), free, model="lateral", contact=FIT_CONTACT)
         zs.append(
             [
                 (res.estimates[n] - rig.EXPECTED[n]) / e
@@ -362,9 +369,19 @@ def recording_benchmark(out_dir: Path, n_seeds: int = 20) -> dict:
     free = ("mu", "beta", "zeta_l", "me")
     # the first fit in the process, two more (the best of them is the warm
     # time: the machine is shared), and one with profiles
-    fit, *warm_fits = (identify(dwells, rj.Params(), free) for _ in range(3))
+    fit, *warm_fits = (
+        identify(dwells, rj.Params(), free, model="lateral", contact=FIT_CONTACT)
+        for _ in range(3)
+    )
     warm_fit = min(warm_fits, key=lambda r: r.seconds)
-    profiled = identify(dwells, rj.Params(), free, profile_points=5)
+    profiled = identify(
+        dwells,
+        rj.Params(),
+        free,
+        profile_points=5,
+        model="lateral",
+        contact=FIT_CONTACT,
+    )
     print("FD baseline on the same residuals ...", file=sys.stderr)
     contact = rj.Smooth(width=5e-8)
     base = recording_baseline(fit, dwells, contact)
@@ -540,7 +557,9 @@ def main(argv=None):
         return
     contact = rj.Smooth(width=5e-8)
     hz = speeds_hz()
-    data = synthesize(rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=contact)
+    data = synthesize(
+        rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=contact, model="lateral"
+    )
     result: dict[str, object] = dict(
         date=datetime.datetime.now().isoformat(timespec="seconds"),
         command="python -m benchmarks.bench_identify " + " ".join(argv or sys.argv[1:]),
@@ -605,7 +624,9 @@ def main(argv=None):
         widths = []
         for w in (1e-8, 5e-8, 1e-7):
             c = rj.Smooth(width=w)
-            d = synthesize(rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=c)
+            d = synthesize(
+                rj.Params(**TRUE), hz, noise=0.01, seed=0, contact=c, model="lateral"
+            )
             r, v = gradient_fit(d, c)
             widths.append(
                 dict(
@@ -623,7 +644,13 @@ def main(argv=None):
         kinds = []
         for kd in (("samples",), ("spectra",), ("orbits",), ("samples", "spectra")):
             d = synthesize(
-                rj.Params(**TRUE), hz, kinds=kd, noise=0.01, seed=0, contact=contact
+                rj.Params(**TRUE),
+                hz,
+                kinds=kd,
+                noise=0.01,
+                seed=0,
+                contact=contact,
+                model="lateral",
             )
             r, v = gradient_fit(d, contact)
             kinds.append(

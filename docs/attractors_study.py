@@ -122,12 +122,20 @@ def part_checks() -> dict:
     """The accuracy checks of the tests, with their numbers."""
     out = {}
     # smooth -> switched multipliers at s = 1.4 (lateral, period 1)
-    sw = periodic_orbit(P, 1.4, contact="switched", n_warmup=300, record=False)
+    sw = periodic_orbit(
+        P, 1.4, contact="switched", n_warmup=300, record=False, model="lateral"
+    )
     ref = np.sort_complex(sw.multipliers())
     conv = {}
     for w in (1e-7, 1e-8, 1e-9, 1e-10, 1e-11):
         po = periodic_orbit(
-            P, 1.4, contact=rj.Smooth(width=w), y0=sw.state, period=1, record=False
+            P,
+            1.4,
+            contact=rj.Smooth(width=w),
+            y0=sw.state,
+            period=1,
+            record=False,
+            model="lateral",
         )
         conv[f"{w:g}"] = float(np.max(np.abs(np.sort_complex(po.multipliers()) - ref)))
     out["smooth_to_switched_s1.4"] = {

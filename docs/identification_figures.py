@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # tests.rig_recording: the recording the tests fit
 
 import rubjax as rj  # noqa: E402
-from rubjax._identify import design, identify, process_recording  # noqa: E402
+from rubjax._identify import FIT_CONTACT, design, identify, process_recording  # noqa: E402
 from rubjax._identify import figures as draw  # noqa: E402
 from tests.rig_recording import EXPECTED, TRUTH, rig_recording  # noqa: E402
 
@@ -48,12 +48,27 @@ def main() -> None:
     recording = rig_recording()
     dwells = process_recording(recording)
     log("fit from Table 1, with profiles ...")
-    fit = identify(dwells, rj.Params(), FREE, profile_points=5)
+    fit = identify(
+        dwells,
+        rj.Params(),
+        FREE,
+        profile_points=5,
+        model="lateral",
+        contact=FIT_CONTACT,
+    )
     log("design ...")
-    plan = design(np.linspace(60.0, 160.0, 21), 3, prior=fit)
+    plan = design(
+        np.linspace(60.0, 160.0, 21), 3, prior=fit, model="lateral", contact=FIT_CONTACT
+    )
     log("speeds that never touch ...")
     far = {"delta": 0.97e-3}
-    untouched = identify(rig_recording(TRUTH.replace(**far)), rj.Params(**far), FREE)
+    untouched = identify(
+        rig_recording(TRUTH.replace(**far)),
+        rj.Params(**far),
+        FREE,
+        model="lateral",
+        contact=FIT_CONTACT,
+    )
 
     fig = Figure(figsize=(8, 3.2), layout="constrained")
     draw.probe_traces(fig.add_subplot(), recording, segment=2)

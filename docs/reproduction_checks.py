@@ -889,7 +889,7 @@ def main() -> None:
     NUMBERS["check_d_solver"] = solver_accuracy([0.5849, 1.0, 1.4, 2.5, 2.6, 3.85])
     save()
     NUMBERS["check_e_continuation"] = continuation(
-        f3, [(0.9, 1.1), (1.3, 1.8), (2.4, 2.7)]
+        f3, [(0.9, 1.1), (1.3, 1.8), (2.4, 2.7)], model="lateral"
     )
     save()
     sub1 = f3["s"][(f3["s"] < 1) & ((nl > PERIODIC_MAX) | (nt > PERIODIC_MAX))]

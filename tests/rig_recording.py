@@ -19,7 +19,7 @@ from __future__ import annotations
 import sys
 
 import rubjax as rj
-from rubjax._identify import Recording, save_recording, simulate_recording
+from rubjax._identify import FIT_CONTACT, Recording, save_recording, simulate_recording
 
 #: the truth: Table 1 but for these five
 TRUTH = rj.Params(mu=0.3, beta=0.05, zeta_l=0.02, me=35e-6, alpha=60.0)
@@ -55,6 +55,8 @@ def rig_recording(truth: rj.Params = TRUTH, noise: float = NOISE) -> Recording:
         probe_angles_deg=PROBE_ANGLES_DEG,
         noise=noise,
         seed=SEED,
+        model="lateral",
+        contact=FIT_CONTACT,
     )
 
 

@@ -129,8 +129,12 @@ def _entry_points():
         "simulate adaptive": lambda: rj.simulate(p, 1.0, method=rj.AdaptiveStep()),
         "simulate classic": lambda: rj.simulate(p, 1.0, method=rj.Classic()),
         "lyapunov": lambda: rj.lyapunov(p, [1.0, 1.4], model="lateral", **kw),
-        "basins": lambda: rj.basins(p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2),
-        "waterfall": lambda: rj.waterfall(p, [1.0, 1.4], n_rev=8, n_keep=4),
+        "basins": lambda: rj.basins(
+            p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2, model="lateral"
+        ),
+        "waterfall": lambda: rj.waterfall(
+            p, [1.0, 1.4], n_rev=8, n_keep=4, model="lateral"
+        ),
         "classic batch": lambda: classic_batch(
             rj.Torsional(), p.coefficients(np.array([1.0, 1.4])), 2, 1
         ),

@@ -22,12 +22,14 @@ P = rj.Params()
 
 @pytest.fixture(scope="module")
 def grid5():
-    return basins(P, 2.5, x0=(-1e-5, 1e-5), y0=(-1e-5, 1e-5), grid=5)
+    return basins(P, 2.5, x0=(-1e-5, 1e-5), y0=(-1e-5, 1e-5), grid=5, model="lateral")
 
 
 @pytest.fixture(scope="module")
 def grid4(grid5):
-    return basins(P, 2.5, x0=(-8e-6, 1.2e-5), y0=(-1.2e-5, 8e-6), grid=4)
+    return basins(
+        P, 2.5, x0=(-8e-6, 1.2e-5), y0=(-1.2e-5, 8e-6), grid=4, model="lateral"
+    )
 
 
 def test_reproduces_the_25_start_table(grid5):
@@ -58,7 +60,9 @@ def test_labels_are_canonical_across_grids(grid5, grid4):
         d = np.abs(grid4.points[i, :k, :2] - grid5.points[i, :k, :2]).max()
         assert d < 1e-3 * 15e-6
     # with a reference, a grid that reaches only one attractor keeps its label
-    rest = basins(P, 2.5, x0=(0.0, 0.0), y0=(0.0, 0.0), grid=1, reference=grid5)
+    rest = basins(
+        P, 2.5, x0=(0.0, 0.0), y0=(0.0, 0.0), grid=1, reference=grid5, model="lateral"
+    )
     assert rest.labels[0, 0] == 1 and rest.periods[1] == 5
     assert rest.fractions[0] == 0.0
 
@@ -80,7 +84,9 @@ def test_no_periodic_start_is_one_class():
     """A grid none of whose starts has settled (4 revolutions at s = 2.5, a
     period-5 or period-2 attractor, looked for up to period 1) gives one
     "not periodic" class holding every start, not an error."""
-    res = basins(P, 2.5, grid=2, n_rev=4, n_keep=3, max_period=1, floquet=False)
+    res = basins(
+        P, 2.5, grid=2, n_rev=4, n_keep=3, max_period=1, floquet=False, model="lateral"
+    )
     assert list(res.periods) == [0] and list(res.fractions) == [1.0]
     np.testing.assert_array_equal(res.labels, np.zeros((2, 2), int))
     assert res.table()[0]["class"] == "not periodic"

@@ -241,8 +241,9 @@ def test_shared_options_agree_across_subcommands():
             ), opt
     assert {a.default for a in found["--width"].values()} == {None}
     assert "5e-08" in found["--width"]["identify"].help  # identify's own default
-    assert found["--model"]["identify"].default == "lateral"
-    assert found["--contact"]["identify"].default == "smooth"
+    # one default model and contact law everywhere, identify included
+    assert {a.default for a in found["--model"].values()} == {"torsional"}
+    assert {a.default for a in found["--contact"].values()} == {"switched"}
     methods = set(found["--method"])
     assert methods == {"simulate", "sweep", "figure3", "figure4", "figures"}
     assert {a.default for a in found["--method"].values()} == {"adaptive"}

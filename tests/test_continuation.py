@@ -155,7 +155,7 @@ def test_branch_file_round_trip_and_plot(rotor, brute, tmp_path):
 
 def test_bad_parameter_name():
     with pytest.raises(ValueError, match="cannot vary"):
-        continuation(rj.Params(), "nonsense", 1.0, 1.1)
+        continuation(rj.Params(), "nonsense", 1.0, 1.1, model="lateral")
 
 
 def test_neimark_sacker_test_function():

@@ -35,12 +35,14 @@ def _hz(s_values):
 @pytest.fixture(scope="module")
 def data2():
     # Two period-1 speeds with contact over ~15-20 % of the revolution.
-    return synthesize(TRUE, _hz((0.9, 1.2)), noise=0.01, seed=1, contact=CONTACT)
+    return synthesize(
+        TRUE, _hz((0.9, 1.2)), noise=0.01, seed=1, contact=CONTACT, model="lateral"
+    )
 
 
 def test_shooting_matches_long_simulation():
     # The Newton fixed point is the state a 500-revolution run settles to.
-    po = periodic_orbit(TRUE, 1.4, contact=CONTACT)
+    po = periodic_orbit(TRUE, 1.4, contact=CONTACT, model="lateral")
     sim = rj.simulate(TRUE, 1.4, model="lateral", contact=CONTACT, n_rev=500, n_keep=1)
     assert po.period == 1 and bool(po.converged)
     scale = np.max(np.abs(np.asarray(sim.state[0, :2])))
@@ -64,7 +66,7 @@ def test_gradient_matches_central_differences(data2):
     # tolerance (1e-10 of the state scale) adds ~1e-10 / 1e-4 = 1e-6 at worst,
     # so 1e-4 relative is a real check with margin.
     v = jnp.array([0.4, 0.05])
-    f = make_loss(data2, rj.Params(mu=0.4, beta=0.05), contact=CONTACT)
+    f = make_loss(data2, rj.Params(mu=0.4, beta=0.05), contact=CONTACT, model="lateral")
     g = np.asarray(jax.grad(f)(v))
     h = 1e-4
     for i in range(2):
@@ -75,7 +77,13 @@ def test_gradient_matches_central_differences(data2):
 
 
 def test_recovery_two_speeds(data2):
-    res = identify(data2, rj.Params(mu=0.25, beta=0.08), contact=CONTACT, max_iter=20)
+    res = identify(
+        data2,
+        rj.Params(mu=0.25, beta=0.08),
+        contact=CONTACT,
+        max_iter=20,
+        model="lateral",
+    )
     assert res.converged, res.message
     # 1 % noise on 2 x 14 numbers: the stderr is ~0.5 % (mu), ~0.3 % (beta).
     assert abs(res.mu - 0.5) / 0.5 < 0.02
@@ -110,6 +118,7 @@ def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
         contact=CONTACT,
         max_iter=20,
         callback=seen.append,
+        model="lateral",
     )
     assert not res.converged and "shooting failed" in res.message
     assert res.mu == 0.25 and abs(res.beta - 0.08) < 1e-15
@@ -202,6 +211,10 @@ def test_cli_synthetic_json(capsys):
         [
             "identify",
             "--synthetic",
+            "--model",
+            "lateral",
+            "--contact",
+            "smooth",
             "--speeds",
             "0.9,1.2",
             "--seed",

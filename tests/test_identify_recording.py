@@ -19,6 +19,7 @@ import pytest
 import rubjax as rj
 from rubjax import cli
 from rubjax._identify import (
+    FIT_CONTACT,
     design,
     identify,
     process_recording,
@@ -50,7 +51,14 @@ def recording():
 
 @pytest.fixture(scope="module")
 def fit(recording):
-    return identify(recording, rj.Params(), FREE, profile_points=5)
+    return identify(
+        recording,
+        rj.Params(),
+        FREE,
+        profile_points=5,
+        model="lateral",
+        contact=FIT_CONTACT,
+    )
 
 
 def test_generator_matches_the_closed_form(jeffcott):
@@ -66,6 +74,8 @@ def test_generator_matches_the_closed_form(jeffcott):
         mark_deg=MARK_DEG,
         probe_angles_deg=PROBE_ANGLES_DEG,
         noise=0.0,
+        model="lateral",
+        contact=FIT_CONTACT,
     )
     a = np.deg2rad(PROBE_ANGLES_DEG)
     for d, hz in enumerate(SPEEDS_HZ):
@@ -115,7 +125,14 @@ def test_fixed_phase(recording):
     # phase=False (--fixed-phase): alpha, the angle from the mark, is held at
     # params0's value (here the true -77 deg) and the other four are fitted.
     alpha = EXPECTED["alpha"]
-    held = identify(recording, rj.Params(alpha=alpha), FREE, phase=False)
+    held = identify(
+        recording,
+        rj.Params(alpha=alpha),
+        FREE,
+        phase=False,
+        model="lateral",
+        contact=FIT_CONTACT,
+    )
     assert held.free == ("mu", "beta", "zeta_l", "me") and held.converged
     assert float(held.params.alpha) == alpha
     for name, value, err in zip(held.free, held.values, held.stderr, strict=True):
@@ -143,7 +160,7 @@ def test_speeds_that_never_touch_are_flagged(recording):
     # only through the damping Cl ~ zeta_l / sqrt(beta).
     far = {"delta": 0.97e-3}
     rec = rig_recording(TRUTH.replace(**far))
-    res = identify(rec, rj.Params(**far), FREE)
+    res = identify(rec, rj.Params(**far), FREE, model="lateral", contact=FIT_CONTACT)
     text = " ".join(res.warnings)
     assert not res.identifiable[res.free.index("mu")]
     assert not res.identifiable[res.free.index("beta")]
@@ -159,7 +176,7 @@ def test_speeds_that_never_touch_are_flagged(recording):
 
 def test_design_adds_to_the_fit(fit):
     candidates = np.linspace(60.0, 160.0, 6)
-    plan = design(candidates, 2, prior=fit)
+    plan = design(candidates, 2, prior=fit, model="lateral", contact=FIT_CONTACT)
     assert plan.free == fit.free and plan.speeds_hz.size == 2
     assert set(plan.speeds_hz) <= set(candidates)
     # more information can only shrink the variances: (F0 + F)^-1 <= F0^-1
@@ -182,7 +199,10 @@ def test_design_adds_to_the_fit(fit):
 def test_cli_identify_and_design(tmp_path, capsys, recording):
     path = tmp_path / "rig.npz"
     save_recording(path, recording)
-    rc = cli.main(["identify", "--data", str(path), "--free", FREE, "--json"])
+    fit_model = ["--model", "lateral", "--contact", "smooth"]
+    rc = cli.main(
+        ["identify", "--data", str(path), "--free", FREE, *fit_model, "--json"]
+    )
     out, err = capsys.readouterr()
     obj = json.loads(out)  # stdout is exactly one JSON object
     assert rc == 0 and obj["converged"] and "identify: iter" in err
@@ -194,7 +214,16 @@ def test_cli_identify_and_design(tmp_path, capsys, recording):
     assert obj["protocol"]["points_per_rev"] == 32
     # design, after fitting the same file: the compiled programs of the fit
     # and of test_design_adds_to_the_fit serve again
-    argv = ["design", "--data", str(path), "--free", FREE, "--json", "--quiet"]
+    argv = [
+        "design",
+        "--data",
+        str(path),
+        "--free",
+        FREE,
+        *fit_model,
+        "--json",
+        "--quiet",
+    ]
     rc = cli.main([*argv, "--candidates", "60:160:6", "--dwells", "2"])
     obj = json.loads(capsys.readouterr().out)
     assert rc == 0 and len(obj["speeds_hz"]) == 2 and obj["fit"]["converged"]

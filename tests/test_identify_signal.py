@@ -15,6 +15,7 @@ import pytest
 
 from rubjax import cli
 from rubjax._identify import (
+    FIT_CONTACT,
     Recording,
     load_recording,
     process_recording,
@@ -206,7 +207,7 @@ def test_bad_recordings(tmp_path, capsys, untraced, spoil, match):
     arrays = _recording()
     spoil(arrays)
     with pytest.raises(ValueError, match=re.escape(match)):
-        identify(Recording(**arrays))
+        identify(Recording(**arrays), model="lateral", contact=FIT_CONTACT)
     path = tmp_path / "bad.npz"
     np.savez(path, **arrays)
     assert cli.main(["identify", "--data", str(path), "--free", "mu", "--json"]) == 2

@@ -23,8 +23,11 @@ def test_mu_and_beta_recovered_with_the_switched_law():
         noise=0.01,
         contact=rj.Switched(),
         kinds=("samples",),
+        model="lateral",
     )
-    fit = rj.identify(data, rj.Params(), ("mu", "beta"), contact=rj.Switched())
+    fit = rj.identify(
+        data, rj.Params(), ("mu", "beta"), contact=rj.Switched(), model="lateral"
+    )
     assert fit.converged
     for name, true in (("mu", 0.3), ("beta", 0.06)):
         z = (fit.estimates[name] - true) / fit.stderr[list(fit.free).index(name)]

@@ -45,7 +45,13 @@ def test_lanes_match_single_orbits(lateral):
     assert bool(jnp.all(shot.ok))
     for lane, s in enumerate(SPEEDS):
         po = periodic_orbit(
-            TRUE, s, contact=CONTACT, period=1, y0=y[:, lane], steps_per_rev=N_STEPS
+            TRUE,
+            s,
+            contact=CONTACT,
+            period=1,
+            y0=y[:, lane],
+            steps_per_rev=N_STEPS,
+            model="lateral",
         )
         scale = float(np.max(np.abs(po.state[:2])))
         # Both solve the same discrete map to 1e-10 of the 1 µm scale (1e-16 m);

@@ -124,7 +124,13 @@ def test_lorenz_origin_multipliers():
 def switched_orbit():
     p = rj.Params()
     sol = rj.simulate(p, 1.4, model="lateral", n_rev=300, n_keep=24)
-    return p, sol, periodic_orbit(p, 1.4, contact="switched", y0=sol, record=False)
+    return (
+        p,
+        sol,
+        periodic_orbit(
+            p, 1.4, contact="switched", y0=sol, record=False, model="lateral"
+        ),
+    )
 
 
 def test_orbit_from_a_solution(switched_orbit):
@@ -142,14 +148,14 @@ def test_smooth_multipliers_converge_to_switched(switched_orbit):
     p, _, sw = switched_orbit
     plain = periodic_orbit(
         p, 1.4, contact="switched", period=1, y0=sw.state, record=False,
-        events=False, check_steps=False,
+        events=False, check_steps=False, model="lateral"
     )  # fmt: skip
     ref = np.sort_complex(plain.multipliers())
     err = []
     for w in (1e-9, 1e-10, 1e-11):
         po = periodic_orbit(
             p, 1.4, contact=rj.Smooth(width=w), period=1, y0=sw.state,
-            record=False, check_steps=False,
+            record=False, check_steps=False, model="lateral"
         )  # fmt: skip
         err.append(np.max(np.abs(np.sort_complex(po.multipliers()) - ref)))
     # measured 1.0e-6, 1.0e-7, 1.0e-8: first order in the width

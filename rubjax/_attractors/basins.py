@@ -351,7 +351,7 @@ def basins(
     x0=(-1e-5, 1e-5),
     y0=(-1e-5, 1e-5),
     grid: int = 5,
-    model="lateral",
+    model="torsional",
     contact="switched",
     equations: str = "printed",
     n_rev: int = 500,
@@ -374,7 +374,7 @@ def basins(
             (-1e-5, 1e-5) each); the grid is `linspace(min, max, grid)` in
             each, the rest of the state at rest.
         grid: N, points per axis (default 5, so 25 starts).
-        model, contact, equations: as in `simulate`; defaults "lateral",
+        model, contact, equations: as in `simulate`; defaults "torsional",
             "switched", "printed".
         n_rev, n_keep: periods run from each start, and kept at the end
             (defaults 500 and 125; 2 <= n_keep <= n_rev).

@@ -767,7 +767,7 @@ def continuation(
     *,
     period: int = 1,
     s: float = 1.0,
-    model="lateral",
+    model="torsional",
     contact="switched",
     equations: str = "printed",
     orbit=None,
@@ -799,7 +799,7 @@ def continuation(
         s: the speed ratio when `param` is not "s" (default 1.0; ignored when
             `param` is "s").
         model, contact, equations: as in `simulate` (a model instance works);
-            defaults "lateral", "switched", "printed".
+            defaults "torsional", "switched", "printed".
         orbit: the starting orbit: a `PeriodicOrbit`, a state (n_state,) as
             Newton's guess, or a `Solution` (its last sample); None starts from
             the period-k orbit that a run of `n_warmup` periods from rest

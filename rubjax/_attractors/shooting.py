@@ -141,7 +141,7 @@ class PeriodicOrbit(eqx.Module):
     step_check: StepCheck | None = None
 
     def multipliers(
-        self, params=None, s=None, *, model="lateral", contact="switched"
+        self, params=None, s=None, *, model="torsional", contact="switched"
     ) -> np.ndarray:
         """Floquet multipliers (eigenvalues of dPhi_k/du at the orbit), complex (n,).
 
@@ -154,7 +154,7 @@ class PeriodicOrbit(eqx.Module):
                 returns the stored ones (`ValueError` if there are none).
             s: speed ratio for the recomputation (None: 1.0).
             model, contact: the model and contact law of the recomputation
-                (defaults "lateral" and "switched"; names or instances).
+                (defaults "torsional" and "switched"; names or instances).
 
         The orbit is stable when all have modulus < 1; a multiplier leaving the
         unit circle at -1 is a period doubling, at +1 a fold, as a complex pair a
@@ -420,7 +420,7 @@ def periodic_orbit(
     params=None,
     s=1.0,
     *,
-    model="lateral",
+    model="torsional",
     contact="switched",
     equations: str = "printed",
     period: int | None = None,
@@ -448,7 +448,7 @@ def periodic_orbit(
             is the model's default (Table 1 `Params` for the rotor).
         s: speed ratio, dimensionless, >= 0 (default 1.0; models without one,
             like Mathieu, ignore it).
-        model, contact, equations: as in `simulate` (defaults "lateral",
+        model, contact, equations: as in `simulate` (defaults "torsional",
             "switched", "printed"). With the switched law the steps are cut
             at the switch (`events`); the smooth law's ramp (5 nm by default)
             is far shorter than a step, so its multipliers converge only at

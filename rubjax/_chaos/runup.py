@@ -224,11 +224,11 @@ class RampTorsional(AbstractRamp):
         return jnp.stack([u[2], u[3], ax, ay, theta_dot, phi_dd - acc, u[7], acc])
 
 
-def make_ramp(model="lateral", rate=0.0, contact="switched", equations="printed"):
+def make_ramp(model="torsional", rate=0.0, contact="switched", equations="printed"):
     """The ramped-drive model of a rotor model (name or instance), rate in Hz/s.
 
     Args:
-        model: "lateral" (default), "torsional", or a `Lateral`/`Torsional`
+        model: "torsional" (default), "lateral", or a `Lateral`/`Torsional`
             instance.
         rate: ramp rate dOmega/dt / (2 pi), Hz/s, signed (negative: coast-down);
             default 0.0.
@@ -415,7 +415,7 @@ def runup(
     stop: float = 2.7,
     rate: float = 10.0,
     *,
-    model="lateral",
+    model="torsional",
     contact="switched",
     equations: str = "printed",
     n_settle: int = 300,
@@ -431,8 +431,8 @@ def runup(
             defaults 2.3 and 2.7. They must differ.
         rate: |dOmega/dt| / (2 pi), Hz/s (> 0, default 10.0); the sign follows
             start -> stop.
-        model, contact, equations: as in `simulate`: model "lateral" (default)
-            or "torsional", contact "switched" (default), equations "printed"
+        model, contact, equations: as in `simulate`: model "torsional" (default)
+            or "lateral", contact "switched" (default), equations "printed"
             (default).
         n_settle: revolutions at the start speed, from rest (or `y0`), before
             the ramp begins (default 300; 0 skips the settling).

@@ -177,7 +177,7 @@ def waterfall(
     params=None,
     speeds_s=None,
     *,
-    model="lateral",
+    model="torsional",
     contact="switched",
     equations: str = "printed",
     n_rev: int = 500,
@@ -195,7 +195,7 @@ def waterfall(
         params: parameters; None (default) is `Params()` (Table 1).
         speeds_s: (N,) speed ratios (dimensionless, >= 0); required (the
             default None raises `ValueError`).
-        model, contact, equations: as in `simulate`; defaults "lateral",
+        model, contact, equations: as in `simulate`; defaults "torsional",
             "switched", "printed".
         n_rev, n_keep: the protocol of each run (from rest); the spectra are
             taken over the kept revolutions (defaults 500 and 125;

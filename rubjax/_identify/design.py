@@ -40,7 +40,6 @@ from .engine import detect_period
 from .groups import FitProblem
 from .measurements import Measurements
 from .residuals import (
-    FIT_CONTACT,
     build_problem,
     forward_problem,
     warm_start,
@@ -348,8 +347,8 @@ def design(
     revolutions: int | None = None,
     points_per_rev: int = POINTS_PER_REV,
     max_period: int = MAX_PERIOD,
-    model="lateral",
-    contact=FIT_CONTACT,
+    model="torsional",
+    contact="switched",
     steps_per_period: int = 96,
     n_warmup: int = 150,
     verbose: bool = False,

@@ -24,7 +24,6 @@ from .groups import FitProblem, Point
 from .lm import Progress, Settings, iterate
 from .measurements import Measurements
 from .profiles import Profile, profiles
-from .residuals import FIT_CONTACT
 from .signal import MAX_PERIOD, POINTS_PER_REV
 from .transforms import (
     natural_values,
@@ -373,8 +372,8 @@ def identify(
     points_per_rev: int = POINTS_PER_REV,
     max_period: int = MAX_PERIOD,
     profile_points: int = 0,
-    model="lateral",
-    contact=FIT_CONTACT,
+    model="torsional",
+    contact="switched",
     steps_per_period: int = 96,
     n_warmup: int = 150,
     max_iter: int = 40,
@@ -409,10 +408,11 @@ def identify(
             (default 8).
         profile_points: grid values of each parameter's profile likelihood
             (`IdentifyResult.profiles`); 0 (default) computes none, else >= 2.
-        model: "lateral" (default) or "torsional".
-        contact: contact law (name or instance); `Smooth(width=5e-8)` (m) is
-            the default because the switched law's kink makes the residuals
-            non-differentiable.
+        model: "torsional" (default), "lateral" or a model instance.
+        contact: contact law (name or instance); "switched" (default, the exact
+            law: its cut steps give exact derivatives of the orbit on each side
+            of the switch) or `FIT_CONTACT` (`Smooth(width=5e-8)`, m: a faster
+            fit whose smoothing biases the estimates slightly).
         steps_per_period: RK4 steps per fastest natural period of `params0` at
             the slowest speed of each period group; 96 keeps >= 48 for any
             beta down to beta0 / 4.

@@ -407,8 +407,8 @@ def make_loss(
     params0: Params | None = None,
     free: Sequence[str] = ("mu", "beta"),
     *,
-    model="lateral",
-    contact=FIT_CONTACT,
+    model="torsional",
+    contact="switched",
     steps_per_period: int = 96,
     n_warmup: int = 150,
 ) -> Callable:
@@ -426,9 +426,10 @@ def make_loss(
             warm start and step count are set); None (default) is `Params()`.
         free: names of the parameters the loss is a function of (any of
             `Params.NUMERIC` except "Kt_ref"); default ("mu", "beta").
-        model: "lateral" (default), "torsional" or a model instance.
-        contact: contact law (name or instance), default `Smooth(width=5e-8)`
-            (m); ignored when `model` is an instance.
+        model: "torsional" (default), "lateral" or a model instance.
+        contact: contact law (name or instance), default "switched"
+            (the exact law, as everywhere; `FIT_CONTACT` is the fit's smooth
+            law, 5e-8 m, for faster fits); ignored when `model` is an instance.
         steps_per_period: RK4 steps per fastest natural period of `params0`
             at the slowest speed, one count for all speeds (default 96).
         n_warmup: transient revolutions before the Newton warm start

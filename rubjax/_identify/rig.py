@@ -23,7 +23,6 @@ from .._checks import check_int, check_real
 from .._params import Params
 from .._vector_field import make_model
 from .recordings import Recording
-from .residuals import FIT_CONTACT
 
 __all__ = ["simulate_recording"]
 
@@ -72,8 +71,8 @@ def simulate_recording(
     probe_angles_deg: Sequence[float] = (45.0, 135.0),
     noise: float = 0.02,
     seed: int = 0,
-    model="lateral",
-    contact=FIT_CONTACT,
+    model="torsional",
+    contact="switched",
     n_warmup: int = 150,
     rtol: float = 1e-10,
 ) -> Recording:
@@ -93,8 +92,8 @@ def simulate_recording(
             fraction of the RMS of that probe's reading in that dwell
             (default 0.02).
         seed: random seed of the noise and of where sampling starts.
-        model, contact: the simulated system (default "lateral" with the
-            fit's smooth contact law, 5e-8 m).
+        model, contact: the simulated system (default "torsional" with the
+            switched law, as every entry point).
         n_warmup: revolutions from rest before recording (default 150).
         rtol: relative tolerance of the step-size control (atol = rtol times
             the state's natural scales); default 1e-10.

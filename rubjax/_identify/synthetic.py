@@ -13,7 +13,6 @@ from .._vector_field import make_model
 from .engine import ShootingError, detect_period
 from .measurements import KINDS, Measurements
 from .residuals import (
-    FIT_CONTACT,
     Problem,
     forward_problem,
     residuals_and_jacobian,
@@ -90,8 +89,8 @@ def synthesize(
     period: int | None = None,
     points_per_rev: int = 16,
     n_harmonics: int = 6,
-    model="lateral",
-    contact=FIT_CONTACT,
+    model="torsional",
+    contact="switched",
     steps_per_period: int = 48,
     n_warmup: int = 200,
 ) -> Measurements:
@@ -110,8 +109,8 @@ def synthesize(
             k must hold at every speed, else `ShootingError`).
         points_per_rev: orbit points per revolution (for "orbits"; default 16).
         n_harmonics: harmonic amplitudes kept (for "spectra"; default 6).
-        model, contact: the simulator generating the data: "lateral" (default)
-            and `Smooth(width=5e-8)` (m), names or instances.
+        model, contact: the simulator generating the data: "torsional" and
+            "switched" (the defaults of every entry point), names or instances.
         steps_per_period: RK4 steps per fastest natural period (default 48), the
             step policy of the data's own simulation (the fit uses its own
             step count, so the data are not the fit's discretisation).

@@ -35,19 +35,20 @@ DATA_HELP = (
 )
 
 
-def _free_default() -> str:
+def _identify_defaults() -> dict[str, object]:
     from .._identify import identify
 
-    return ",".join(api_defaults(identify)["free"])
+    return api_defaults(identify)
 
 
 #: --free's default: `rubjax.identify`'s, as the option spells it
-FREE_DEFAULT = _free_default()
+FREE_DEFAULT = ",".join(_identify_defaults()["free"])
 
 
 def add_fit_options(p, *, data_required: bool = False) -> None:
     """--data, --free, --fixed-phase, --points-per-rev, --max-period, --max-iter,
-    --n-warmup, the model (lateral, smooth 5e-8 m) and the parameters (--set)."""
+    --n-warmup, the model (identify's defaults; --contact smooth is 5e-8 m
+    wide unless --width says otherwise) and the parameters (--set)."""
     p.add_argument(
         "--data",
         default=None,
@@ -82,10 +83,9 @@ def add_fit_options(p, *, data_required: bool = False) -> None:
     )
     add_model_options(
         p,
-        model="lateral",
-        contact=FIT_CONTACT.name,
+        _identify_defaults(),
         equations=False,
-        width_default=f"default for identify {float(FIT_CONTACT.width):g} m, "
+        width_default=f"default for a fit {float(FIT_CONTACT.width):g} m, "
         "wider than elsewhere so that gradients are smooth",
     )
     p.add_argument("--max-iter", type=int, default=40)
