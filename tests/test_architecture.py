@@ -1,7 +1,8 @@
 """The layout the code promises in docs/architecture.md.
 
 * every module under `rubjax/` is named on that page;
-* the library's imports (module-level and deferred ones alike) have no cycles;
+* the library's imports (module-level and deferred ones alike) have no cycles,
+  and each goes to the module's own layer of that page's drawing or one below;
 * there is exactly one lane loop: every batched entry point reaches
   `rubjax._lanes` (shown by making the loop's compiled program raise before
   anything is compiled, so the check costs no compilation), and no other
@@ -163,3 +164,50 @@ def test_importing_rubjax_starts_no_jax_backend():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def _drawn_layers() -> list[set[str]]:
+    """The layers of the drawing at the top of docs/architecture.md, top
+    first: each the names (`x.py` files, `pkg/` subpackages) at the start of
+    the lines between two `│` lines."""
+    block = DOC.split("```", 2)[1]
+    layers, current = [], set()
+    for line in block.splitlines():
+        if line.strip() in ("│", "▼"):
+            layers.append(current)
+            current = set()
+            continue
+        names = line.split("   ")[0].split()  # the description follows 3 spaces
+        current |= {n for n in names if n.endswith((".py", "/"))}
+    layers.append(current)
+    return [layer for layer in layers if layer]
+
+
+def _layer_of(rel: Path, layers: list[set[str]]) -> int | None:
+    """The index of the layer `rel` is drawn in: by its own name, else by its
+    subpackage's."""
+    for key in (rel.as_posix(), f"{rel.parts[0]}/" if len(rel.parts) > 1 else None):
+        for i, layer in enumerate(layers):
+            if key in layer:
+                return i
+    return None
+
+
+def test_imports_follow_the_drawn_layers():
+    """A module imports only from its own layer and those drawn below it."""
+    layers = _drawn_layers()
+    mods = {_module_name(rel): (path, rel) for path, rel in _modules()}
+    inits = {m for m, (p, _) in mods.items() if p.name == "__init__.py"}
+    level = {
+        m: _layer_of(rel, layers) for m, (_, rel) in mods.items() if m not in inits
+    }
+    undrawn = sorted(m for m, i in level.items() if i is None)
+    assert not undrawn, f"not in the drawing of docs/architecture.md: {undrawn}"
+    upward = []
+    for m, (path, _) in mods.items():
+        if m in inits:
+            continue
+        for d in _imports(path, m, set(mods)) - inits:
+            if level[d] < level[m]:
+                upward.append(f"{m} (layer {level[m]}) imports {d} (layer {level[d]})")
+    assert not upward, "imports against the drawn layers:\n" + "\n".join(upward)
