@@ -41,8 +41,12 @@ def _identify_defaults() -> dict[str, object]:
     return api_defaults(identify)
 
 
+#: `rubjax.identify`'s defaults, read once at import (tests replace the
+#: function; the options keep the library's defaults)
+IDENTIFY_DEFAULTS = _identify_defaults()
+
 #: --free's default: `rubjax.identify`'s, as the option spells it
-FREE_DEFAULT = ",".join(_identify_defaults()["free"])
+FREE_DEFAULT = ",".join(IDENTIFY_DEFAULTS["free"])
 
 
 def add_fit_options(p, *, data_required: bool = False) -> None:
@@ -83,7 +87,7 @@ def add_fit_options(p, *, data_required: bool = False) -> None:
     )
     add_model_options(
         p,
-        _identify_defaults(),
+        IDENTIFY_DEFAULTS,
         equations=False,
         width_default=f"default for a fit {float(FIT_CONTACT.width):g} m, "
         "wider than elsewhere so that gradients are smooth",
