@@ -17,6 +17,9 @@ import rubjax as rj
 from rubjax._attractors.basins import BasinResult, basins
 from rubjax._attractors.plot import basins as plot_basins
 
+#: basin maps with Floquet multipliers: tens of seconds
+pytestmark = pytest.mark.slow
+
 P = rj.Params()
 
 

@@ -23,6 +23,9 @@ from rubjax._attractors import bifset as bs
 from rubjax.cli import main
 from tests.test_grazing import P2_GUESS
 
+#: two-parameter continuations and a class map: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def chart():

@@ -319,6 +319,7 @@ def run():
     return _run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["torsional", "lateral"])
 def test_tight_tolerance_matches_reference(table1, run, model):
     """Both models and state forms against RK4 at 768 steps per contact period.
@@ -433,6 +434,7 @@ def test_bad_options():
 # the method through rubjax's entry points
 
 
+@pytest.mark.slow
 def test_simulate_sweep_and_cli_run_the_classic_method(tmp_path):
     """`simulate`, `sweep` and `rubjax simulate --method classic` run the same
     emulation as `classic_run` / `classic_batch`, and the files say which

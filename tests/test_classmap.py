@@ -26,6 +26,9 @@ from rubjax._chaos.classify import (
 )
 from rubjax._results import load_result, save_result
 
+#: class maps (sweeps with Lyapunov exponents): tens of seconds each
+pytestmark = pytest.mark.slow
+
 matplotlib.use("Agg")
 
 # Lateral model, Table 1, s = 0.68-0.80, mu = 0.3-0.7: period-1 (the speeds

@@ -21,6 +21,9 @@ from rubjax._attractors.continuation import BranchResult, continuation
 from rubjax._attractors.plot import branches as plot_branches
 from rubjax.examples import Mathieu, MathieuParams
 
+#: branches continued through their bifurcations: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 Q = 1.0
 
 

@@ -10,6 +10,9 @@ import pytest
 
 from rubjax import Adaptive, FixedStep, Smooth, fixed_step_count, simulate
 
+#: converged references and step-count studies: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 # Period-1, period-3 and period-4 regimes with Table 1.
 SPEEDS = [1.4, 2.85, 3.85]
 

@@ -18,6 +18,9 @@ import pytest
 import rubjax as rj
 from rubjax._sweep import Progress
 
+#: Dask clusters of worker processes, each compiling its own programs
+pytestmark = pytest.mark.slow
+
 distributed = pytest.importorskip("distributed")
 
 GRID = {"s": np.array([0.5, 1.0, 1.4, 2.0, 2.85, 3.85])}

@@ -304,6 +304,7 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
+@pytest.mark.slow
 def test_cli_write_past_a_file_size_limit_is_one_line(tmp_path):
     """Under RLIMIT_FSIZE every write past 1 KiB fails with EFBIG (Python
     ignores SIGXFSZ): the result, its fallbacks, and JAX's compilation cache

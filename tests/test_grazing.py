@@ -19,6 +19,9 @@ import numpy as np
 import rubjax as rj
 from rubjax._attractors.grazing import surface_extrema
 
+#: grazing located on continued branches: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 #: a period-2 orbit at s = 2.5816 (SI)
 P2_GUESS = [
     -9.058182801695169e-07,

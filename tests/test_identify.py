@@ -40,6 +40,7 @@ def data2():
     )
 
 
+@pytest.mark.slow
 def test_shooting_matches_long_simulation():
     # The Newton fixed point is the state a 500-revolution run settles to.
     po = periodic_orbit(TRUE, 1.4, contact=CONTACT, model="lateral")
@@ -51,7 +52,10 @@ def test_shooting_matches_long_simulation():
     np.testing.assert_allclose(
         po.samples[0, :2], sim.state[0, :2], rtol=0, atol=1e-9 * scale
     )
-    assert np.max(np.abs(po.multipliers(TRUE, 1.4, contact=CONTACT))) < 1.0
+    assert (
+        np.max(np.abs(po.multipliers(TRUE, 1.4, model="lateral", contact=CONTACT)))
+        < 1.0
+    )
 
 
 def test_detect_period():
@@ -60,6 +64,7 @@ def test_detect_period():
     assert detect_period(np.random.default_rng(0).normal(size=(20, 2))) is None
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences(data2):
     # Smooth contact, period-1 regime: implicit AD vs central FD with relative
     # step 1e-4. FD truncation error is O(h^2) ~ 1e-8 relative and the shooting

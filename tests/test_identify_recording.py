@@ -37,6 +37,9 @@ from tests.rig_recording import (
     rig_recording,
 )
 
+#: fits of a simulated rig recording, with profiles and designs: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 FREE = "mu,beta,zeta_l,me"
 
 #: chi-square quantile, 5 degrees of freedom, 99.9 %: the joint test of the

@@ -11,8 +11,12 @@ beta = 0.04: both come back within three standard errors of the truth
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import rubjax as rj
+
+#: a fit with the switched law's cut steps: about a minute on 2 cores
+pytestmark = pytest.mark.slow
 
 
 def test_mu_and_beta_recovered_with_the_switched_law():

@@ -20,6 +20,9 @@ from rubjax._attractors.lanes import lane_warmup, shoot_lanes
 from rubjax._attractors.shooting import periodic_orbit
 from rubjax._vector_field import make_model
 
+#: many orbits and their sensitivities by Newton shooting, with step checks
+pytestmark = pytest.mark.slow
+
 CONTACT = rj.Smooth(width=5e-8)
 TRUE = rj.Params(mu=0.5, beta=0.04)
 SPEEDS = np.array([0.8, 1.0, 1.2])  # period-1 with contact at all three

@@ -31,6 +31,9 @@ import nbclient
 import nbformat
 import pytest
 
+#: every notebook, top to bottom: minutes on 2 cores
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
 NAMES = tuple(sorted(p.name for p in NOTEBOOKS.glob("*.ipynb")))

@@ -69,6 +69,7 @@ def linear():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["lateral", "torsional"])
 def test_linear_rotor_multipliers_are_exp_lambda_T(linear, model):
     po, want = linear[model]
@@ -176,6 +177,7 @@ def test_classify_and_errors():
         )
 
 
+@pytest.mark.slow
 def test_analyse_command_prints_one_json_line(capsys):
     import argparse
     import json

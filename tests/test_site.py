@@ -28,6 +28,9 @@ from test_notebooks import NAMES, ROOT, executed_notebook
 
 import rubjax
 
+#: the documentation site, built from the executed notebooks
+pytestmark = pytest.mark.slow
+
 API = ROOT / "docs" / "api"
 DOCS_PACKAGES = (
     "mkdocs",
