@@ -15,6 +15,7 @@ branches`) as Newton's guess, so no warm-up is compiled.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import rubjax as rj
 from rubjax._attractors.grazing import surface_extrema
