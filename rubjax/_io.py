@@ -7,17 +7,23 @@ the same folder and renamed into place, so an interrupted write never leaves
 a truncated file under the final name; a write that fails (a full disk, a
 file-size limit) raises `WriteError`, which names the file and says that the
 previous one is unchanged. Files are read with `allow_pickle=False`.
+
+One write-failure policy serves the library and the command line
+(`write_with_fallback`): a result that took long to compute is written to a
+fallback place when its own file cannot be, and the `WriteError` says where.
+Figures are written by `save_figure`, atomically, the same way.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import platform
 import tempfile
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from importlib import metadata as _md
 from pathlib import Path
 
@@ -33,10 +39,12 @@ __all__ = [
     "load_npz",
     "metadata",
     "read_arrays",
+    "save_figure",
     "save_npz",
     "save_npz_safely",
     "versions",
     "write_error",
+    "write_with_fallback",
 ]
 
 #: version of the file layout; bumped when a reader could misread older files
@@ -109,12 +117,17 @@ class WriteError(OSError):
     Attributes:
         existed: whether a file stood under the name before (it is unchanged).
         note: appended to the line (e.g. where the data went instead).
+        fallback: the file the data were written to instead (`Path`), or
+            None (`write_with_fallback`).
     """
 
-    def __init__(self, errno, strerror, filename, existed=False, note=""):
+    def __init__(
+        self, errno, strerror, filename, existed=False, note="", fallback=None
+    ):
         super().__init__(errno, strerror, filename)
         self.existed = existed
         self.note = note
+        self.fallback = fallback
 
     def __str__(self) -> str:
         shown = repr(str(self.filename))
@@ -136,10 +149,17 @@ def failure_reason(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}"
 
 
-def write_error(path, err: BaseException, existed: bool, note: str = "") -> WriteError:
+def write_error(
+    path, err: BaseException, existed: bool, note: str = "", fallback=None
+) -> WriteError:
     """The `WriteError` for `path` that failed with `err` (its errno kept)."""
     return WriteError(
-        getattr(err, "errno", None), failure_reason(err), str(path), existed, note
+        getattr(err, "errno", None),
+        failure_reason(err),
+        str(path),
+        existed,
+        note,
+        fallback,
     )
 
 
@@ -190,9 +210,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             os.close(dir_fd)
 
 
-def save_npz(path, meta: dict, **arrays) -> Path:
-    """Write arrays and a JSON `meta` to `path` (.npz) atomically."""
-    path = Path(path)
+def _npz_payload(path: Path, meta: dict, arrays: dict) -> dict[str, np.ndarray]:
+    """The arrays of an npz results file, checked: numbers only, and `meta`."""
     if path.suffix != ".npz":
         raise ValueError(f"output file must end in .npz, got {str(path)!r}")
     payload = {k: np.asarray(v) for k, v in arrays.items()}
@@ -202,9 +221,32 @@ def save_npz(path, meta: dict, **arrays) -> Path:
                 f"array {k!r} has dtype {v.dtype}; results hold numbers only"
             )
     payload["meta"] = np.asarray(json.dumps(meta, sort_keys=True))
+    return payload
+
+
+def _write_npz(path: Path, payload: dict[str, np.ndarray]) -> Path:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **payload)
+    return path
+
+
+def save_npz(path, meta: dict, **arrays) -> Path:
+    """Write arrays and a JSON `meta` to `path` (.npz) atomically."""
+    path = Path(path)
+    return _write_npz(path, _npz_payload(path, meta, arrays))
+
+
+def save_figure(fig, path) -> Path:
+    """Write the matplotlib figure `fig` to `path` (150 dpi) atomically.
+
+    The format is the suffix's (`.png`). Figures are built on
+    `matplotlib.figure.Figure`, not pyplot, so writing them neither needs
+    nor changes the user's backend (a notebook keeps its inline backend).
+    """
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=150, format=path.suffix.lstrip("."))
     return path
 
 
@@ -317,23 +359,63 @@ def check_output_dir(folder) -> Path:
     return folder
 
 
+def write_with_fallback(
+    write: Callable[[Path], object], path, fallbacks: Iterable[Path]
+) -> Path:
+    """Write a computed result to `path`; if that fails, to a fallback file.
+
+    The one write-failure policy (the library's `save_npz_safely` and the
+    command line's `write_or_fallback` both follow it): a result that took
+    long to compute is never lost to a write that fails.
+
+    Args:
+        write: `write(p)` writes the result to `p` (atomically, as
+            `atomic_path` does, so that a failed write leaves nothing).
+        path: where the result is asked for.
+        fallbacks: the places to try, in order, when `path` fails with any
+            error (an `.npz` there must work too); a generator is read only
+            then.
+
+    Returns:
+        `path`, written.
+
+    Raises:
+        WriteError: `path` could not be written. It names `path`, the
+            reason and errno of that failure, and whether a previous file
+            there is unchanged; `fallback` is the file written instead (its
+            note says so) or None ("no fallback location could be written
+            either").
+    """
+    path = Path(path)
+    existed = path.exists()
+    try:
+        write(path)
+        return path
+    except Exception as err:  # any writer failure: never lose the computed data
+        failed = err
+    for fallback in fallbacks:
+        try:
+            write(fallback)
+        except Exception:  # any writer failure: try the next place
+            continue
+        note = f"the results were saved to {str(fallback)!r} instead"
+        raise write_error(path, failed, existed, note, fallback) from None
+    note = "no fallback location could be written either"
+    raise write_error(path, failed, existed, note) from None
+
+
 def save_npz_safely(path, meta: dict, **arrays) -> Path:
     """`save_npz`, but computed results are never lost when the write fails.
 
     If writing `path` fails, the same file is written to the temporary folder
-    and the `WriteError` raised names both places (and says that a previous
-    file at `path` is unchanged), so the user can recover it.
+    (`write_with_fallback`) and the `WriteError` raised names both places
+    (and says that a previous file at `path` is unchanged), so the user can
+    recover it. Arrays that no `.npz` can hold are refused first, as
+    `save_npz` refuses them.
     """
-    existed = Path(path).exists()
-    try:
-        return save_npz(path, meta, **arrays)
-    except OSError as err:
-        failed = err
-    fallback = Path(tempfile.gettempdir()) / f"rubjax-{os.getpid()}-{Path(path).name}"
-    try:
-        save_npz(fallback, meta, **arrays)
-    except OSError:
-        note = "no fallback file could be written either"
-    else:
-        note = f"the results were saved to {str(fallback)!r} instead"
-    raise write_error(path, failed, existed, note) from None
+    path = Path(path)
+    payload = _npz_payload(path, meta, arrays)
+    fallback = Path(tempfile.gettempdir()) / f"rubjax-{os.getpid()}-{path.name}"
+    return write_with_fallback(
+        functools.partial(_write_npz, payload=payload), path, (fallback,)
+    )

@@ -55,14 +55,6 @@ def figure4_rts(reduced: bool = False) -> np.ndarray:
     return np.round(np.arange(1, 501) * 0.01, 10)
 
 
-def _save_fig(fig: Figure, path: Path) -> None:
-    # Figures are built on `matplotlib.figure.Figure`, not pyplot, so that
-    # writing them neither needs nor changes the user's backend (a notebook
-    # keeps its inline backend).
-    with _io.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=150, format=path.suffix.lstrip("."))
-
-
 def figure3(
     out_dir,
     params: Params | None = None,
@@ -116,10 +108,12 @@ def figure3(
         lyapunov=lyapunov,
     )
     _save_figure3_npz(out / "figure3.npz", s, lat, tor, reduced)
-    _save_fig(_figure3_panels(lat, tor, params), out / "figure3.png")
-    _save_fig(_figure3_panels(lat, tor, params, lyapunov), out / "figure3_classes.png")
+    _io.save_figure(_figure3_panels(lat, tor, params), out / "figure3.png")
+    _io.save_figure(
+        _figure3_panels(lat, tor, params, lyapunov), out / "figure3_classes.png"
+    )
     _missing_orbits(orbits, params, n_rev, n_keep, method, progress)
-    _save_fig(_orbits_figure(orbits), out / "orbits.png")
+    _io.save_figure(_orbits_figure(orbits), out / "orbits.png")
     return {"lateral": lat, "torsional": tor, "orbits": orbits}
 
 
@@ -341,5 +335,5 @@ def figure4(
     bifurcation(
         rts, r.y, r.status, ax=ax, xlabel="rts", title=f"torsional model, s = {s}"
     )
-    _save_fig(fig, out / "figure4.png")
+    _io.save_figure(fig, out / "figure4.png")
     return r

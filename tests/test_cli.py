@@ -24,7 +24,7 @@ import pytest
 import rubjax
 from rubjax import SweepResult, _io
 from rubjax.cli import build_parser, main
-from rubjax.cli._common import method_from_args
+from rubjax.cli._method_options import method_from_args
 
 CLI_DIR = Path(rubjax.cli.__file__).parent
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,11 +1,18 @@
 """The `rubjax` command line (`rubjax = "rubjax.cli:main"`).
 
-* `_common`: what the subcommands share: `CLIError` (a user error: one line
-  on stderr, exit status 2), every option used by more than one subcommand
-  (declared once there, with the default of the library function it sets),
-  output checks, writers that never lose a result, and status lines.
+* what the subcommands share, one module a concern: `_errors` (`CLIError`, a
+  user error: one line on stderr, exit status 2; the line for failed grid
+  points), `_arguments` (declaring options with the default of the library
+  function they set, and the arguments several subcommands take),
+  `_physics_options` (the model and its parameters), `_method_options` (the
+  integration method), `_long_run_options` (checkpoints, a Dask cluster),
+  `_files` (input and output locations checked before any computing; writers
+  that never lose a result) and `_folder_commands` (commands that write
+  NAME.npz and NAME.png into a folder). Every option used by more than one
+  subcommand is declared once, in one of them.
 * `simulate`, `sweep`, `figures`, `identify`, `analyse`, `runup`, and the
-  folder commands `basins`, `branches`, `waterfall` (`_common.folder_command`):
+  folder commands `basins`, `bifset`, `branches`, `waterfall`
+  (`_folder_commands.folder_command`):
   one module per subcommand (or family), each with `register(subparsers)`,
   which adds its parsers and sets `func` to a handler `handler(args) -> int`;
   `identify` registers `design` (`design.py`: which speeds to measure next)
@@ -17,7 +24,7 @@
   a traceback.
 """
 
-from ._common import CLIError
+from ._errors import CLIError
 from ._main import build_parser, main
 
 __all__ = ["CLIError", "build_parser", "main"]

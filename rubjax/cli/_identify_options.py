@@ -11,14 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from .._identify import FIT_CONTACT
-from ._common import (
-    CLIError,
-    add_model_options,
-    add_param_options,
-    api_defaults,
-    check_data_file,
-    contact_from_args,
-)
+from ._arguments import api_defaults
+from ._errors import CLIError
+from ._files import check_data_file
+from ._physics_options import add_model_options, add_param_options, contact_from_args
 
 __all__ = [
     "add_fit_options",
@@ -36,7 +32,10 @@ DATA_HELP = (
 
 
 def _identify_defaults() -> dict[str, object]:
-    from .._identify import identify
+    # From the module that defines it: the parser is built anew for every
+    # command, and a replaced `rubjax._identify.identify` (as tests replace
+    # it) must not change the options' defaults.
+    from .._identify.fit import identify
 
     return api_defaults(identify)
 

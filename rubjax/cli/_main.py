@@ -1,7 +1,7 @@
 """`main`: build the parser from the subcommand modules and dispatch.
 
 Nothing imports this module but the package's `__init__`, so there is one
-`CLIError` (in `_common`) however the command is started (`rubjax`,
+`CLIError` (in `_errors`) however the command is started (`rubjax`,
 `python -m rubjax`, `python -m rubjax.cli`).
 """
 
@@ -28,7 +28,7 @@ from . import (
     sweep,
     waterfall,
 )
-from ._common import CLIError
+from ._errors import CLIError
 
 __all__ = ["SUBCOMMAND_MODULES", "build_parser", "main"]
 

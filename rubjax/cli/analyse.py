@@ -8,7 +8,9 @@ import numpy as np
 
 from .. import _solve
 from .._chaos import classify as _classify
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, status_label
+from ._physics_options import ATTRACTOR_CONTACT, add_physics_options, physics_from_args
 
 __all__ = ["DEFAULTS", "analyse", "register"]
 
@@ -16,8 +18,8 @@ __all__ = ["DEFAULTS", "analyse", "register"]
 #: search `rubjax.classify`'s (the orbit is then solved for that model, with
 #: `periodic_orbit`)
 DEFAULTS = {
-    **common.api_defaults(_solve.simulate),
-    "max_period": common.api_defaults(_classify.classify)["max_period"],
+    **arguments.api_defaults(_solve.simulate),
+    "max_period": arguments.api_defaults(_classify.classify)["max_period"],
 }
 
 
@@ -59,7 +61,7 @@ def analyse(
         "s": float(s),
         "model": model.name,
         "contact": model.contact.name if hasattr(model, "contact") else None,
-        "status": common.status_label(status),
+        "status": status_label(status),
         "period": period,
         "stable": None,
         "stability": None,
@@ -92,16 +94,16 @@ def analyse(
 
 def _cmd_analyse(args) -> int:
     if not 1 <= args.max_period <= args.n_keep // 2:
-        raise common.CLIError(
+        raise CLIError(
             f"--max-period must lie in 1..n_keep/2 = {args.n_keep // 2}, "
             f"got {args.max_period}"
         )
-    params, model = common.physics_from_args(args)
+    params, model = physics_from_args(args)
     res = analyse(
         params,
         args.s,
         model,
-        **common.api_kwargs(args, "n_rev", "n_keep", "max_period"),
+        **arguments.api_kwargs(args, "n_rev", "n_keep", "max_period"),
     )
     if res["period"] is None:
         text = f"no period <= {args.max_period} ({res['class']})"
@@ -119,7 +121,7 @@ def _cmd_analyse(args) -> int:
 
 def register(sub) -> None:
     """Add the `analyse` subcommand."""
-    p = common.add_command(
+    p = arguments.add_command(
         sub,
         "analyse",
         _cmd_analyse,
@@ -129,7 +131,7 @@ def register(sub) -> None:
         "its Floquet multipliers and stability; with --json the last line is "
         "one JSON object.",
     )
-    common.add_speed_option(p)
-    common.add_physics_options(p, DEFAULTS, contact_help=common.ATTRACTOR_CONTACT)
-    common.add_max_period_option(p, DEFAULTS)
+    arguments.add_speed_option(p)
+    add_physics_options(p, DEFAULTS, contact_help=ATTRACTOR_CONTACT)
+    arguments.add_max_period_option(p, DEFAULTS)
     p.add_argument("--json", action="store_true", help="end with one JSON line")

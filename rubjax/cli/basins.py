@@ -5,14 +5,16 @@ from __future__ import annotations
 import argparse
 
 from .._attractors import basins as _basins
-from . import _common as common
+from . import _arguments as arguments
+from ._folder_commands import folder_command, folder_files
+from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.basins`
-DEFAULTS = common.api_defaults(_basins.basins)
+DEFAULTS = arguments.api_defaults(_basins.basins)
 
-FILES = common.folder_files("basins")
+FILES = folder_files("basins")
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -30,13 +32,13 @@ def _range(text: str) -> tuple[float, float]:
 
 def _compute(args, params, model):
     """The basins of the --x0 x --y0 grid of starts (--grid checked first)."""
-    common.check_at_least(args, grid=1)
+    arguments.check_at_least(args, grid=1)
     return _basins.basins(
         params,
         args.s,
         model=model,
         progress=not args.quiet,
-        **common.api_kwargs(
+        **arguments.api_kwargs(
             args, "x0", "y0", "grid", "n_rev", "n_keep", "tol", "max_period"
         ),
     )
@@ -65,25 +67,25 @@ def _summary(args, res, model) -> tuple[str, int]:
 
 def _options(p) -> None:
     """The options of `rubjax basins`, but --out."""
-    common.add_speed_option(p)
+    arguments.add_speed_option(p)
     for axis in ("x0", "y0"):
-        common.add_option(
+        arguments.add_option(
             p, f"--{axis}", DEFAULTS, f"MIN,MAX of {axis}, m", type=_range
         )
-    common.add_option(p, "--grid", DEFAULTS, "N starts per axis")
-    common.add_option(
+    arguments.add_option(p, "--grid", DEFAULTS, "N starts per axis")
+    arguments.add_option(
         p,
         "--tol",
         DEFAULTS,
         "identification tolerance, relative to the largest |x|, |y| sample",
     )
-    common.add_max_period_option(p, DEFAULTS)
-    common.add_physics_options(p, DEFAULTS, contact_help=common.ATTRACTOR_CONTACT)
-    common.add_quiet_option(p)
+    arguments.add_max_period_option(p, DEFAULTS)
+    add_physics_options(p, DEFAULTS, contact_help=ATTRACTOR_CONTACT)
+    arguments.add_quiet_option(p)
 
 
 #: adds the `basins` subcommand
-register = common.folder_command(
+register = folder_command(
     "basins",
     (_compute, _draw, _summary, _options),
     "which attractor each start on a grid of displacements reaches "

@@ -7,14 +7,17 @@ import argparse
 
 from .._attractors import bifset as _bifset
 from .._params import PARAM_RANGES
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError
+from ._folder_commands import folder_command, folder_files
+from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.bifset`
-DEFAULTS = common.api_defaults(_bifset.bifset)
+DEFAULTS = arguments.api_defaults(_bifset.bifset)
 
-FILES = common.folder_files("bifset")
+FILES = folder_files("bifset")
 
 #: the parameters a chart can span: s and the numeric fields of Table 1
 #: (--rts already sets a value, so its range is --rts-range)
@@ -93,15 +96,13 @@ def _ranges(args) -> tuple[dict, float]:
             s = given
             continue
         if name not in args.params:
-            raise common.CLIError(
-                f"{_flag(name)} is given, but {name} is not in --params"
-            )
+            raise CLIError(f"{_flag(name)} is given, but {name} is not in --params")
         if not isinstance(given, tuple):
-            raise common.CLIError(f"{_flag(name)} expects START:STOP, got {given}")
+            raise CLIError(f"{_flag(name)} expects START:STOP, got {given}")
         ranges[name] = given
     for name in args.params:
         if name not in ranges:
-            raise common.CLIError(
+            raise CLIError(
                 f"--params names {name}: give its range as {_flag(name)} START:STOP"
             )
     return ranges, s
@@ -110,14 +111,14 @@ def _ranges(args) -> tuple[dict, float]:
 def _compute(args, params, model):
     """The curves and the map (the names and ranges checked first)."""
     ranges, s = _ranges(args)
-    common.check_at_least(args, period=1, n_slices=3)
+    arguments.check_at_least(args, period=1, n_slices=3)
     nx, ny = args.map
     cmap = (
         {"skip": True}
         if nx == 0
         else {"nx": nx, "ny": ny, "n_rev": args.n_rev, "n_keep": args.n_keep}
     )
-    options = common.api_kwargs(
+    options = arguments.api_kwargs(
         args, "period", "source", "n_slices", "steps_per_rev", "n_warmup"
     )
     return _bifset.bifset(
@@ -198,7 +199,9 @@ def _options(p) -> None:
                 )
             ),
         )
-    common.add_option(p, "--period", DEFAULTS, "period K of the branch in revolutions")
+    arguments.add_option(
+        p, "--period", DEFAULTS, "period K of the branch in revolutions"
+    )
     p.add_argument(
         "--from",
         dest="source",
@@ -221,8 +224,8 @@ def _options(p) -> None:
         help="the brute-force class map's grid, each point run --n-rev revolutions "
         "from rest and classified from the last --n-keep (0x0: none; default 41x13)",
     )
-    common.add_run_options(p, {"n_rev": 300, "n_keep": 100})  # of the map
-    common.add_option(
+    arguments.add_run_options(p, {"n_rev": 300, "n_keep": 100})  # of the map
+    arguments.add_option(
         p, "--n-warmup", DEFAULTS, "revolutions from rest to the first orbit"
     )
     p.add_argument(
@@ -231,14 +234,12 @@ def _options(p) -> None:
         default=None,
         help="fixed RK4 steps per revolution (default: the policy's)",
     )
-    common.add_physics_options(
-        p, DEFAULTS, run=False, contact_help=common.ATTRACTOR_CONTACT
-    )
-    common.add_quiet_option(p)
+    add_physics_options(p, DEFAULTS, run=False, contact_help=ATTRACTOR_CONTACT)
+    arguments.add_quiet_option(p)
 
 
 #: adds the `bifset` subcommand
-register = common.folder_command(
+register = folder_command(
     "bifset",
     (_compute, _draw, _summary, _options),
     "bifurcation curves in two parameters over a class map -> bifset.npz, bifset.png",

@@ -6,14 +6,17 @@ import numpy as np
 
 from .._attractors import continuation as _continuation
 from .._params import PARAM_RANGES
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError
+from ._folder_commands import folder_command, folder_files
+from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.continuation`
-DEFAULTS = common.api_defaults(_continuation.continuation)
+DEFAULTS = arguments.api_defaults(_continuation.continuation)
 
-FILES = common.folder_files("branches")
+FILES = folder_files("branches")
 
 #: Poincaré samples kept per brute-force point (the last revolutions of its run)
 BRUTE_KEEP = 40
@@ -49,14 +52,14 @@ def _brute_force(params, model, args, n_steps):
 def _compute(args, params, model):
     """The continued branches (--start, --stop and --period checked first)."""
     if args.start == args.stop:
-        raise common.CLIError("--start and --stop must differ")
-    common.check_at_least(args, period=1)
+        raise CLIError("--start and --stop must differ")
+    arguments.check_at_least(args, period=1)
     return _continuation.continuation(
         params,
         model=model,
-        **common.api_kwargs(args, "param", "start", "stop", "period", "s"),
-        **common.api_kwargs(args, "n_warmup", "steps_per_rev", "ds_max"),
-        **common.api_kwargs(args, "max_points", "switch"),
+        **arguments.api_kwargs(args, "param", "start", "stop", "period", "s"),
+        **arguments.api_kwargs(args, "n_warmup", "steps_per_rev", "ds_max"),
+        **arguments.api_kwargs(args, "max_points", "switch"),
     )
 
 
@@ -97,16 +100,14 @@ def _summary(args, res, model) -> tuple[str, int]:
 
 def _options(p) -> None:
     """The options of `rubjax branches`, but --out."""
-    common.add_option(
+    arguments.add_option(
         p, "--param", DEFAULTS, "the continued parameter", choices=("s", *PARAM_RANGES)
     )
-    common.add_range_options(p, "value of the continued parameter")
-    common.add_option(p, "--period", DEFAULTS, "period K in revolutions")
-    common.add_speed_option(p, DEFAULTS, when="when --param is not s")
-    common.add_physics_options(
-        p, DEFAULTS, run=False, contact_help=common.ATTRACTOR_CONTACT
-    )
-    common.add_option(
+    arguments.add_range_options(p, "value of the continued parameter")
+    arguments.add_option(p, "--period", DEFAULTS, "period K in revolutions")
+    arguments.add_speed_option(p, DEFAULTS, when="when --param is not s")
+    add_physics_options(p, DEFAULTS, run=False, contact_help=ATTRACTOR_CONTACT)
+    arguments.add_option(
         p,
         "--n-warmup",
         DEFAULTS,
@@ -120,8 +121,8 @@ def _options(p) -> None:
         f"{DEFAULTS['steps_per_period']} per period of the fastest natural mode, "
         "at whichever end of the range needs more)",
     )
-    common.add_option(p, "--ds-max", DEFAULTS, "largest arclength step (scaled)")
-    common.add_option(p, "--max-points", DEFAULTS, "points per branch")
+    arguments.add_option(p, "--ds-max", DEFAULTS, "largest arclength step (scaled)")
+    arguments.add_option(p, "--max-points", DEFAULTS, "points per branch")
     p.add_argument(
         "--no-switch",
         dest="switch",
@@ -139,7 +140,7 @@ def _options(p) -> None:
 
 
 #: adds the `branches` subcommand
-register = common.folder_command(
+register = folder_command(
     "branches",
     (_compute, _draw, _summary, _options),
     "continue a branch of periodic orbits (Floquet multipliers, "

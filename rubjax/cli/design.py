@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from ._common import CLIError, params_from_args
+from ._errors import CLIError
 from ._identify_options import (
     add_fit_options,
     add_output_options,
@@ -21,6 +21,7 @@ from ._identify_options import (
     free_from_args,
     load_data_file,
 )
+from ._physics_options import params_from_args
 
 __all__ = ["parse_candidates", "register"]
 

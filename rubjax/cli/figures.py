@@ -7,7 +7,17 @@ import time
 from pathlib import Path
 
 from .. import _sweep
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, report_status
+from ._files import check_out_dir
+from ._long_run_options import (
+    Checkpoint,
+    add_long_run_options,
+    long_run_kwargs,
+    resolve_checkpoint,
+)
+from ._method_options import add_method_options, method_from_args
+from ._physics_options import add_param_options, params_from_args
 
 __all__ = ["DEFAULTS", "FILES", "default_checkpoint", "register"]
 
@@ -15,7 +25,7 @@ __all__ = ["DEFAULTS", "FILES", "default_checkpoint", "register"]
 #: and `figure4` share (read from `sweep`: importing `rubjax.figures` loads
 #: matplotlib, which every command would then pay for; tests/test_cli.py checks
 #: that the figures' own defaults agree)
-DEFAULTS = common.api_defaults(_sweep.sweep)
+DEFAULTS = arguments.api_defaults(_sweep.sweep)
 
 #: the files each figure writes into --out
 FILES = {
@@ -39,27 +49,27 @@ def default_checkpoint(out, command: str) -> Path:
     return Path(out) / ".partial" / command
 
 
-def _prepare(args, figures: tuple[str, ...]) -> tuple[dict, common.Checkpoint]:
+def _prepare(args, figures: tuple[str, ...]) -> tuple[dict, Checkpoint]:
     """Check every option and output location; the figure functions' kwargs."""
     files = tuple(f for fig in figures for f in FILES[fig])
-    common.check_out_dir(args.out, files)
-    params = common.params_from_args(args)
+    check_out_dir(args.out, files)
+    params = params_from_args(args)
     if "figure3" not in figures and any(
         i.partition("=")[0].strip() == "rts" for i in args.set or ()
     ):
-        raise common.CLIError("figure 4 sweeps rts; drop --set rts")
-    method = common.method_from_args(args)
-    ck = common.resolve_checkpoint(args, default_checkpoint(args.out, args.command))
+        raise CLIError("figure 4 sweeps rts; drop --set rts")
+    method = method_from_args(args)
+    ck = resolve_checkpoint(args, default_checkpoint(args.out, args.command))
     kwargs = dict(
         params=params,
         method=method,
-        **common.api_kwargs(args, "reduced", "n_rev", "n_keep"),
-        **common.long_run_kwargs(args, ck),
+        **arguments.api_kwargs(args, "reduced", "n_rev", "n_keep"),
+        **long_run_kwargs(args, ck),
     )
     return kwargs, ck
 
 
-def _lost_write(args, ck: common.Checkpoint, err: OSError) -> int:
+def _lost_write(args, ck: Checkpoint, err: OSError) -> int:
     from .._io import WriteError, failure_reason
 
     what = (
@@ -79,9 +89,9 @@ def _lost_write(args, ck: common.Checkpoint, err: OSError) -> int:
 def _statuses(fig: str, res, keep_going: bool) -> list[int]:
     """The exit statuses that the failed points of one figure imply."""
     if fig == "figure4":
-        return [common.report_status(res.status, "figure 4", keep_going)]
+        return [report_status(res.status, "figure 4", keep_going)]
     return [
-        common.report_status(res[m].status, f"figure 3 {m}", keep_going)
+        report_status(res[m].status, f"figure 3 {m}", keep_going)
         for m in ("lateral", "torsional")
     ]
 
@@ -113,7 +123,7 @@ def _run(args, figures: tuple[str, ...]) -> int:
 
 def _register_one(sub, name: str, figures: tuple[str, ...], text: str) -> None:
     files = ", ".join(f for fig in figures for f in FILES[fig])
-    p = common.add_command(
+    p = arguments.add_command(
         sub,
         name,
         lambda args: _run(args, figures),
@@ -130,15 +140,15 @@ def _register_one(sub, name: str, figures: tuple[str, ...], text: str) -> None:
             "samples (figure3_classes.png; about 1.9x the CPU time)",
         )
     # Figure 4 sweeps rts: no --rts there (and --set rts is refused).
-    common.add_param_options(
+    add_param_options(
         p,
         rts="figure3" in figures,
         rts_help="" if name == "figure3" else " (Figure 3 only; Figure 4 sweeps it)",
     )
-    common.add_run_options(p, DEFAULTS)
-    common.add_method_options(p)
-    common.add_long_run_options(p, f"OUT/.partial/{name}/")
-    common.add_out_option(p)
+    arguments.add_run_options(p, DEFAULTS)
+    add_method_options(p)
+    add_long_run_options(p, f"OUT/.partial/{name}/")
+    arguments.add_out_option(p)
 
 
 def register(sub) -> None:

@@ -14,7 +14,8 @@ import math
 import sys
 
 from . import design
-from ._common import CLIError, check_out, params_from_args
+from ._errors import CLIError
+from ._files import check_out
 from ._identify_options import (
     add_fit_options,
     add_output_options,
@@ -22,6 +23,7 @@ from ._identify_options import (
     free_from_args,
     load_data_file,
 )
+from ._physics_options import params_from_args
 
 __all__ = ["register"]
 

@@ -6,15 +6,19 @@ import time
 
 from .. import plot
 from .._chaos import runup as _runup
+from .._io import save_figure
 from .._status import Status
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, status_label
+from ._files import check_out_dir, write_or_fallback
+from ._physics_options import add_physics_options, physics_from_args
 
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.runup` and (--component) of
 #: `rubjax.plot.runup`
-DEFAULTS = common.api_defaults(_runup.runup)
-PLOT = common.api_defaults(plot.runup)
+DEFAULTS = arguments.api_defaults(_runup.runup)
+PLOT = arguments.api_defaults(plot.runup)
 
 #: the files written into --out (coastdown.npz with --and-back)
 FILES = ("runup.npz", "runup.png", "coastdown.npz")
@@ -22,18 +26,18 @@ FILES = ("runup.npz", "runup.png", "coastdown.npz")
 
 def _check(args) -> None:
     if args.rate <= 0:
-        raise common.CLIError(f"--rate must be positive (Hz/s), got {args.rate:g}")
+        raise CLIError(f"--rate must be positive (Hz/s), got {args.rate:g}")
     if args.start <= 0 or args.stop <= 0 or args.start == args.stop:
-        raise common.CLIError(
+        raise CLIError(
             "--start and --stop must be positive and differ, got "
             f"{args.start:g}, {args.stop:g}"
         )
 
 
 def _cmd_runup(args) -> int:
-    out = common.check_out_dir(args.out, FILES)
+    out = check_out_dir(args.out, FILES)
     _check(args)
-    params, model = common.physics_from_args(args)
+    params, model = physics_from_args(args)
     t0 = time.perf_counter()
     legs = {FILES[0]: (args.start, args.stop)}
     if args.and_back:
@@ -41,11 +45,11 @@ def _cmd_runup(args) -> int:
     results = []
     for name, (a, b) in legs.items():  # each leg written as soon as it is done
         r = _runup.runup(params, a, b, args.rate, model=model, n_settle=args.n_settle)
-        if not common.write_or_fallback(r.save, out / name, "runup"):
+        if not write_or_fallback(r.save, out / name, "runup"):
             return 1
         results.append(r)
     ax = plot.runup(results, component=args.component, title=f"{model.name} model")
-    common.save_png(ax.figure, out / FILES[1])
+    save_figure(ax.figure, out / FILES[1])
     back = " and back" if args.and_back else ""
     n_revs = sum(r.speeds_s.size for r in results)
     print(
@@ -54,14 +58,14 @@ def _cmd_runup(args) -> int:
     )
     bad = [r for r in results if r.status != Status.OK]
     if bad:
-        print(f"rubjax: runup: the run {common.status_label(bad[0].status)}")
+        print(f"rubjax: runup: the run {status_label(bad[0].status)}")
         return 1
     return 0
 
 
 def register(sub) -> None:
     """Add the `runup` subcommand."""
-    p = common.add_command(
+    p = arguments.add_command(
         sub,
         "runup",
         _cmd_runup,
@@ -70,16 +74,16 @@ def register(sub) -> None:
         "(a coast-down when stop < start); record the envelope and the 1x "
         "amplitude and phase per revolution.",
     )
-    common.add_range_options(p, "speed ratio s")
+    arguments.add_range_options(p, "speed ratio s")
     p.add_argument("--rate", type=float, required=True, help="ramp rate, Hz/s")
     p.add_argument(
         "--and-back",
         action="store_true",
         help="also ramp back from --stop to --start (coastdown.npz)",
     )
-    common.add_option(
+    arguments.add_option(
         p, "--n-settle", DEFAULTS, "revolutions at the start speed before the ramp"
     )
-    common.add_component_option(p, PLOT, FILES[1])
-    common.add_physics_options(p, DEFAULTS, run=False)
-    common.add_out_option(p)
+    arguments.add_component_option(p, PLOT, FILES[1])
+    add_physics_options(p, DEFAULTS, run=False)
+    arguments.add_out_option(p)

@@ -9,12 +9,16 @@ import numpy as np
 
 from .. import _solve
 from .._status import Status
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, status_label
+from ._files import check_out, write_or_fallback
+from ._method_options import add_method_options, method_from_args
+from ._physics_options import add_physics_options, physics_from_args
 
 __all__ = ["register"]
 
 #: the options' defaults: those of `rubjax.simulate`
-DEFAULTS = common.api_defaults(_solve.simulate)
+DEFAULTS = arguments.api_defaults(_solve.simulate)
 
 
 def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:
@@ -33,7 +37,7 @@ def _save(args, sol, params, model, method) -> bool:
     status = int(sol.status)
     protocol = dict(
         s=args.s,
-        **common.api_kwargs(args, "n_rev", "n_keep"),
+        **arguments.api_kwargs(args, "n_rev", "n_keep"),
         start="rest",
         sample_times="t = m T, m = n_rev-n_keep+1 .. n_rev",
     )
@@ -42,7 +46,7 @@ def _save(args, sol, params, model, method) -> bool:
         model=model,
         method=method,
         protocol=protocol,
-        status=common.status_label(status),
+        status=status_label(status),
     )
     arrays = dict(
         **{k: np.asarray(getattr(sol, k)) for k in ("x", "y", "t")},
@@ -50,33 +54,33 @@ def _save(args, sol, params, model, method) -> bool:
     )
     if "theta" in sol.state_names:
         arrays["theta"] = np.asarray(sol.theta)
-    return common.write_or_fallback(
+    return write_or_fallback(
         lambda path: _io.save_npz(path, meta, **arrays), args.out, "simulate"
     )
 
 
 def _cmd_simulate(args) -> int:
-    common.check_out(args.out)
-    params, model = common.physics_from_args(args)
+    check_out(args.out)
+    params, model = physics_from_args(args)
     if args.settle is not None:
-        raise common.CLIError(
+        raise CLIError(
             "--settle applies to sweeps (sweep, figure3, figure4); simulate "
             "integrates every revolution"
         )
-    method = common.method_from_args(args)
+    method = method_from_args(args)
     t0 = time.perf_counter()
     sol = _solve.simulate(
         params,
         args.s,
         model=model,
         method=method,
-        **common.api_kwargs(args, "n_rev", "n_keep"),
+        **arguments.api_kwargs(args, "n_rev", "n_keep"),
     )
     y = np.asarray(sol.y)
     elapsed = time.perf_counter() - t0
     if not _save(args, sol, params, model, method):
         return 1
-    status = common.status_label(int(sol.status))
+    status = status_label(int(sol.status))
     amp = float(np.max(np.abs(y))) if np.all(np.isfinite(y)) else float("nan")
     print(
         f"{model.name} s={args.s:g}: {_distinct(y, amp)} distinct Poincaré points, "
@@ -91,7 +95,7 @@ def _cmd_simulate(args) -> int:
 
 def register(sub) -> None:
     """Add the `simulate` subcommand."""
-    p = common.add_command(
+    p = arguments.add_command(
         sub,
         "simulate",
         _cmd_simulate,
@@ -99,7 +103,7 @@ def register(sub) -> None:
         "Integrate one operating point from rest and keep one sample per "
         "revolution over the last --n-keep revolutions.",
     )
-    common.add_speed_option(p)
-    common.add_physics_options(p, DEFAULTS)
-    common.add_method_options(p)
-    common.add_out_option(p, (".npz",))
+    arguments.add_speed_option(p)
+    add_physics_options(p, DEFAULTS)
+    add_method_options(p)
+    arguments.add_out_option(p, (".npz",))

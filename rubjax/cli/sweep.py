@@ -9,14 +9,19 @@ import numpy as np
 
 from .. import _solve, _sweep
 from .._sweep import SWEEPABLE
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, report_status
+from ._files import check_out, write_or_fallback
+from ._long_run_options import add_long_run_options, long_run_kwargs, resolve_checkpoint
+from ._method_options import add_method_options, method_from_args
+from ._physics_options import add_physics_options, physics_from_args
 
 __all__ = ["default_checkpoint", "register"]
 
 #: the options' defaults: those of `rubjax.sweep`, and (--s, which `sweep`
 #: requires when s is not swept) of `rubjax.simulate`
-DEFAULTS = common.api_defaults(_sweep.sweep)
-SPEED = common.api_defaults(_solve.simulate)
+DEFAULTS = arguments.api_defaults(_sweep.sweep)
+SPEED = arguments.api_defaults(_solve.simulate)
 
 #: the suffixes of --out (.nc: NetCDF, with xarray)
 SUFFIXES = (".npz", ".nc")
@@ -31,21 +36,17 @@ def default_checkpoint(out) -> Path:
 def _values(args) -> np.ndarray:
     if args.values is not None:
         if any(v is not None for v in (args.start, args.stop, args.num)):
-            raise common.CLIError(
-                "give either --values or --start/--stop/--num, not both"
-            )
+            raise CLIError("give either --values or --start/--stop/--num, not both")
         try:
             return np.array([float(v) for v in args.values.split(",") if v.strip()])
         except ValueError:
-            raise common.CLIError(
+            raise CLIError(
                 f"--values must be numbers separated by commas, got {args.values!r}"
             ) from None
     if None in (args.start, args.stop, args.num):
-        raise common.CLIError(
-            "give --values V1,V2,... or all of --start, --stop and --num"
-        )
+        raise CLIError("give --values V1,V2,... or all of --start, --stop and --num")
     if args.num < 1:
-        raise common.CLIError(f"--num must be at least 1, got {args.num}")
+        raise CLIError(f"--num must be at least 1, got {args.num}")
     return np.linspace(args.start, args.stop, args.num)
 
 
@@ -53,24 +54,24 @@ def _check_swept(args) -> float | None:
     """The fixed speed ratio; refuse options the swept parameter overrides."""
     if args.param == "s":
         if args.s is not None:
-            raise common.CLIError("--s is the swept parameter here; drop --s")
+            raise CLIError("--s is the swept parameter here; drop --s")
         return None
     if args.param == "rts" and args.rts is not None:
-        raise common.CLIError("--rts is the swept parameter here; drop --rts")
+        raise CLIError("--rts is the swept parameter here; drop --rts")
     if any(item.partition("=")[0].strip() == args.param for item in args.set or ()):
-        raise common.CLIError(
+        raise CLIError(
             f"{args.param} is the swept parameter here; drop --set {args.param}"
         )
     return SPEED["s"] if args.s is None else args.s
 
 
 def _cmd_sweep(args) -> int:
-    common.check_out(args.out, SUFFIXES)
+    check_out(args.out, SUFFIXES)
     s = _check_swept(args)
     values = _values(args)
-    params, model = common.physics_from_args(args)
-    method = common.method_from_args(args)
-    ck = common.resolve_checkpoint(args, default_checkpoint(args.out))
+    params, model = physics_from_args(args)
+    method = method_from_args(args)
+    ck = resolve_checkpoint(args, default_checkpoint(args.out))
     t0 = time.perf_counter()
     with ck.guard():
         r = _sweep.sweep(
@@ -79,24 +80,24 @@ def _cmd_sweep(args) -> int:
             s=s,
             model=model,
             method=method,
-            **common.api_kwargs(
+            **arguments.api_kwargs(
                 args, "mode", "direction", "n_rev", "n_keep", "devices", "chunk_size"
             ),
-            **common.long_run_kwargs(args, ck),
+            **long_run_kwargs(args, ck),
         )
-    if not common.write_or_fallback(r.save, args.out, "sweep", kept=ck):
+    if not write_or_fallback(r.save, args.out, "sweep", kept=ck.folder):
         return 1
     ck.remove()
     print(
         f"{model.name} sweep over {args.param}: {len(values)} points in "
         f"{time.perf_counter() - t0:.1f} s -> {args.out}"
     )
-    return common.report_status(r.status, "sweep", args.keep_going)
+    return report_status(r.status, "sweep", args.keep_going)
 
 
 def register(sub) -> None:
     """Add the `sweep` subcommand."""
-    p = common.add_command(
+    p = arguments.add_command(
         sub,
         "sweep",
         _cmd_sweep,
@@ -109,22 +110,22 @@ def register(sub) -> None:
         "--param", required=True, help=f"parameter to sweep: {', '.join(SWEEPABLE)}"
     )
     p.add_argument("--values", metavar="V1,V2,...", help="comma-separated values")
-    common.add_range_options(
+    arguments.add_range_options(
         p,
         "value",
         num="number of equally spaced values",
         required=False,
         note=" (with --stop, --num)",
     )
-    common.add_speed_option(p, SPEED, when="when not swept", keep_none=True)
-    common.add_option(
+    arguments.add_speed_option(p, SPEED, when="when not swept", keep_none=True)
+    arguments.add_option(
         p,
         "--mode",
         DEFAULTS,
         "each point from rest, or from the previous point's final state",
         choices=("independent", "continuation"),
     )
-    common.add_option(
+    arguments.add_option(
         p,
         "--direction",
         DEFAULTS,
@@ -139,7 +140,7 @@ def register(sub) -> None:
         help="points per chunk, the unit of checkpointing (default: chunks of "
         "about 30 s of expected run time)",
     )
-    common.add_physics_options(p, DEFAULTS, rts_help="; not with --param rts")
-    common.add_method_options(p)
-    common.add_long_run_options(p, "OUT.partial/ beside --out")
-    common.add_out_option(p, SUFFIXES)
+    add_physics_options(p, DEFAULTS, rts_help="; not with --param rts")
+    add_method_options(p)
+    add_long_run_options(p, "OUT.partial/ beside --out")
+    arguments.add_out_option(p, SUFFIXES)

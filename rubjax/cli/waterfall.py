@@ -6,24 +6,27 @@ import numpy as np
 
 from .. import plot
 from .._chaos import spectra as _spectra
-from . import _common as common
+from . import _arguments as arguments
+from ._errors import CLIError, report_status
+from ._folder_commands import folder_command, folder_files
+from ._physics_options import add_physics_options
 
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.waterfall` and (--component) of
 #: `rubjax.plot.waterfall`
-DEFAULTS = common.api_defaults(_spectra.waterfall)
-PLOT = common.api_defaults(plot.waterfall)
+DEFAULTS = arguments.api_defaults(_spectra.waterfall)
+PLOT = arguments.api_defaults(plot.waterfall)
 
 #: the files written into --out
-FILES = common.folder_files("waterfall")
+FILES = folder_files("waterfall")
 
 
 def _compute(args, params, model):
     """The spectra at --num speeds from --start to --stop (checked first)."""
-    common.check_at_least(args, num=2)
+    arguments.check_at_least(args, num=2)
     if not 0 < args.start < args.stop:
-        raise common.CLIError(
+        raise CLIError(
             f"--start and --stop must satisfy 0 < start < stop, got "
             f"{args.start:g}, {args.stop:g}"
         )
@@ -32,7 +35,7 @@ def _compute(args, params, model):
         np.linspace(args.start, args.stop, args.num),
         model=model,
         progress=not args.quiet,
-        **common.api_kwargs(args, "n_rev", "n_keep", "f_max_hz", "n_freq"),
+        **arguments.api_kwargs(args, "n_rev", "n_keep", "f_max_hz", "n_freq"),
     )
 
 
@@ -48,12 +51,12 @@ def _summary(args, res, model) -> tuple[str, int]:
         f"{model.name} waterfall: {args.num} speeds s = {args.start:g}..{args.stop:g}, "
         f"{f.size} frequencies up to {f[-1]:.0f} Hz"
     )
-    return text, common.report_status(res.status, "waterfall", keep_going=False)
+    return text, report_status(res.status, "waterfall", keep_going=False)
 
 
 def _options(p) -> None:
     """The options of `rubjax waterfall`, but --out."""
-    common.add_range_options(p, "speed ratio s", num="number of speeds")
+    arguments.add_range_options(p, "speed ratio s", num="number of speeds")
     p.add_argument(
         "--f-max",
         dest="f_max_hz",
@@ -62,14 +65,14 @@ def _options(p) -> None:
         metavar="HZ",
         help="top of the frequency axis, Hz (default 2.5 x max(drive, Omega2/2pi))",
     )
-    common.add_option(p, "--n-freq", DEFAULTS, "frequency grid points")
-    common.add_component_option(p, PLOT, FILES[1])
-    common.add_physics_options(p, DEFAULTS)
-    common.add_quiet_option(p)
+    arguments.add_option(p, "--n-freq", DEFAULTS, "frequency grid points")
+    arguments.add_component_option(p, PLOT, FILES[1])
+    add_physics_options(p, DEFAULTS)
+    arguments.add_quiet_option(p)
 
 
 #: adds the `waterfall` subcommand
-register = common.folder_command(
+register = folder_command(
     "waterfall",
     (_compute, _draw, _summary, _options),
     "spectra of x, y over a speed sweep -> waterfall.npz, waterfall.png",

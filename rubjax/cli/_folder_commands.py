@@ -1,0 +1,82 @@
+"""Folder commands (basins, bifset, branches, waterfall): one result and its
+figure written into the --out folder, NAME.npz and NAME.png."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+from collections.abc import Callable
+
+from .._io import save_figure
+from .._params import Params
+from ._arguments import add_command, add_out_option
+from ._files import check_out_dir, write_or_fallback
+from ._physics_options import physics_from_args
+
+__all__ = ["folder_command", "folder_files", "run_into_folder"]
+
+
+def folder_files(name: str) -> tuple[str, str]:
+    """The files a folder command `name` writes: NAME.npz and NAME.png."""
+    return f"{name}.npz", f"{name}.png"
+
+
+def folder_command(
+    name: str, steps: tuple[Callable, ...], help: str, description: str
+) -> Callable[[object], None]:
+    """The `register(subparsers)` of a command that `run_into_folder` runs.
+
+    Args:
+        name: the subcommand; it writes NAME.npz and NAME.png into --out.
+        steps: (compute, draw, summary, options): the first three as in
+            `run_into_folder`; `options(parser)` adds the command's options
+            (--out, a folder, is added here).
+        help, description: the subcommand's help line and its description.
+    """
+    compute, draw, summary, options = steps
+
+    def register(sub) -> None:
+        handler = functools.partial(run_into_folder, name, compute, draw, summary)
+        p = add_command(sub, name, handler, help, description)
+        options(p)
+        add_out_option(p)
+
+    register.__doc__ = f"Add the `{name}` subcommand."
+    return register
+
+
+def run_into_folder(
+    name: str,
+    compute: Callable[[argparse.Namespace, Params, object], object],
+    draw: Callable[[argparse.Namespace, object, Params, object], object],
+    summary: Callable[[argparse.Namespace, object, object], tuple[str, int]],
+    args: argparse.Namespace,
+) -> int:
+    """What basins, branches and waterfall do: one result into the --out folder.
+
+    The handler of the commands of `folder_command`. It checks --out
+    (before any computing), builds the parameters and the model of
+    `add_physics_options`, runs `compute(args, params, model)` (timed; it
+    checks its own options first), writes the result (`.save`) to
+    `folder/NAME.npz` and then the figure `draw(args, result, params, model)`
+    (a matplotlib Axes) to `folder/NAME.png`, so a figure that fails loses
+    none of the data. `summary(args, result, model)` gives the text printed
+    (its last line is followed by the time and the files) and the exit status.
+
+    Returns that exit status, or 1 when the result went to a fallback file
+    instead (see `write_or_fallback`; the figure is then not drawn).
+    """
+    files = folder_files(name)
+    folder = check_out_dir(args.out, files)
+    npz, png = (folder / f for f in files)
+    params, model = physics_from_args(args)
+    t0 = time.perf_counter()
+    result = compute(args, params, model)
+    elapsed = time.perf_counter() - t0
+    if not write_or_fallback(result.save, npz, name):
+        return 1
+    save_figure(draw(args, result, params, model).figure, png)
+    text, status = summary(args, result, model)
+    print(f"{text}, {elapsed:.1f} s -> {npz}, {png}")
+    return status
