@@ -22,8 +22,9 @@ if not jax.config.jax_compilation_cache_dir:
     _use_compilation_cache()
 from ._attractors.basins import BasinResult, basins  # noqa: E402
 from ._attractors.bifset import BifSet, bifset  # noqa: E402
+from ._attractors.branch_result import BranchResult  # noqa: E402
 from ._attractors.classmap import ClassMap, class_map  # noqa: E402
-from ._attractors.continuation import BranchResult, continuation  # noqa: E402
+from ._attractors.continuation import continuation  # noqa: E402
 from ._attractors.shooting import (  # noqa: E402
     PeriodicOrbit,
     ShootingError,

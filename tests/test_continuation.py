@@ -17,7 +17,8 @@ import pytest
 from scipy.special import mathieu_a, mathieu_b
 
 import rubjax as rj
-from rubjax._attractors.continuation import BranchResult, continuation
+from rubjax._attractors.branch_result import BranchResult
+from rubjax._attractors.continuation import continuation
 from rubjax._attractors.plot import branches as plot_branches
 from rubjax.examples import Mathieu, MathieuParams
 
@@ -162,7 +163,8 @@ def test_neimark_sacker_test_function():
     # No branch in the tests has a Neimark-Sacker point; check the detector's
     # logic on multipliers: a complex pair leaving the unit circle counts, a
     # pair turning real does not, and the located point must sit on the circle.
-    from rubjax._attractors.continuation import _changed, _is_crossing, _ns_test, _Point
+    from rubjax._attractors.arclength import _Point
+    from rubjax._attractors.bifurcations import _changed, _is_crossing, _ns_test
 
     def pt(mult):
         mult = np.asarray(mult, dtype=complex)

@@ -51,16 +51,9 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._results import check_shapes, load_result, save_result
 from .._vector_field import make_model, model_params
-from .continuation import (
-    _Bif,
-    _critical,
-    _first_point,
-    _ns_test,
-    _Problem,
-    _settings,
-    _trace,
-    continuation,
-)
+from .arclength import _first_point, _Problem
+from .bifurcations import _Bif, _critical, _ns_test
+from .continuation import _settings, _trace, continuation
 from .shooting import ShootingError, check_param_name, with_param
 
 __all__ = ["CODIM2_TYPES", "CURVE_TYPES", "BifSet", "bifset"]
