@@ -444,8 +444,8 @@ class AdaptiveStep(AbstractStepControlMethod):
     revolution to the next, blurs them into spurious scatter when atol is
     loose: against a converged reference (Figure 3, 407 speeds, both models)
     1e-8 leaves 4 and 3 speeds whose regime differs, as many as a 1-ulp change
-    in sin/cos moves (1e-7: 11 and 11; 5e-7: 18 and 16), in the tries of the
-    former fixed-scale default (atol 5e-10 of 1 µm) to 1 % (docs/model.md,
+    in sin/cos moves (1e-7: 11 and 11; 5e-7: 18 and 16), with the tries, to
+    1 %, of an atol of 5e-10 on a fixed 1 µm scale (docs/model.md,
     `benchmarks/results/scales.md`).
 
     Steps are clipped to end exactly on t = m T (and on the orbit's instants

@@ -1,7 +1,7 @@
 """Parameter sweeps: whole grids of operating points in one compiled program.
 
 `sweep(params, over={"s": values})` runs every point of a 1-D grid (or a 2-D
-map, with two names) through the batched engine in `_engine.py`. Any scalar
+map, with two names) through the lane engine in `_lanes.py`. Any scalar
 field of `Params` can be swept, and so can the speed ratio `s`.
 
 Modes:

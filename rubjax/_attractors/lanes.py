@@ -20,7 +20,7 @@ around one flat loop:
   `vmap` over speeds is traced;
 * one `lax.scan` (or `fori_loop`) runs all k * n_steps RK4 steps, with the
   time since the start of the current revolution, (i mod n_steps) h, exactly
-  the value the two-level loop of `_solve.fixed_step_revs` passes;
+  the value the two-level loop of `_stepping.fixed_steps` passes;
 * Newton runs per lane in a `lax.while_loop` whose one pass along the orbit
   carries n + p forward tangents, step by step (`jax.jvp` of one RK4 step,
   batched over the directions): the n state directions give Newton's

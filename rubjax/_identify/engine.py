@@ -2,9 +2,10 @@
 
 The shooting on lanes (`shoot_lanes`, `lane_warmup`), the one-orbit shooting's
 error and period test (`ShootingError`, `detect_period`) and the fixed-step
-policy (`resolve_steps`) live in modules that may move; every module of
+policy (`resolve_steps`) live in the simulation's modules; every module of
 `rubjax._identify` (and the `identify` and `design` commands) imports them
-from here, so a move is one line to change.
+from here, so that identification depends on the simulation through this
+one module and a rename there is one line to change here.
 """
 
 from .._attractors.lanes import lane_warmup, shoot_lanes
