@@ -356,3 +356,51 @@ def test_cli_full_disk_keeps_the_checkpoint_and_says_so(cli, tmp_path, monkeypat
     ]
     assert any((tmp_path / "f.npz.partial").glob("chunk_*.npz"))
     assert not (tmp_path / "f.npz").exists()
+
+
+def test_one_write_failure_policy_for_library_and_cli(tmp_path, monkeypatch):
+    """`_io.write_with_fallback` is the one policy: the asked-for file fails,
+    the first fallback that works holds the data and the `WriteError` names
+    both; with no fallback left it says so. `save_npz_safely` follows it, and
+    still refuses arrays no `.npz` can hold before writing anything."""
+    from rubjax import _io
+
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    target, spare = tmp_path / "full" / "a.npz", tmp_path / "b.npz"
+
+    def write(path):
+        if path.parent.name == "full":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        _io.save_npz(path, {"format": "rubjax"}, y=np.arange(3.0))
+
+    with pytest.raises(_io.WriteError) as err:
+        _io.write_with_fallback(write, target, (target, spare))
+    assert err.value.fallback == spare and err.value.errno == errno.ENOSPC
+    assert str(err.value) == (
+        f"could not write {str(target)!r} (No space left on device); no file "
+        f"was left under that name; the results were saved to {str(spare)!r} "
+        "instead"
+    )
+    with pytest.raises(_io.WriteError, match="no fallback location") as err:
+        _io.write_with_fallback(write, target, (target,))
+    assert err.value.fallback is None
+    with pytest.raises(TypeError, match="numbers only"):
+        _io.save_npz_safely(spare, {}, y=np.array(["text"], dtype=object))
+    (tmp_path / "ro").mkdir()
+    monkeypatch.setattr(_io, "_write_npz", _failing_in(tmp_path / "ro", _io._write_npz))
+    with pytest.raises(_io.WriteError) as err:
+        _io.save_npz_safely(tmp_path / "ro" / "c.npz", {}, y=np.arange(2.0))
+    assert err.value.fallback == tmp_path / "tmp" / f"rubjax-{os.getpid()}-c.npz"
+    assert np.array_equal(np.load(err.value.fallback)["y"], np.arange(2.0))
+
+
+def _failing_in(folder, write):
+    """`write`, failing with ENOSPC for any file in `folder`."""
+
+    def failing(path, payload):
+        if path.parent == folder:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return write(path, payload)
+
+    return failing

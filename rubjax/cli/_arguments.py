@@ -35,6 +35,10 @@ __all__ = [
 ]
 
 
+# ---------------------------------------------------------------------------
+# the library's defaults, and subcommands
+
+
 def api_defaults(fn: Callable) -> dict[str, object]:
     """The defaults of the parameters of the library function `fn`, by name.
 

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 from .._io import save_figure
 from .._params import Params
-from ._arguments import add_command, add_out_option
+from ._arguments import add_command, add_out_option, add_quiet_option
 from ._files import check_out_dir, write_or_fallback
 from ._physics_options import physics_from_args
 
@@ -23,7 +23,12 @@ def folder_files(name: str) -> tuple[str, str]:
 
 
 def folder_command(
-    name: str, steps: tuple[Callable, ...], help: str, description: str
+    name: str,
+    steps: tuple[Callable, ...],
+    help: str,
+    description: str,
+    *,
+    quiet: bool = False,
 ) -> Callable[[object], None]:
     """The `register(subparsers)` of a command that `run_into_folder` runs.
 
@@ -33,6 +38,8 @@ def folder_command(
             `run_into_folder`; `options(parser)` adds the command's options
             (--out, a folder, is added here).
         help, description: the subcommand's help line and its description.
+        quiet: the command prints progress lines: --quiet is added here too
+            (after the command's options; `compute` reads `args.quiet`).
     """
     compute, draw, summary, options = steps
 
@@ -40,6 +47,8 @@ def folder_command(
         handler = functools.partial(run_into_folder, name, compute, draw, summary)
         p = add_command(sub, name, handler, help, description)
         options(p)
+        if quiet:
+            add_quiet_option(p)
         add_out_option(p)
 
     register.__doc__ = f"Add the `{name}` subcommand."

@@ -26,10 +26,6 @@ __all__ = [
 ]
 
 
-# ---------------------------------------------------------------------------
-# checkpoints: --checkpoint, --resume, --keep-going
-
-
 def add_scheduler_option(p: argparse.ArgumentParser) -> None:
     """`--scheduler`: run the sweep's chunks on a Dask cluster."""
     p.add_argument(

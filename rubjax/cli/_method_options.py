@@ -17,10 +17,6 @@ from ._errors import CLIError
 __all__ = ["METHODS", "add_method_options", "method_from_args"]
 
 
-# ---------------------------------------------------------------------------
-# the integration method: --method, --rtol, --atol, --steps-per-period,
-# --state-form, --flavor
-
 #: --method choices: what each runs
 METHODS = {
     "adaptive": "adaptive steps with error control (the default)",

@@ -55,7 +55,7 @@ def _summary(args, res, model) -> tuple[str, int]:
 
 
 def _options(p) -> None:
-    """The options of `rubjax waterfall`, but --out."""
+    """The options of `rubjax waterfall`, but --quiet and --out."""
     arguments.add_range_options(p, "speed ratio s", num="number of speeds")
     p.add_argument(
         "--f-max",
@@ -68,15 +68,15 @@ def _options(p) -> None:
     arguments.add_option(p, "--n-freq", DEFAULTS, "frequency grid points")
     arguments.add_component_option(p, PLOT, FILES[1])
     add_physics_options(p, DEFAULTS)
-    arguments.add_quiet_option(p)
 
 
 #: adds the `waterfall` subcommand
 register = folder_command(
     "waterfall",
     (_compute, _draw, _summary, _options),
-    "spectra of x, y over a speed sweep -> waterfall.npz, waterfall.png",
-    "Run every speed from rest, take the windowed FFT of x and y over the "
-    "kept revolutions, and draw the cascade (speed x frequency x amplitude) "
-    "with the orders and natural frequencies marked.",
+    quiet=True,
+    help="spectra of x, y over a speed sweep -> waterfall.npz, waterfall.png",
+    description="Run every speed from rest, take the windowed FFT of x and y "
+    "over the kept revolutions, and draw the cascade (speed x frequency x "
+    "amplitude) with the orders and natural frequencies marked.",
 )
