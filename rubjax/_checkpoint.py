@@ -7,6 +7,11 @@ chunks under their final names. Resuming checks that the manifest describes
 the same computation and the same chunking before it trusts any chunk, and
 checks each chunk's points and shapes as it loads it, so a folder can never
 silently mix two different sweeps.
+
+A chunk holds its points and every stored field of the sweep's record
+(`rubjax._lanes.Record`: the engine's `status`, `final`, `revolutions`, the
+recorders' `samples` and whatever else a sweep's recorders declare), each
+checked on loading against its declaration (`rubjax._recorder.Field`).
 """
 
 from __future__ import annotations
@@ -19,10 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from . import _io
+from ._recorder.base import check_values
 
-__all__ = ["ChunkStore"]
+__all__ = ["MAY_LACK", "ChunkStore"]
 
 MANIFEST = "manifest.json"
+
+#: fields that chunks written before they existed lack (loaded without them)
+MAY_LACK = frozenset({"revolutions"})
 
 
 def _fingerprint(meta: dict, grid: dict[str, np.ndarray]) -> str:
@@ -130,61 +139,45 @@ class ChunkStore:
     def has(self, index: int) -> bool:
         return self._path(index).exists()
 
-    def save(self, index: int, points, samples, status, final, revolutions=None):
-        """Write chunk `index` (atomically); `revolutions` (n,) if known."""
+    def save(self, index: int, points, values, fields) -> None:
+        """Write chunk `index` (atomically): its `points` and the value of
+        every stored field (`Field.stored`) of `fields` in `values`."""
         meta = {
             "format": "rubjax",
             "format_version": _io.FORMAT_VERSION,
             "fingerprint": self.fingerprint,
             "chunk": index,
         }
-        _io.save_npz(
-            self._path(index),
-            meta,
-            points=points,
-            samples=samples,
-            status=status,
-            final=final,
-            **({} if revolutions is None else {"revolutions": revolutions}),
-        )
+        arrays = {f.name: values[f.name] for f in fields if f.stored}
+        _io.save_npz(self._path(index), meta, points=points, **arrays)
 
-    def load(self, index: int, points):
-        """`(samples, status, final, {}, revolutions)` of chunk `index`, checked
-        against `points` (`revolutions` None in a file without them; `{}`:
-        chunks keep no dense orbits)."""
+    def load(self, index: int, points, fields) -> dict:
+        """The stored fields of chunk `index` by name, checked against its
+        `points` and the declared `fields` (shapes per point, dtypes).
+
+        A field a chunk may predate (`MAY_LACK`) is absent from the result
+        where the file lacks it.
+        """
         path = self._path(index)
+        stored = tuple(f for f in fields if f.stored)
+        required = ("points", *(f.name for f in stored if f.name not in MAY_LACK))
         try:
-            arrays, meta = _io.load_npz(
-                path, required=("points", "samples", "status", "final")
-            )
+            arrays, meta = _io.load_npz(path, required=required)
         except ValueError as err:
             raise ValueError(
                 f"checkpoint chunk is unusable: {err}; delete it to recompute"
             ) from None
         points = np.asarray(points)
-        n = len(points)
-        samples, status, final = arrays["samples"], arrays["status"], arrays["final"]
         if meta.get("fingerprint") != self.fingerprint or meta.get("chunk") != index:
             raise ValueError(f"checkpoint chunk {str(path)!r} belongs to another sweep")
         if not np.array_equal(arrays["points"], points):
             raise ValueError(f"checkpoint chunk {str(path)!r} holds other grid points")
-        consistent = (
-            samples.ndim == 3
-            and samples.shape[0] == n
-            and status.shape == (n,)
-            and final.shape == (n, samples.shape[-1])
-            and status.dtype.kind in "iu"
-        )
-        if not consistent:
+        present = tuple(f for f in stored if f.name in arrays)
+        try:
+            check_values(present, arrays, (len(points),), repr(str(path)))
+        except ValueError as err:
             raise ValueError(
-                f"checkpoint chunk {str(path)!r} has inconsistent shapes "
-                f"(samples {samples.shape}, status {status.shape}, final {final.shape} "
-                f"for {n} points); delete it to recompute"
-            )
-        revolutions = arrays.get("revolutions")
-        if revolutions is not None and revolutions.shape != (n,):
-            raise ValueError(
-                f"checkpoint chunk {str(path)!r} has revolutions of shape "
-                f"{revolutions.shape} for {n} points; delete it to recompute"
-            )
-        return samples, status, final, {}, revolutions
+                f"checkpoint chunk {err} for {len(points)} points; delete it to "
+                "recompute"
+            ) from None
+        return {f.name: arrays[f.name] for f in present}

@@ -190,6 +190,13 @@ class Classic(AbstractStepControlMethod):
     max_steps: int = eqx.field(default=20_000_000, static=True)
     max_step: float | None = eqx.field(default=None, static=True)
 
+    #: sweeps record no ode45 orbits (`classic_run` interpolates its own)
+    records_dense: ClassVar[bool] = False
+
+    @property
+    def settles(self):
+        return False
+
     def __check_init__(self):
         check_choice("state_form", self.state_form, STATE_FORMS)
         check_choice("flavor", self.flavor, FLAVORS)

@@ -25,7 +25,15 @@ vector field takes as it is and XLA:CPU fuses best), in one
 What varies is plugged in (`Program`): a *stepper* (`rubjax._stepper`) takes
 steps, a *controller* (`rubjax._controller`) decides how a lane advances
 towards its instant and reports an `Event`, and *recorders*
-(`rubjax._recorder`) keep what is wanted of each point. A point's arithmetic
+(`rubjax._recorder`) keep what is wanted of each point. The engine's own
+outputs (`ENGINE_FIELDS`) and the recorders' are declared alike
+(`rubjax._recorder.Field`), and `run_lanes` returns them by name in a
+`Record`.
+
+The loop is entered through one door, `rubjax._methods.run_method`: a method
+(`AbstractMethod`) names the plug-ins, the recorders and the protocol's step
+counts, and `devices_and_lanes` here chooses the devices and lanes of every
+batched run. A point's arithmetic
 does not depend on the lane or device it runs on, so results do not depend on
 the lane count, the chunking or the device count (with at least two lanes per
 device: XLA compiles a lone lane differently).
@@ -36,7 +44,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 
 import equinox as eqx
 import jax
@@ -47,7 +55,15 @@ from jaxtyping import Array, Float, Int, PyTree
 
 from ._checks import check_int, check_real
 from ._controller.base import AbstractController, Target, where_lanes
-from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
+from ._recorder.base import (
+    AbstractRecorder,
+    Field,
+    Moment,
+    Sizes,
+    check_values,
+    gather_points,
+    put,
+)
 from ._recorder.samples import Samples
 from ._schedule import Layout, lane_count, make_layout, predicted_iterations
 from ._settle import Settle, cycle_states
@@ -55,7 +71,107 @@ from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt
 from ._status import Status, first_of
 from ._stepper.base import AbstractStepper
 
-__all__ = ["Program", "run_lanes"]
+__all__ = [
+    "ENGINE_FIELDS",
+    "Program",
+    "Record",
+    "chain_start",
+    "devices_and_lanes",
+    "record_fields",
+    "run_lanes",
+]
+
+#: the engine's own outputs, declared as the recorders declare theirs
+ENGINE_FIELDS = (
+    Field("status", (), "int32", "", "the point's `Status` code (0: ok)"),
+    Field(
+        "final",
+        ("n_state",),
+        "float64",
+        "SI",
+        "the state the point ended with (settled: the cycle's at revolution n_rev)",
+    ),
+    Field(
+        "revolutions",
+        (),
+        "int64",
+        "",
+        "revolutions integrated (fewer than n_rev where it settled or failed)",
+    ),
+)
+
+
+def record_fields(recorders: Sequence[AbstractRecorder]) -> tuple[Field, ...]:
+    """The fields of a run with `recorders`: the engine's, then each
+    recorder's, in order; a name declared twice is an error."""
+    fields = (*ENGINE_FIELDS, *(f for r in recorders for f in r.fields()))
+    names = [f.name for f in fields]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"recorders declare the output fields {twice} twice")
+    return fields
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Record(Mapping):
+    """What a batched run returns: its declared fields by name (a mapping).
+
+    `record["samples"]` is the `Samples` recorder's `(P, n_keep, n)` array,
+    `record["status"]` the engine's `(P,)` codes, and so on for every field
+    in `fields`; a field that is not per point (`Field.per_point`, the dense
+    orbits) maps point indices to arrays.
+
+    Attributes:
+        fields: the declared fields (`ENGINE_FIELDS`, then the recorders'),
+            in order.
+        values: name -> value, one per field.
+        iterations: loop iterations of the busiest device.
+        n_lanes, n_devices: the lanes and devices the run used.
+    """
+
+    fields: tuple[Field, ...]
+    values: dict
+    iterations: int = 0
+    n_lanes: int = 0
+    n_devices: int = 0
+
+    def __post_init__(self):
+        if [f.name for f in self.fields] != list(self.values):
+            raise ValueError(
+                f"a record's values {list(self.values)} must be its fields "
+                f"{[f.name for f in self.fields]}, in order"
+            )
+
+    def __getitem__(self, name: str):
+        return self.values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.values)
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @classmethod
+    def checked(cls, fields, values: dict, n_points: int, **counts) -> Record:
+        """A record of `values` cast to the declared dtypes, after checking
+        every per-point field's shape against its declaration."""
+        out = {}
+        for f in fields:
+            v = values[f.name]
+            out[f.name] = np.asarray(v, dtype=f.dtype) if f.per_point else v
+        check_values(fields, out, (n_points,), "the engine's outputs")
+        return cls(tuple(fields), out, **counts)
+
+    def replace(self, **values) -> Record:
+        """The record with new values for some of its fields."""
+        unknown = set(values) - set(self.values)
+        if unknown:
+            raise KeyError(f"the record has no fields {sorted(unknown)}")
+        return dataclasses.replace(self, values={**self.values, **values})
+
+    def stored(self) -> tuple[Field, ...]:
+        """The fields written to checkpoints and result files (`Field.stored`)."""
+        return tuple(f for f in self.fields if f.stored)
 
 
 class Program(eqx.Module):
@@ -142,6 +258,15 @@ def _like(new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.asarray(a).astype(b.dtype), new, old)
 
 
+def chain_start(continues, prev_status, prev_end, own):
+    """Where a point starts: where the point before it in its chain ended,
+    unless that one failed (or there is none: `continues` False); then from
+    its own initial state. States are lanes last, `(n, B)` (host or traced).
+    """
+    go_on = continues & (prev_status == Status.OK)
+    return jnp.where(go_on[None], prev_end, own)
+
+
 def _next_points(data: LaneData, lanes: Lanes):
     """The point each lane in need takes, its start, and the queue's head.
 
@@ -159,8 +284,8 @@ def _next_points(data: LaneData, lanes: Lanes):
         take & (idx < data.qlen), data.queue[jnp.minimum(idx, n_q - 1)], -1
     )
     pt = jnp.where(need, jnp.where(from_chain, nxt, queued), lanes.pt)
-    cont = from_chain & (lanes.count.code == Status.OK)
-    y_start = jnp.where(cont[None], lanes.y_end, data.y0[jnp.maximum(pt, 0)].T)
+    own = data.y0[jnp.maximum(pt, 0)].T
+    y_start = chain_start(from_chain, lanes.count.code, lanes.y_end, own)
     return pt, y_start, lanes.head + jnp.sum(take)
 
 
@@ -513,12 +638,16 @@ def run_lanes(
     cost=None,
     n_lanes: int | None = None,
     n_devices: int | None = None,
+    max_lanes: int | None = None,
     dense: dict[int, int] | None = None,
     segment_tries: int | None = None,
     on_segment: Callable[[int, int, int, int], None] | None = None,
     settle: Settle | None = None,
-) -> dict:
+) -> Record:
     """Run every point of `coeffs` on lanes; return what the recorders keep.
+
+    Called by `rubjax._methods.run_method` (the one door: a method names the
+    plug-ins and the recorders), not by the analyses themselves.
 
     Args:
         model: the vector field (an `AbstractModel`).
@@ -538,9 +667,8 @@ def run_lanes(
             it. Default: every point on its own.
         cost: estimated tries per point (P,), for the costliest-first order,
             the lane count and progress; default `n_rev * n_steps`.
-        n_lanes: total lanes (a multiple of n_devices); default `lane_count`.
-        n_devices: JAX devices to split the lanes (and the queues) over
-            (default: all of them; no more are used than there are chains).
+        n_lanes, n_devices, max_lanes: the lanes and devices
+            (`devices_and_lanes`).
         dense: point index -> instants per kept revolution, for the points
             whose orbits a `Dense` recorder keeps.
         segment_tries: tries per lane in the first compiled call (the loop's
@@ -555,11 +683,12 @@ def run_lanes(
             a dense orbit always run to the end.
 
     Returns:
-        dict with `status (P,)`, `final (P, n)` (the state where each point
-        ended: with `settle`, the cycle's state at revolution n_rev),
-        `revolutions (P,)` (those integrated: fewer than n_rev where a point
-        settled or failed), each recorder's outputs, `iterations` (of the
-        busiest device), `n_lanes`, `n_devices`.
+        A `Record`: the engine's fields (`ENGINE_FIELDS`: `status (P,)`,
+        `final (P, n)`, the state where each point ended, with `settle` the
+        cycle's state at revolution n_rev, and `revolutions (P,)`, those
+        integrated: fewer than n_rev where a point settled or failed), then
+        each recorder's declared fields; `iterations` (of the busiest
+        device), `n_lanes`, `n_devices`.
     """
     coeffs = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype=float), coeffs)
     n_points = int(jax.tree_util.tree_leaves(coeffs)[0].shape[0])
@@ -567,8 +696,11 @@ def run_lanes(
     nsub = np.ones(n_points, np.int64)
     dense = {int(p): int(k) for p, k in (dense or {}).items()}
     nsub[list(dense)] = list(dense.values())
-    n_devices, n_lanes = _lanes_and_devices(batch, controller, n_devices, n_lanes)
+    n_devices, n_lanes = devices_and_lanes(
+        batch.cost, batch.chains, controller, n_devices, n_lanes, max_lanes
+    )
     recorders = tuple(recorders)
+    fields = record_fields(recorders)
     if settle is not None and not all(r.fills_settled for r in recorders):
         names = [type(r).__name__ for r in recorders if not r.fills_settled]
         raise ValueError(
@@ -602,12 +734,17 @@ def run_lanes(
         on_segment,
     )  # fmt: skip
     bufs = jax.device_get(bufs)
-    own = ("status", "final", "revolutions")
-    out = {k: gather_points(bufs[k], layout, n_points) for k in own}
+    out = {f.name: gather_points(bufs[f.name], layout, n_points) for f in ENGINE_FIELDS}
     for r in recorders:
         out.update(r.gather(bufs, layout))
-    out.update(iterations=iters, n_lanes=n_lanes, n_devices=n_devices, layout=layout)
-    return out
+    return Record.checked(
+        fields,
+        {f.name: out[f.name] for f in fields},
+        n_points,
+        iterations=iters,
+        n_lanes=n_lanes,
+        n_devices=n_devices,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -639,17 +776,40 @@ def _batch(n_points: int, n: int, n_steps, n_rev, n_keep, y0, chains, cost) -> _
     return _Batch(n_steps, n_rev, n_keep, y0, _chains(n_points, chains), cost)
 
 
-def _lanes_and_devices(batch: _Batch, controller, n_devices: int, n_lanes):
-    """The devices (no more than chains) and the lanes over them."""
-    if n_devices is None:
-        n_devices = len(jax.devices())
-    check_int("n_devices", n_devices, minimum=1, maximum=len(jax.devices()))
-    n_devices = min(int(n_devices), len(batch.chains))
+def devices_and_lanes(
+    cost,
+    chains: Sequence[Sequence[int]],
+    controller: AbstractController,
+    n_devices: int | None = None,
+    n_lanes: int | None = None,
+    max_lanes: int | None = None,
+) -> tuple[int, int]:
+    """The devices and lanes of a batched run: the one place they are chosen.
+
+    Args:
+        cost: estimated tries per point (P,).
+        chains: the run's chains (lists of point indices).
+        controller: its controller (`max_lanes_per_device`, `simd_lanes`).
+        n_devices: JAX devices to split the lanes (and queues) over; default
+            all of them. No more are used than there are chains.
+        n_lanes: total lanes, a multiple of the devices; default
+            `rubjax._schedule.lane_count`: enough to spread the work, at most
+            the controller's lanes per device.
+        max_lanes: with the default lane count, at most this many lanes in
+            all (at least two per device) instead of the controller's cap.
+
+    Returns:
+        `(n_devices, n_lanes)`.
+    """
+    available = len(jax.devices())
+    n_devices = available if n_devices is None else n_devices
+    check_int("devices", n_devices, minimum=1, maximum=available)
+    n_devices = min(int(n_devices), len(chains))
     if n_lanes is None:
         per_device = controller.max_lanes_per_device
-        n_lanes = lane_count(
-            batch.cost, n_devices, per_device, batch.chains, controller.simd_lanes
-        )
+        if max_lanes is not None:
+            per_device = max(2, check_int("max_lanes", max_lanes) // n_devices)
+        n_lanes = lane_count(cost, n_devices, per_device, chains, controller.simd_lanes)
     if n_lanes % n_devices:
         raise ValueError(f"'n_lanes' ({n_lanes}) must be a multiple of n_devices")
     return n_devices, n_lanes

@@ -2,8 +2,14 @@
 
 A method is a small final class with its settings. It says which stepper and
 which controller the lane engine (`rubjax._lanes`) runs for it
-(`lane_parts`), how costly a point is expected to be (for the queue's
-order), and how it integrates one point for `simulate` (`run_point`):
+(`lane_parts`), what the engine records for it (`recorders`), its steps per
+revolution (`steps_per_period`, `steps_per_rev`) and step budget
+(`check_budget`), whether it settles or records dense orbits, how costly a
+point is expected to be (for the queue's order), and how it integrates one
+point for `simulate` (`run_point`). `run_method` is the one door into the
+lane engine: every batched run (sweeps, Lyapunov exponents, basins,
+waterfalls, ode45 batches, `simulate` on lanes) goes through it, and gets a
+`rubjax._lanes.Record` back.
 
 * `FixedStep`: a diffrax solver (RK4) under `ConstantSteps`; one point in
   `lax.scan` (jit, vmap, grad);
@@ -29,11 +35,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_int, check_real
+from ._checks import check_int, check_real, check_step_budget
 from ._controller.base import AbstractController
 from ._controller.constant import ConstantSteps
 from ._controller.pi import PIController
-from ._lanes import run_lanes
+from ._lanes import Record, run_lanes
+from ._recorder.base import AbstractRecorder
 from ._recorder.dense import Dense
 from ._recorder.samples import Samples, StepCounts
 from ._schedule import MIN_LANES_PER_DEVICE
@@ -49,6 +56,7 @@ from ._steps import DEFAULT_STEPS_PER_PERIOD, fast_periods, policy_steps
 
 __all__ = [
     "DENSE_POINTS_PER_REV",
+    "LANE_RECORDERS",
     "AbstractMethod",
     "AbstractStepControlMethod",
     "Adaptive",
@@ -63,6 +71,10 @@ __all__ = [
 
 #: orbit points per revolution of `dense` runs on lanes (sweeps, `simulate`)
 DENSE_POINTS_PER_REV = 64
+
+#: what the lane engine records for a plain method: the Poincaré samples and
+#: the tries per point
+LANE_RECORDERS: tuple[AbstractRecorder, ...] = (Samples(), StepCounts())
 
 #: the adaptive cost estimate: tries per revolution ~ COST_SCALE * k**COST_POWER,
 #: k the fast periods per revolution, fitted to Figure 3 under the default
@@ -88,7 +100,7 @@ class PointRun(NamedTuple):
 
 
 class LaneParts(eqx.Module):
-    """What the lane engine runs for a method.
+    """What the lane engine runs for a method (`run_method` runs it).
 
     Attributes:
         model: the vector field the lanes integrate (the model itself, or a
@@ -106,12 +118,6 @@ class LaneParts(eqx.Module):
     form: Any = None
     continuation: bool = eqx.field(default=True, static=True)
     settle: Settle | None = None
-
-    def run(self, coeffs, **kw) -> dict:
-        """`rubjax._lanes.run_lanes` with these plug-ins (states in the lanes'
-        form: see `to_lanes`, `from_lanes`)."""
-        kw.setdefault("settle", self.settle)
-        return run_lanes(self.model, self.stepper, self.controller, coeffs, **kw)
 
     def to_lanes(self, y, coeffs):
         return y if self.form is None else self.form.to_lanes(y, coeffs)
@@ -154,11 +160,22 @@ def revolution_status(model, ends, c):
 class AbstractMethod(eqx.Module):
     """An integration method (abstract; methods are final classes).
 
-    Attributes (class variable):
+    Attributes (class variables):
         traceable: `run_point` can run inside `jit`/`vmap`/`grad`.
+        runs_on_lanes: the lane engine runs it (`lane_parts`, `run_method`).
+        records_dense: a sweep can record whole orbits of flagged points
+            with it (`sweep(..., dense=...)`).
+
+    Attributes:
+        steps_per_period: the fixed-step policy's steps per period of the
+            fastest natural mode: a fixed-step method's own, the default
+            policy's for the others (a sweep's unit of work and `n_steps`).
     """
 
     traceable: eqx.AbstractClassVar[bool]
+    runs_on_lanes: eqx.AbstractClassVar[bool]
+    records_dense: eqx.AbstractClassVar[bool]
+    steps_per_period: eqx.AbstractVar[int]
 
     @abc.abstractmethod
     def to_dict(self) -> dict[str, object]:
@@ -167,6 +184,30 @@ class AbstractMethod(eqx.Module):
     @abc.abstractmethod
     def lane_parts(self, model) -> LaneParts | None:
         """The lane engine's plug-ins for `model`; None if it does not run there."""
+
+    @property
+    @abc.abstractmethod
+    def settles(self) -> bool:
+        """Whether its runs on lanes end a point early on a detected cycle
+        (`lane_parts(...).settle`; a sweep then keeps `revolutions`)."""
+
+    @property
+    @abc.abstractmethod
+    def tangent_solver(self) -> diffrax.AbstractSolver:
+        """The fixed-step solver whose tangent map gives a sweep's Lyapunov
+        exponents (its own solver for `FixedStep`, else RK4)."""
+
+    @abc.abstractmethod
+    def recorders(
+        self, extra: tuple[AbstractRecorder, ...] = ()
+    ) -> tuple[AbstractRecorder, ...]:
+        """What the lane engine records for it, with a caller's `extra`
+        recorders after its own (`run_method`'s default)."""
+
+    @abc.abstractmethod
+    def check_budget(self, s, n_steps, n_rev: int, *, explicit: bool = False):
+        """Refuse a protocol beyond its step budget (concrete values; see
+        `rubjax._checks.check_step_budget`), or accept anything."""
 
     @abc.abstractmethod
     def steps_per_rev(self, model, coeffs) -> np.ndarray:
@@ -197,44 +238,57 @@ def run_method(
     method: AbstractMethod,
     coeffs,
     *,
-    n_rev: int,
-    n_keep: int,
+    n_rev,
+    n_keep,
     n_steps=None,
     y0=None,
     chains=None,
+    recorders: tuple[AbstractRecorder, ...] | None = None,
     dense_points=(),
-    n_sub: int = DENSE_POINTS_PER_REV,
+    n_sub=DENSE_POINTS_PER_REV,
     n_lanes: int | None = None,
     n_devices: int | None = None,
+    max_lanes: int | None = None,
     segment_tries: int | None = None,
     on_segment=None,
-) -> dict:
-    """Every point of `coeffs` under `method` on the lane engine.
+) -> Record:
+    """Every point of `coeffs` under `method` on the lane engine: the one door.
+
+    Every batched run in rubjax enters the lane loop here, so the method
+    decides the plug-ins (`lane_parts`), the recorders (`recorders`), the
+    step counts (`steps_per_rev`), the cost estimate and settling; the
+    devices and lanes are chosen by `rubjax._lanes.devices_and_lanes`.
 
     Args:
         model, method: the model and a method that runs on lanes.
         coeffs: the coefficients with a leading point axis (P,), NumPy leaves.
-        n_rev, n_keep: the protocol.
+        n_rev, n_keep: the protocol, ints (or (P,) arrays for a method
+            without a state form).
         n_steps: fixed steps per revolution (P,); default
-            `method.steps_per_rev` (only `FixedStep` takes fixed steps).
+            `method.steps_per_rev` (only fixed-step methods take fixed steps).
         y0: initial states (P, n_state), rest by default.
         chains: continuation chains (see `rubjax._lanes.run_lanes`).
+        recorders: what to record; None (default) `method.recorders()`. A
+            `Dense` recorder is added for `dense_points` unless one is given.
         dense_points: points whose orbits are recorded at `n_sub` instants
-            per kept revolution.
-        n_lanes, n_devices, segment_tries, on_segment: as for `run_lanes`.
+            per kept revolution (an int, or one per point (P,)).
+        n_lanes, n_devices, max_lanes: the lanes and devices
+            (`rubjax._lanes.devices_and_lanes`).
+        segment_tries, on_segment: as for `run_lanes`.
 
     Returns:
-        dict with `samples (P, n_keep, n)`, `status (P,)`, `final (P, n)`,
-        `revolutions (P,)` (integrated; fewer where a point settled or
-        failed), `accepted (P,)`, `rejected (P,)`, `dense {point: (n_keep n_sub, n)}`,
-        `iterations`, `n_lanes`, `n_devices`; states in the model's own form.
+        A `rubjax._lanes.Record` of the declared fields: `status (P,)`,
+        `final (P, n)`, `revolutions (P,)`, then the recorders' (by default
+        `samples (P, n_keep, n)`, `accepted (P,)`, `rejected (P,)`, and
+        `dense {point: (n_keep n_sub, n)}` with `dense_points`); states in
+        the model's own form.
     """
-    parts = method.lane_parts(model) if isinstance(method, AbstractMethod) else None
-    if parts is None:
+    if not isinstance(method, AbstractMethod) or not method.runs_on_lanes:
         raise TypeError(
             f"'method' must run on the lane engine (AdaptiveStep, FixedStep, "
             f"Classic), got {method!r}"
         )
+    parts = method.lane_parts(model)
     if chains is not None and not parts.continuation:
         raise ValueError(
             f"method={type(method).__name__}(...) runs every point from rest: "
@@ -248,36 +302,55 @@ def run_method(
         raise ValueError(
             f"'y0' must have shape ({n_points}, {model.n_state}), got {y0.shape}"
         )
-    dense = {int(p): int(n_sub) for p in dense_points}
-    out = parts.run(
+    recorders = method.recorders() if recorders is None else tuple(recorders)
+    n_sub = np.broadcast_to(np.asarray(n_sub, dtype=np.int64), (n_points,))
+    dense = {int(p): int(n_sub[p]) for p in dense_points}
+    if dense and not any(isinstance(r, Dense) for r in recorders):
+        recorders = (*recorders, Dense())
+    out = run_lanes(
+        parts.model,
+        parts.stepper,
+        parts.controller,
         coeffs,
         n_steps=n_steps,
         n_rev=n_rev,
         n_keep=n_keep,
-        recorders=(Samples(), StepCounts(), Dense())
-        if dense
-        else (Samples(), StepCounts()),
+        recorders=recorders,
         y0=parts.to_lanes(y0, coeffs),
         chains=chains,
         cost=method.estimate_cost(model, coeffs, np.asarray(n_steps), n_rev),
         n_lanes=n_lanes,
         n_devices=n_devices,
+        max_lanes=max_lanes,
         dense=dense,
         segment_tries=segment_tries,
         on_segment=on_segment,
+        settle=parts.settle,
     )
-    out["samples"] = parts.from_lanes(
-        out["samples"], _times(model, coeffs, n_rev, n_keep), coeffs
-    )
+    if parts.form is None:
+        return out
+    return _from_lanes(out, parts, model, coeffs, int(n_rev), int(n_keep), n_sub)
+
+
+def _from_lanes(out: Record, parts: LaneParts, model, coeffs, n_rev, n_keep, n_sub):
+    """A record's states (samples, final states, orbits) from the lanes' form
+    into the model's (ode45's absolute angle back to the twist)."""
+    new = {}
+    if "samples" in out:
+        t = _times(model, coeffs, n_rev, n_keep)
+        new["samples"] = parts.from_lanes(out["samples"], t, coeffs)
     T = np.asarray(model.period(coeffs), dtype=float)
-    out["final"] = parts.from_lanes(out["final"], n_rev * T, coeffs)
-    orbits = {}
-    for p, orbit in out.get("dense", {}).items():
-        c_p = jax.tree_util.tree_map(lambda a, p=p: np.asarray(a)[p : p + 1], coeffs)
-        t = _times(model, c_p, n_rev, n_keep, n_sub)
-        orbits[p] = parts.from_lanes(orbit[None], t, c_p)[0]
-    out["dense"] = orbits
-    return out
+    new["final"] = parts.from_lanes(out["final"], n_rev * T, coeffs)
+    if "dense" in out:
+        orbits = {}
+        for p, orbit in out["dense"].items():
+            c_p = jax.tree_util.tree_map(
+                lambda a, p=p: np.asarray(a)[p : p + 1], coeffs
+            )
+            t = _times(model, c_p, n_rev, n_keep, int(n_sub[p]))
+            orbits[p] = parts.from_lanes(orbit[None], t, c_p)[0]
+        new["dense"] = orbits
+    return out.replace(**new)
 
 
 def run_point_on_lanes(
@@ -334,6 +407,19 @@ class AbstractStepControlMethod(AbstractMethod):
     runs on the lane engine (`AdaptiveStep`, `Classic`)."""
 
     traceable: ClassVar[bool] = False
+    runs_on_lanes: ClassVar[bool] = True
+    #: the policy's count: a sweep's unit of work, not steps taken
+    steps_per_period: ClassVar[int] = DEFAULT_STEPS_PER_PERIOD
+
+    @property
+    def tangent_solver(self):
+        return RK4()
+
+    def recorders(self, extra=()):
+        return (*LANE_RECORDERS, *extra)
+
+    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
+        del s, n_steps, n_rev, explicit  # error control: no fixed step count
 
     def steps_per_rev(self, model, coeffs):
         return unit_steps(coeffs)
@@ -379,10 +465,26 @@ class FixedStep(AbstractMethod):
     settle: float | None = eqx.field(default=None, static=True)
 
     traceable: ClassVar[bool] = True
+    runs_on_lanes: ClassVar[bool] = True
+    records_dense: ClassVar[bool] = False
 
     def __check_init__(self):
         check_int("steps_per_period", self.steps_per_period, minimum=4)
         make_settle(self.settle)
+
+    @property
+    def settles(self):
+        return self.settle is not None
+
+    @property
+    def tangent_solver(self):
+        return self.solver
+
+    def recorders(self, extra=()):
+        return (*LANE_RECORDERS, *extra)
+
+    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
+        check_step_budget(s, n_steps, n_rev, explicit=explicit)
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -489,6 +591,13 @@ class AdaptiveStep(AbstractStepControlMethod):
     #: the embedded pairs this method offers
     PAIRS: ClassVar[tuple[str, ...]] = ("tsit5", "dopri5")
 
+    #: its steps end on the orbit's instants too
+    records_dense: ClassVar[bool] = True
+
+    @property
+    def settles(self):
+        return self.settle is not None
+
     def __check_init__(self):
         if self.pair not in self.PAIRS:
             raise ValueError(f"'pair' must be one of {self.PAIRS}, got {self.pair!r}")
@@ -567,6 +676,23 @@ class Adaptive(AbstractMethod):
     max_steps: int = eqx.field(default=10_000_000, static=True)
 
     traceable: ClassVar[bool] = True
+    runs_on_lanes: ClassVar[bool] = False
+    records_dense: ClassVar[bool] = False
+    steps_per_period: ClassVar[int] = DEFAULT_STEPS_PER_PERIOD
+
+    @property
+    def settles(self):
+        return False
+
+    @property
+    def tangent_solver(self):
+        return RK4()
+
+    def recorders(self, extra=()):
+        return (*LANE_RECORDERS, *extra)
+
+    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
+        check_step_budget(s, n_steps, n_rev, explicit=explicit)
 
     def to_dict(self) -> dict[str, object]:
         return {

@@ -19,8 +19,17 @@ layout, format version 1:
   Lyapunov exponent, or the spectrum, when the sweep computed them;
 * `revolutions` (*grid,) int (optional): the revolutions each point
   integrated, when the method settles (`FixedStep(settle=...)`);
+* one array `(*grid, *shape)` per field of the recorders passed as
+  `sweep(..., recorders=...)` (optional), named as the recorder declares it
+  (`rubjax._recorder.Field`), and listed in `meta["fields"]` with its shape,
+  dtype, unit and description;
 * `meta`: a JSON string (parameters, derived quantities, protocol, method,
   versions, `swept` names, `state_names`).
+
+A `SweepResult` is built from the sweep's record (`from_record`): the
+engine's and the `Samples` recorder's fields become its attributes, and any
+other stored field goes to `fields`, to the files and back, with no change
+here.
 """
 
 from __future__ import annotations
@@ -33,12 +42,15 @@ from typing import ClassVar
 import numpy as np
 
 from . import _io
+from ._recorder.base import Field, check_values
 from ._status import Status
 
 __all__ = [
     "SavedInFolder",
     "SweepResult",
     "check_shapes",
+    "extra_fields",
+    "field_meta",
     "load_result",
     "save_result",
 ]
@@ -148,6 +160,53 @@ def check_shapes(where: str, arrays: dict, shapes: dict[str, tuple]) -> None:
 
 # -- sweeps ----------------------------------------------------------------------
 
+#: the record's fields that are `SweepResult` attributes of their own
+_OWN_FIELDS = ("samples", "status", "final", "revolutions")
+
+#: names a recorder's field may not take (the result's own arrays)
+_RESERVED = frozenset(
+    {"values", "x", "y", "theta", "state", "n_steps", "lyapunov", "meta"}
+)
+
+
+def extra_fields(fields, names, state_names) -> tuple[Field, ...]:
+    """The stored fields of a sweep's record beyond the result's own
+    (`res.fields`), checked not to take a name the result's files use."""
+    extra = tuple(f for f in fields if f.stored and f.name not in _OWN_FIELDS)
+    taken = _RESERVED | set(names) | set(state_names)
+    taken |= {f"final_{n}" for n in state_names}
+    clash = sorted(f.name for f in extra if f.name in taken)
+    if clash:
+        raise ValueError(
+            f"recorders' fields {clash} take names of the result's own arrays"
+        )
+    return extra
+
+
+def field_meta(fields) -> dict:
+    """`{"fields": {name: {shape, dtype, unit, doc}}}`: what the metadata
+    says of a result's extra fields (JSON)."""
+    return {
+        "fields": {
+            f.name: {"shape": list(f.shape), "dtype": f.dtype, "unit": f.unit,
+                     "doc": f.doc}
+            for f in fields
+        }
+    }  # fmt: skip
+
+
+def _declared(meta: dict, where: str) -> tuple[Field, ...]:
+    """The extra fields a result file's `meta` declares."""
+    decl = meta.get("fields", {})
+    try:
+        return tuple(
+            Field(name, tuple(d["shape"]), str(d["dtype"]), str(d["unit"]),
+                  str(d["doc"]))
+            for name, d in decl.items()
+        )  # fmt: skip
+    except (AttributeError, KeyError, TypeError):
+        raise ValueError(f"{where!r}: 'meta' has unreadable 'fields'") from None
+
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
@@ -175,6 +234,10 @@ class SweepResult:
             method settles (`FixedStep(settle=...)`): fewer than n_rev where
             a point ended early on a cycle (its later samples filled from it)
             or failed; None for a method that integrates every revolution.
+        fields: the stored fields of the recorders passed as `sweep(...,
+            recorders=...)`, name -> (*grid, *shape) array (declared in
+            `meta["fields"]`: shape per point, dtype, unit, description);
+            written to and read from the files.
     """
 
     names: tuple[str, ...]
@@ -188,6 +251,36 @@ class SweepResult:
     lyapunov: np.ndarray | None = None
     dense: dict | None = None
     revolutions: np.ndarray | None = None
+    fields: dict = dataclasses.field(default_factory=dict)
+
+    @classmethod
+    def from_record(
+        cls, record, *, names, axes, n_steps, state_names, meta, lyapunov, settles
+    ) -> SweepResult:
+        """The result of a sweep's record (`rubjax._lanes.Record`, points in
+        flat C order over the grid): its own fields become attributes, the
+        other stored fields `fields`, each reshaped to the grid."""
+        shape = tuple(len(a) for a in axes)
+
+        def grid(name):
+            a = np.asarray(record[name])
+            return a.reshape(*shape, *a.shape[1:])
+
+        extra = extra_fields(record.fields, names, state_names)
+        return cls(
+            names=tuple(names),
+            axes=tuple(axes),
+            samples=grid("samples"),
+            status=grid("status"),
+            final=grid("final"),
+            n_steps=n_steps,
+            state_names=tuple(state_names),
+            meta=meta,
+            lyapunov=lyapunov,
+            dense=record.get("dense") or None,
+            revolutions=grid("revolutions") if settles else None,
+            fields={f.name: grid(f.name) for f in extra},
+        )
 
     @property
     def values(self) -> np.ndarray:
@@ -244,8 +337,9 @@ class SweepResult:
             `values` (n0,) and one axis per swept name; `x`, `y` (*grid, n_keep)
             m; `state` (*grid, n_keep, n_state); `status` (*grid,);
             `final` (*grid, n_state); `n_steps` (*grid,); plus `theta`
-            (*grid, n_keep) rad for the torsional model and `lyapunov` when
-            computed. The `meta` dict is not included.
+            (*grid, n_keep) rad for the torsional model, `lyapunov` when
+            computed, `revolutions` when the method settles, and the
+            recorders' `fields`. The `meta` dict is not included.
         """
         out = {"values": self.values}
         for name, axis in zip(self.names, self.axes, strict=False):
@@ -264,6 +358,7 @@ class SweepResult:
             out["lyapunov"] = self.lyapunov
         if self.revolutions is not None:
             out["revolutions"] = self.revolutions
+        out.update(self.fields)
         return out
 
     def _meta(self) -> dict:
@@ -306,6 +401,9 @@ class SweepResult:
         arrays, meta = load_result(
             path, ("values", "state", "status", "final", "n_steps")
         )
+        missing = [f.name for f in _declared(meta, str(path)) if f.name not in arrays]
+        if missing:
+            raise ValueError(f"{str(path)!r} lacks the fields {missing} it declares")
         return cls._checked(str(path), meta, arrays, arrays["state"], arrays["final"])
 
     @classmethod
@@ -358,6 +456,8 @@ class SweepResult:
                     f"{lyap.dtype}; expected floats of shape {shape} or "
                     f"{(*shape, n_state)}"
                 )
+        extra = _declared(meta, where)
+        check_values(extra, arrays, shape, repr(where))
         return cls(
             names=names,
             axes=axes,
@@ -371,6 +471,7 @@ class SweepResult:
             revolutions=(
                 np.asarray(arrays["revolutions"]) if "revolutions" in arrays else None
             ),
+            fields={f.name: np.asarray(arrays[f.name]) for f in extra},
         )
 
     def to_xarray(self):
@@ -379,9 +480,11 @@ class SweepResult:
         Returns:
             A dataset with dims `(*names, "revolution")`: one variable per
             state component, `final_<name>`, `status`, `n_steps`,
-            `revolutions` (when the method settles) and `lyapunov` (when
-            computed; extra dim "exponent" for a spectrum),
-            and the metadata as a JSON string in `attrs["meta"]`.
+            `revolutions` (when the method settles), `lyapunov` (when
+            computed; extra dim "exponent" for a spectrum), each of the
+            recorders' `fields` (extra dims `<name>_<i>`, its unit in the
+            variable's `attrs["unit"]`), and the metadata as a JSON string
+            in `attrs["meta"]`.
         """
         import xarray as xr
 
@@ -403,6 +506,10 @@ class SweepResult:
         if self.revolutions is not None:
             data["revolutions"] = (self.names, self.revolutions)
         data["n_steps"] = (self.names, self.n_steps)
+        units = {f.name: f.unit for f in _declared(self.meta, "result")}
+        for name, a in self.fields.items():
+            extra = tuple(f"{name}_{i}" for i in range(a.ndim - len(self.names)))
+            data[name] = ((*self.names, *extra), a, {"unit": units.get(name, "")})
         coords = {n: a for n, a in zip(self.names, self.axes, strict=False)}
         coords["revolution"] = np.arange(self.samples.shape[-2])
         return xr.Dataset(data, coords=coords, attrs={"meta": json.dumps(self._meta())})
@@ -444,6 +551,10 @@ class SweepResult:
             for name in ("lyapunov", "revolutions"):
                 if name in ds.variables:
                     arrays[name] = ds[name].values
+            for f in _declared(meta, str(path)):
+                if f.name not in ds.variables:
+                    raise ValueError(f"{str(path)!r} lacks the field {f.name!r}")
+                arrays[f.name] = ds[f.name].values
             samples = np.stack([ds[n].values for n in state_names], axis=-1)
             final = (
                 np.stack([ds[f"final_{n}"].values for n in state_names], axis=-1)

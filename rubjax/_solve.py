@@ -24,10 +24,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._checks import check_int, check_real, check_step_budget
+from ._checks import check_int, check_real
 from ._methods import AbstractMethod, FixedStep
 from ._params import Params
-from ._steps import DEFAULT_STEPS_PER_PERIOD, is_traced, resolve_steps
+from ._steps import is_traced, resolve_steps
 from ._vector_field import make_model, model_params, point_coefficients
 
 __all__ = ["Solution", "simulate"]
@@ -177,10 +177,10 @@ def simulate(
         )
     y0 = _initial_state(mdl, y0)
     if method.traceable:
-        spp = getattr(method, "steps_per_period", DEFAULT_STEPS_PER_PERIOD)
+        spp = method.steps_per_period
         n_steps = resolve_steps(mdl, params, s, steps_per_rev, spp)
         if not is_traced(s):
-            check_step_budget(s, n_steps, n_rev, explicit=steps_per_rev is not None)
+            method.check_budget(s, n_steps, n_rev, explicit=steps_per_rev is not None)
         s = jnp.asarray(s, dtype=float)
         run = _traced_run(mdl, method, params, s, y0, n_steps, n_rev, n_keep, dense)
     else:

@@ -1,8 +1,16 @@
 """Parameter sweeps: whole grids of operating points in one compiled program.
 
 `sweep(params, over={"s": values})` runs every point of a 1-D grid (or a 2-D
-map, with two names) through the batched engine in `_engine.py`. Any scalar
-field of `Params` can be swept, and so can the speed ratio `s`.
+map, with two names) on the lane engine (`rubjax._lanes`), chunk by chunk,
+through the method's door (`rubjax._methods.run_method`). Any scalar field of
+`Params` can be swept, and so can the speed ratio `s`.
+
+What comes back is a record of named fields (`rubjax._lanes.Record`): the
+engine's and each recorder's, as declared (`rubjax._recorder.Field`). The
+chunk files (`rubjax._checkpoint`) and the `SweepResult` carry whatever
+stored fields the record has, so a recorder passed as `sweep(...,
+recorders=...)` reaches the result, its files and a resumed checkpoint with
+no other change.
 
 Modes:
 
@@ -21,6 +29,7 @@ import itertools
 import math
 import sys
 import time
+from collections.abc import Sequence
 
 import jax
 import numpy as np
@@ -32,14 +41,14 @@ from ._checks import (
     check_grid,
     check_int,
     check_real,
-    check_step_budget,
     unknown_name_error,
 )
-from ._methods import AbstractMethod, AdaptiveStep, FixedStep, run_method
+from ._lanes import Record, chain_start, record_fields
+from ._methods import AbstractMethod, AdaptiveStep, run_method
 from ._params import Params
-from ._results import SweepResult
-from ._status import Status
-from ._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from ._recorder.base import AbstractRecorder
+from ._results import SweepResult, extra_fields, field_meta
+from ._steps import fixed_steps_array
 from ._vector_field import make_model, model_params, point_coefficients
 
 __all__ = [
@@ -131,16 +140,6 @@ def _grid(over: dict, valid: tuple[str, ...]):
     return tuple(names), tuple(values)
 
 
-def _n_devices(requested: int | None, n_lanes_min: int) -> int:
-    available = len(jax.devices())
-    n = (
-        available
-        if requested is None
-        else check_int("devices", requested, maximum=available)
-    )
-    return max(1, min(n, n_lanes_min))
-
-
 @dataclasses.dataclass(frozen=True)
 class _Plan:
     """A sweep's grid, flattened in C order (the first axis is the slowest).
@@ -197,12 +196,11 @@ def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
     check_real("s", s_flat, lo=0.0)
     # dataclasses.replace runs the constructor: swept values are range-checked.
     point_params = dataclasses.replace(params, **flat) if flat else params
-    spp = getattr(method, "steps_per_period", DEFAULT_STEPS_PER_PERIOD)
     n_steps = np.broadcast_to(
-        fixed_steps_array(mdl, point_params, s_flat, spp), (n_points,)
+        fixed_steps_array(mdl, point_params, s_flat, method.steps_per_period),
+        (n_points,),
     ).copy()
-    if isinstance(method, FixedStep):
-        check_step_budget(s_flat, n_steps, n_rev)
+    method.check_budget(s_flat, n_steps, n_rev)
     return _Plan(
         names=names,
         axes=axes,
@@ -249,6 +247,8 @@ class ChunkTask:
         chains: continuation chains in local point indices, or None.
         n_rev, n_keep: the protocol.
         devices: JAX devices to use (None: all the process has).
+        dense_points: local indices of the points whose orbits are recorded.
+        recorders: the caller's recorders, after the method's own.
     """
 
     model: object
@@ -260,9 +260,12 @@ class ChunkTask:
     n_keep: int
     devices: int | None = None
     dense_points: tuple[int, ...] = ()
+    recorders: tuple[AbstractRecorder, ...] = ()
 
 
-def _chunk_task(plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, dense):
+def _chunk_task(
+    plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, dense, recorders
+):
     local = {int(p): i for i, p in enumerate(pts)}
     return ChunkTask(
         model=mdl,
@@ -274,6 +277,7 @@ def _chunk_task(plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, d
         n_keep=n_keep,
         devices=devices,
         dense_points=tuple(local[p] for p in dense if p in local),
+        recorders=recorders,
     )
 
 
@@ -283,16 +287,14 @@ def _chunk_task(plan: _Plan, pts, chains, mdl, method, n_rev, n_keep, devices, d
 SEGMENT_TRIES = 4096
 
 
-def run_chunk_task(task: ChunkTask, on_fraction=None):
+def run_chunk_task(task: ChunkTask, on_fraction=None) -> Record:
     """Run one chunk on the lane engine: in this process, or on a cluster worker.
 
-    Returns `(samples, status, final, dense, revolutions)` for the task's
-    points, in order, `dense` mapping the task's local indices of
-    `dense_points` to their orbits, `revolutions` those each point
-    integrated; `on_fraction(points_done, fraction_of_work)` is called
-    between segments.
+    Returns the chunk's `Record` (its points in order: the engine's fields,
+    the method's recorders' and the task's; `dense` maps the task's local
+    indices of `dense_points` to their orbits); `on_fraction(points_done,
+    fraction_of_work)` is called between segments.
     """
-    n_points = len(task.n_steps)
 
     def on_segment(points_done, n_total, iterations, expected):
         if on_fraction is not None:
@@ -306,39 +308,45 @@ def run_chunk_task(task: ChunkTask, on_fraction=None):
         n_keep=task.n_keep,
         n_steps=task.n_steps,
         chains=task.chains,
+        recorders=task.method.recorders(task.recorders),
         dense_points=task.dense_points,
-        n_devices=_n_devices(task.devices, len(task.chains or range(n_points))),
+        n_devices=task.devices,
         segment_tries=SEGMENT_TRIES,
         on_segment=on_segment,
     )
-    return out["samples"], out["status"], out["final"], out["dense"], out["revolutions"]
+    return out
 
 
-def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
-    """Run (or load from the checkpoint) every chunk.
+def _run_chunks(mdl, method, plan, chunks, store, prog, fields, *, client=None, **kw):
+    """Run (or load from the checkpoint) every chunk; the sweep's `Record`.
 
-    Returns samples (P, n_keep, n_state), status (P,), final states (P, n_state),
-    the dense orbits {point: (n_keep * DENSE_POINTS_PER_REV, n_state)} and the
-    revolutions integrated (P,) (n_rev where a chunk's file does not say).
+    The record holds, for every point in flat grid order, each stored field
+    of `fields` (`Field.stored`: `(P, *shape)`, whatever the recorders
+    declare), and the dense orbits `{point: (n_keep * DENSE_POINTS_PER_REV,
+    n_state)}` of the chunks run here. A field a loaded chunk predates
+    (`rubjax._checkpoint.MAY_LACK`: `revolutions`) reads n_rev there.
     """
-    n_points, n_state = plan.n_points, mdl.n_state
-    samples = np.empty((n_points, kw["n_keep"], n_state))
-    status = np.empty(n_points, dtype=np.int32)
-    final = np.empty((n_points, n_state))
-    revolutions = np.full(n_points, kw["n_rev"], dtype=np.int64)
-    dense = {}
+    n_points = plan.n_points
+    kept = tuple(f for f in fields if f.stored or not f.per_point)
+    legacy = {"revolutions": kw["n_rev"]}
+    values: dict = {f.name: {} for f in kept if not f.per_point}
     work = kw["n_rev"] * plan.n_steps
     points = [np.array([p for g in chunk for p in g]) for chunk in chunks]
 
     def finished(ci, out):
         pts = points[ci]
         if store is not None and not store.has(ci):
-            store.save(ci, pts, *out[:3], revolutions=out[4])
-        samples[pts], status[pts], final[pts] = out[:3]
-        if out[4] is not None:
-            revolutions[pts] = out[4]
-        for local, orbit in out[3].items():
-            dense[int(pts[local])] = orbit
+            store.save(ci, pts, out, fields)
+        for f in kept:
+            if not f.per_point:
+                for local, v in out.get(f.name, {}).items():
+                    values[f.name][int(pts[local])] = v
+            elif f.name in out:
+                a = np.asarray(out[f.name])
+                if f.name not in values:
+                    fill = legacy.get(f.name, 0)
+                    values[f.name] = np.full((n_points, *a.shape[1:]), fill, f.dtype)
+                values[f.name][pts] = a
         prog.base_points += len(pts)
         prog.base_work += float(np.sum(work[pts]))
         prog.update(prog.base_points, prog.base_work)
@@ -346,7 +354,7 @@ def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
     todo = []
     for ci, pts in enumerate(points):
         if store is not None and store.has(ci):
-            finished(ci, store.load(ci, pts))
+            finished(ci, store.load(ci, pts, fields))
         else:
             chains = chunks[ci] if plan.chains is not None else None
             todo.append((ci, _chunk_task(plan, pts, chains, mdl, method, **kw)))
@@ -363,7 +371,10 @@ def _run_chunks(mdl, method, plan, chunks, store, prog, *, client=None, **kw):
 
             finished(ci, run_chunk_task(task, on_fraction))
     prog.update(n_points, prog.total_work, final=True)
-    return samples, status, final, dense, revolutions
+    for f in kept:  # a field no chunk had (all loaded from older files)
+        if f.name not in values:
+            values[f.name] = np.full(n_points, legacy[f.name], f.dtype)
+    return Record(kept, {f.name: values[f.name] for f in kept})
 
 
 def _exponents(mdl, method, plan, final, status, lyapunov, n_rev, n_keep):
@@ -374,13 +385,15 @@ def _exponents(mdl, method, plan, final, status, lyapunov, n_rev, n_keep):
         raise ValueError(
             f"'lyapunov' must be True, False or 'spectrum', got {lyapunov!r}"
         )
-    y0 = np.zeros((plan.n_points, mdl.n_state))
+    # Continuation: a point starts where its predecessor ended (or from rest
+    # after a failed one), by the engine's own rule.
+    prev = np.full(plan.n_points, -1)
     for chain in plan.chains or ():
-        # Continuation: a point starts where its predecessor ended (or from
-        # rest after a failed one, as the engine restarts).
-        for prev, p in itertools.pairwise(chain):
-            y0[p] = final[prev] if status[prev] == Status.OK else 0.0
-    solver = getattr(method, "solver", None)
+        for a, b in itertools.pairwise(chain):
+            prev[b] = a
+    before = np.maximum(prev, 0)
+    rest = np.zeros((mdl.n_state, plan.n_points))
+    y0 = chain_start(prev >= 0, status[before], final[before].T, rest)
     out = lyapunov_points(
         mdl,
         plan.coeffs,
@@ -388,8 +401,8 @@ def _exponents(mdl, method, plan, final, status, lyapunov, n_rev, n_keep):
         n_rev=n_rev,
         n_keep=n_keep,
         spectrum=lyapunov == "spectrum",
-        y0=y0,
-        solver=solver if isinstance(method, FixedStep) else None,
+        y0=np.asarray(y0).T,
+        solver=method.tangent_solver,
     )
     return np.asarray(out.exponents)
 
@@ -412,9 +425,9 @@ def _cluster(client):
                 dask_client.cluster.close()
 
 
-def _lane_method(method, model) -> None:
+def _lane_method(method) -> None:
     """Refuse a method that does not run on the lane engine."""
-    if not isinstance(method, AbstractMethod) or method.lane_parts(model) is None:
+    if not isinstance(method, AbstractMethod) or not method.runs_on_lanes:
         raise TypeError(
             "sweep's 'method' must be AdaptiveStep(...) or FixedStep(...) or "
             f"Classic(...) (the methods on the lane engine), got {method!r}"
@@ -440,6 +453,28 @@ def _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s
     )
 
 
+def _recorders(recorders, method, mdl, names) -> tuple[tuple, tuple, dict]:
+    """The caller's recorders, checked; the run's fields; and what the
+    metadata says of them (nothing without any, so that the metadata and the
+    checkpoint fingerprint of a plain sweep do not change)."""
+    recorders = tuple(recorders)
+    for r in recorders:
+        if not isinstance(r, AbstractRecorder):
+            raise TypeError(
+                "'recorders' must hold recorders (subclasses of "
+                f"rubjax._recorder.AbstractRecorder), got {r!r}"
+            )
+    fields = record_fields(method.recorders(recorders))
+    extra = extra_fields(fields, names, mdl.state_names)
+    if not recorders:
+        return recorders, fields, {}
+    return (
+        recorders,
+        fields,
+        {"recorders": [repr(r) for r in recorders], **field_meta(extra)},
+    )
+
+
 def _store(checkpoint, meta, plan, resume, chunk_size) -> ChunkStore | None:
     """The checkpoint folder's chunk store, or None without one."""
     if checkpoint is None:
@@ -456,7 +491,7 @@ def _store(checkpoint, meta, plan, resume, chunk_size) -> ChunkStore | None:
 def _dense_points(dense, method, n_points: int) -> tuple[int, ...]:
     """The flat indices of the points whose orbits are recorded, checked."""
     dense = tuple(int(i) for i in dense)
-    if dense and not isinstance(method, AdaptiveStep):
+    if dense and not method.records_dense:
         raise ValueError("'dense' orbits need method=AdaptiveStep(...)")
     if any(not 0 <= i < n_points for i in dense):
         raise ValueError(f"'dense' indices must lie in [0, {n_points})")
@@ -470,7 +505,7 @@ def _check_options(mode, direction, n_rev, n_keep, chunk_size, method, progress)
     n_keep = check_int("n_keep", n_keep, minimum=1, maximum=n_rev)
     if chunk_size is not None:
         chunk_size = check_int("chunk_size", chunk_size, minimum=1)
-    _lane_method(method, None)
+    _lane_method(method)
     if not isinstance(progress, bool | Progress):
         raise TypeError(
             f"'progress' must be True, False or a Progress, got {progress!r}"
@@ -499,6 +534,7 @@ def sweep(
     client=None,
     lyapunov: bool | str = False,
     dense=(),
+    recorders: Sequence[AbstractRecorder] = (),
 ) -> SweepResult:
     """Simulate every point of a parameter grid; return its Poincaré samples.
 
@@ -540,6 +576,13 @@ def sweep(
             those instants, so these points' samples differ from an
             unrecorded run at the tolerance level). In `res.dense`.
 
+        recorders: more outputs: recorders (`rubjax._recorder.AbstractRecorder`
+            subclasses) run after the method's own. Each stored field a
+            recorder declares (`fields()`) comes back in `res.fields[name]`,
+            `(*grid, *shape)`, and is written to the result's files and the
+            checkpoint's chunks; the recorders' reprs and fields enter the
+            metadata (and so the checkpoint's fingerprint).
+
     Returns:
         A `SweepResult` (grid, samples, status, final states, metadata).
     """
@@ -555,6 +598,8 @@ def sweep(
         raise ValueError("'resume=True' needs a checkpoint folder: pass checkpoint=...")
     plan = _plan(mdl, params, over, s, method, mode, direction, n_rev)
     meta = _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s)
+    recorders, fields, described = _recorders(recorders, method, mdl, plan.names)
+    meta.update(described)
     prog = (
         progress
         if isinstance(progress, Progress)
@@ -567,38 +612,35 @@ def sweep(
     store = _store(checkpoint, meta, plan, resume, chunk_size)
     dense = _dense_points(dense, method, plan.n_points)
     with _cluster(client) as dask_client:
-        samples, status, final, orbits, revolutions = _run_chunks(
+        record = _run_chunks(
             mdl,
             method,
             plan,
             chunks,
             store,
             prog,
+            fields,
             client=dask_client,
             n_rev=n_rev,
             n_keep=n_keep,
             devices=devices,
             dense=dense,
+            recorders=recorders,
         )
-    shape = plan.shape
     exponents = None
     if lyapunov:
         exponents = _exponents(
-            mdl, method, plan, final, status, lyapunov, n_rev, n_keep
-        )
-        exponents = exponents.reshape(*shape, *exponents.shape[1:])
-    return SweepResult(
+            mdl, method, plan, record["final"], record["status"], lyapunov, n_rev,
+            n_keep,
+        )  # fmt: skip
+        exponents = exponents.reshape(*plan.shape, *exponents.shape[1:])
+    return SweepResult.from_record(
+        record,
         names=plan.names,
         axes=plan.axes,
-        samples=samples.reshape(*shape, n_keep, mdl.n_state),
-        status=status.reshape(shape),
-        final=final.reshape(*shape, mdl.n_state),
-        n_steps=plan.n_steps.reshape(shape),
+        n_steps=plan.n_steps.reshape(plan.shape),
         state_names=mdl.state_names,
         meta=meta,
         lyapunov=exponents,
-        dense=orbits or None,
-        revolutions=(
-            revolutions.reshape(shape) if getattr(method, "settle", None) else None
-        ),
+        settles=method.settles,
     )

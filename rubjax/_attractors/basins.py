@@ -45,7 +45,7 @@ import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._methods import FixedStep
+from .._methods import FixedStep, run_method
 from .._recorder.periods import Periods
 from .._results import check_shapes, load_result, save_result
 from .._status import Status
@@ -77,7 +77,7 @@ def _run_starts(
     Progress` over B starts) is updated between the engine's segments.
     """
     B = U.shape[0]
-    parts = FixedStep().lane_parts(model)
+    method = FixedStep()
     recorder = Periods(max_period=max_period)
     out: dict[str, list] = {}
     for lo in range(0, B, CHUNK_STARTS):
@@ -89,7 +89,9 @@ def _run_starts(
         def on_segment(done, n, iterations, expected, lo=lo):
             progress.update(lo + done, lo + n * min(iterations / expected, 1.0))
 
-        r = parts.run(
+        r = run_method(
+            model,
+            method,
             coeffs,
             n_steps=n_steps,
             n_rev=n_rev,

@@ -33,7 +33,8 @@ map almost everywhere, and it is the limit of the smooth law's tangent as the
 width -> 0 (docs/chaos.md measures both).
 
 Batched form. `lyapunov_points` runs many points on the lane engine
-(`rubjax._lanes`), as a sweep does: each point with its own step count per
+(`rubjax._lanes`), as a sweep does, through the same door (`run_method`)
+with the method `TangentStep`: each point with its own step count per
 revolution (the policy's, as in `simulate` and `sweep`), a lane taking the
 next point as soon as it finishes one, so lanes never wait for the slowest
 point of the grid.
@@ -42,28 +43,103 @@ point of the grid.
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
+import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, check_int, check_real
 from .._controller.constant import ConstantSteps
-from .._lanes import run_lanes
+from .._methods import AbstractMethod, LaneParts, run_method
 from .._recorder.lyapunov import ESTIMATORS, Lyapunov
 from .._recorder.samples import Samples
-from .._schedule import lane_count
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
 from .._stepper.switching import Switching
 from .._stepper.tangent import Tangent
-from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array, policy_steps
 from .._vector_field import make_model, model_params, point_coefficients
 
-__all__ = ["LyapunovResult", "growth_rate", "lyapunov", "lyapunov_points"]
+__all__ = [
+    "LyapunovResult",
+    "TangentStep",
+    "growth_rate",
+    "lyapunov",
+    "lyapunov_points",
+]
 
 #: most lanes of `lyapunov_points` (the fixed-step engine's per-device optimum)
 DEFAULT_LANES = 32
+
+
+class TangentStep(AbstractMethod):
+    """Fixed steps with tangent vectors: the method of `lyapunov_points`.
+
+    The fixed-step map of `FixedStep(solver)`, its steps cut at the contact
+    switch (so that the tangents converge at the solver's order), with the
+    tangents carried through every step (`rubjax._stepper.Tangent`) and
+    renormalised once a revolution by the `Lyapunov` recorder. It runs on
+    lanes only (no `simulate`), never settles and records no dense orbits.
+
+    Attributes:
+        solver: the fixed-step diffrax solver (default `RK4()`).
+        spectrum: carry n_state tangents (the spectrum) instead of one.
+        estimator: "fit" or "endpoint" (see `growth_rate`).
+    """
+
+    solver: diffrax.AbstractSolver = RK4()
+    spectrum: bool = eqx.field(default=False, static=True)
+    estimator: str = eqx.field(default="fit", static=True)
+
+    traceable: ClassVar[bool] = False
+    runs_on_lanes: ClassVar[bool] = True
+    records_dense: ClassVar[bool] = False
+    steps_per_period: ClassVar[int] = DEFAULT_STEPS_PER_PERIOD
+
+    def __check_init__(self):
+        check_choice("estimator", self.estimator, ESTIMATORS)
+
+    @property
+    def settles(self):
+        return False
+
+    @property
+    def tangent_solver(self):
+        return self.solver
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "kind": "tangent_step",
+            "solver": type(self.solver).__name__,
+            "spectrum": self.spectrum,
+            "estimator": self.estimator,
+        }
+
+    def lane_parts(self, model) -> LaneParts:
+        inner = Switching(SolverStepper(self.solver))
+        return LaneParts(model, Tangent(inner, self.spectrum), ConstantSteps())
+
+    def recorders(self, extra=()):
+        return (Samples(), Lyapunov(self.spectrum, self.estimator), *extra)
+
+    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
+        del s, n_steps, n_rev, explicit  # the caller's step counts are taken
+
+    def steps_per_rev(self, model, coeffs):
+        return policy_steps(model, coeffs, self.steps_per_period)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del model, coeffs
+        return np.asarray(n_rev) * np.asarray(n_steps)
+
+    def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
+        raise TypeError(
+            "TangentStep runs batches on lanes only: use rubjax.lyapunov, or "
+            "simulate(..., lyapunov=True)"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,30 +231,18 @@ def lyapunov_points(
     """
     lanes = check_int("lanes", lanes, minimum=1)
     check_choice("estimator", estimator, ESTIMATORS)
-    # Steps cut at the contact switch: tangents converge at the solver's order.
-    inner = Switching(SolverStepper(RK4() if solver is None else solver))
-    stepper = Tangent(inner, spectrum)
+    method = TangentStep(RK4() if solver is None else solver, bool(spectrum), estimator)
     n_steps = np.asarray(n_steps, dtype=np.int64).ravel()
-    P = n_steps.size
-    coeffs = _broadcast(coeffs, P)
-    work = np.broadcast_to(np.asarray(n_rev), (P,)) * n_steps
-    n_dev = min(len(jax.devices()), P)
-    chains = [[p] for p in range(P)]
-    n_lanes = lane_count(
-        work, n_dev, max(2, lanes // n_dev), chains, ConstantSteps.simd_lanes
-    )
-    out = run_lanes(
+    coeffs = _broadcast(coeffs, n_steps.size)
+    out = run_method(
         model,
-        stepper,
-        ConstantSteps(),
+        method,
         coeffs,
         n_steps=n_steps,
         n_rev=n_rev,
         n_keep=n_keep,
-        recorders=(Samples(), Lyapunov(bool(spectrum), estimator)),
         y0=y0,
-        n_lanes=n_lanes,
-        n_devices=n_dev,
+        max_lanes=lanes,
     )
     return LyapunovResult(
         out["exponents"], out["samples"], out["status"], out["final"], n_steps.copy()

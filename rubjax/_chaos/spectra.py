@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import _io
 from .._checks import check_int, check_real
-from .._methods import FixedStep
+from .._methods import FixedStep, run_method
 from .._recorder.dense import Dense
 from .._results import SavedInFolder, check_shapes, load_result
 from .._status import Status
@@ -84,23 +84,32 @@ def _orbits(model, coeffs, n_steps, n_rev: int, n_keep: int):
 
     Returns `(status (P,), {point: (n_keep * n_steps[point], 2)})`.
     """
-    parts = FixedStep().lane_parts(model)
+    method = FixedStep()
     status = np.full(len(n_steps), Status.OK, np.int32)
     y = np.zeros((len(n_steps), model.n_state))
     if n_rev > n_keep:
-        first = parts.run(
-            coeffs, n_steps=n_steps, n_rev=n_rev - n_keep, n_keep=1, recorders=()
+        first = run_method(
+            model,
+            method,
+            coeffs,
+            n_steps=n_steps,
+            n_rev=n_rev - n_keep,
+            n_keep=1,
+            recorders=(),
         )
         status, y = first["status"], first["final"]
     ok = status == Status.OK
-    kept = parts.run(
+    kept = run_method(
+        model,
+        method,
         coeffs,
         n_steps=n_steps,
         n_rev=n_keep,
         n_keep=n_keep,
         recorders=(Dense(components=(0, 1)),),
         y0=np.where(ok[:, None], y, np.nan),
-        dense={p: int(n) for p, n in enumerate(n_steps)},
+        dense_points=range(len(n_steps)),
+        n_sub=n_steps,
     )
     status = np.where(ok, kept["status"], status)
     return status, kept["dense"]

@@ -5,12 +5,18 @@ per-lane state. The engine calls `start` for the lanes that take a new point,
 and `record` in every iteration where some lane reached an instant or
 finished its point (under one `lax.cond`, so iterations without either pay
 nothing). `gather` puts its buffers back in point order on the host.
+
+A recorder declares its outputs (`fields`: name, shape per point, dtype,
+unit), and everything downstream goes by those declarations: the engine's
+`rubjax._lanes.Record`, the sweep's chunk files (`rubjax._checkpoint`) and
+its result (`rubjax._results.SweepResult`). A new output is a new recorder;
+nothing else changes.
 """
 
 from __future__ import annotations
 
 import abc
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -22,12 +28,77 @@ from .._shapes import LaneBool, LaneFloat, LaneInt, LaneState
 __all__ = [
     "AbstractRecorder",
     "AbstractStatelessRecorder",
+    "Field",
     "Moment",
     "Sizes",
+    "check_values",
     "components",
     "gather_points",
     "put",
 ]
+
+
+class Field(NamedTuple):
+    """One output of the lane engine, as a recorder (or the engine) declares it.
+
+    Attributes:
+        name: the key in the record, the chunk files and the result file.
+        shape: the shape of one point's value, as dimension names or ints:
+            `()` a scalar, `("n_keep", "n_state")` the samples. Names that
+            recur across fields must take one size in one record (the
+            checkpoint's and the result's shape checks).
+        dtype: the NumPy dtype of the values ("float64", "int32", ...).
+        unit: the unit ("SI" for states in the model's units, "1/s", "" for
+            counts and codes).
+        doc: what it holds, one line (shown in the result's documentation).
+        stored: written to chunk checkpoints and result files; False for a
+            run's diagnostics (the tries per point) and for dense orbits.
+        per_point: the value is an array `(P, *shape)` over the points; False
+            for a mapping `{point: array}` (the dense orbits of a few points).
+    """
+
+    name: str
+    shape: tuple[str | int, ...]
+    dtype: str
+    unit: str
+    doc: str
+    stored: bool = True
+    per_point: bool = True
+
+
+#: dtype kinds that count as one (a file's int32 codes read as int64 ones)
+_KINDS = {"i": "integer", "u": "integer", "f": "float", "b": "bool", "c": "complex"}
+
+
+def check_values(fields, values: dict, lead: tuple[int, ...], where: str) -> None:
+    """Raise `ValueError` (naming `where`) unless every per-point field in
+    `values` has shape `(*lead, *field.shape)` and its declared kind of dtype.
+
+    A dimension named in several fields (`"n_state"`, `"n_keep"`) must have
+    one size across them; a missing field is an error.
+    """
+    sizes: dict[str, int] = {}
+    for f in fields:
+        if not f.per_point:
+            continue
+        if f.name not in values:
+            raise ValueError(f"{where}: the field {f.name!r} is missing")
+        a = np.asarray(values[f.name])
+        tail = a.shape[len(lead) :]
+        ok = a.shape[: len(lead)] == tuple(lead) and len(tail) == len(f.shape)
+        for dim, size in zip(f.shape, tail, strict=False):
+            want = sizes.setdefault(dim, size) if isinstance(dim, str) else dim
+            ok = ok and size == want
+        if not ok:
+            expected = (*lead, *(sizes.get(d, d) for d in f.shape))
+            raise ValueError(
+                f"{where}: {f.name!r} has shape {a.shape}, expected {expected}"
+            )
+        kind = _KINDS.get(np.dtype(f.dtype).kind)
+        if _KINDS.get(a.dtype.kind) != kind:
+            raise ValueError(
+                f"{where}: {f.name!r} has dtype {a.dtype}, expected {kind}s ({f.dtype})"
+            )
 
 
 class Sizes(eqx.Module):
@@ -118,6 +189,11 @@ class AbstractRecorder(eqx.Module):
 
     needs_aligned_instants: ClassVar[bool] = False
     fills_settled: ClassVar[bool] = False
+
+    @abc.abstractmethod
+    def fields(self) -> tuple[Field, ...]:
+        """The outputs `gather` returns, declared (name, shape per point,
+        dtype, unit): the record, the checkpoint and the result follow them."""
 
     @abc.abstractmethod
     def buffers(self, sizes: Sizes) -> dict[str, np.ndarray]:

@@ -8,7 +8,7 @@ from typing import ClassVar
 import equinox as eqx
 import numpy as np
 
-from .base import AbstractStatelessRecorder, components, put
+from .base import AbstractStatelessRecorder, Field, components, put
 
 __all__ = ["Dense"]
 
@@ -25,6 +25,16 @@ class Dense(AbstractStatelessRecorder):
 
     #: a point with a dense orbit never settles early (the engine's rule)
     fills_settled: ClassVar[bool] = True
+
+    def fields(self):
+        width = "n_state" if self.components is None else len(self.components)
+        doc = "{point: its state at the orbit's instants} for the flagged points"
+        return (
+            Field(
+                "dense", ("n_orbit", width), "float64", "SI", doc,
+                stored=False, per_point=False,
+            ),
+        )  # fmt: skip
 
     def buffers(self, sizes):
         width = sizes.n_state if self.components is None else len(self.components)

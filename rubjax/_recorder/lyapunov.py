@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._status import Status
-from .base import AbstractRecorder, gather_points, put
+from .base import AbstractRecorder, Field, gather_points, put
 
 __all__ = ["ESTIMATORS", "Lyapunov", "fit_slope", "initial_tangents", "renormalise"]
 
@@ -100,6 +100,12 @@ class Lyapunov(AbstractRecorder):
     def _shape(self, sizes):
         lanes = (sizes.n_devices, sizes.lanes)
         return (sizes.n_devices, sizes.n_state, sizes.lanes) if self.spectrum else lanes
+
+    def fields(self):
+        what = "the spectrum, largest first" if self.spectrum else "the largest"
+        doc = f"Lyapunov exponents: {what} (NaN where the run failed)"
+        shape = ("n_state",) if self.spectrum else ()
+        return (Field("exponents", shape, "float64", "1/s", doc),)
 
     def buffers(self, sizes):
         shape = (sizes.n_devices, sizes.points)

@@ -16,7 +16,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .base import AbstractRecorder, gather_points, put
+from .base import AbstractRecorder, Field, gather_points, put
 
 __all__ = ["Periods"]
 
@@ -43,6 +43,14 @@ class Periods(AbstractRecorder):
 
     max_period: int = eqx.field(default=12, static=True)
     components: tuple[int, ...] = eqx.field(default=(0, 1), static=True)
+
+    def fields(self):
+        K = self.max_period
+        return (
+            Field("lag_diff", (K,), "float64", "SI", "largest |u(m) - u(m-k)|"),
+            Field("last", (K, "n_state"), "float64", "SI", "last K kept samples"),
+            Field("amplitude", (), "float64", "SI", "largest |u_i| kept"),
+        )
 
     def buffers(self, sizes):
         K, n = self.max_period, sizes.n_state

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._settle import cycle_states
-from .base import AbstractStatelessRecorder, components, gather_points, put
+from .base import AbstractStatelessRecorder, Field, components, gather_points, put
 
 __all__ = ["Samples", "StepCounts"]
 
@@ -28,6 +28,18 @@ class Samples(AbstractStatelessRecorder):
 
     def _width(self, n_state):
         return n_state if self.components is None else len(self.components)
+
+    def fields(self):
+        width = "n_state" if self.components is None else len(self.components)
+        return (
+            Field(
+                "samples",
+                ("n_keep", width),
+                "float64",
+                "SI",
+                "the state at t = m T over the kept revolutions (NaN: not reached)",
+            ),
+        )
 
     def buffers(self, sizes):
         shape = (sizes.n_devices, sizes.points, sizes.max_keep)
@@ -67,6 +79,13 @@ class StepCounts(AbstractStatelessRecorder):
     """Accepted and rejected tries of each point (steps, for fixed steps)."""
 
     fills_settled: ClassVar[bool] = True
+
+    def fields(self):
+        # A run's diagnostics: in the record, not in checkpoints or results.
+        return tuple(
+            Field(k, (), "int64", "", f"tries {k} for the point", stored=False)
+            for k in ("accepted", "rejected")
+        )
 
     def buffers(self, sizes):
         shape = (sizes.n_devices, sizes.points)
