@@ -162,9 +162,9 @@ class _Counts:
                 dict(
                     accepted=np.asarray(out["accepted"], np.int64),
                     rejected=np.asarray(out["rejected"], np.int64),
-                    iterations=int(out["iterations"]),
-                    n_lanes=int(out["n_lanes"]),
-                    n_devices=int(out["n_devices"]),
+                    iterations=int(out.iterations),
+                    n_lanes=int(out.n_lanes),
+                    n_devices=int(out.n_devices),
                 )
             )
             return out

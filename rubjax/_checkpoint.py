@@ -9,7 +9,7 @@ checks each chunk's points and shapes as it loads it, so a folder can never
 silently mix two different sweeps.
 
 A chunk holds its points and every stored field of the sweep's record
-(`rubjax._lanes.Record`: the engine's `status`, `final`, `revolutions`, the
+(`rubjax._record.Record`: the engine's `status`, `final`, `revolutions`, the
 recorders' `samples` and whatever else a sweep's recorders declare), each
 checked on loading against its declaration (`rubjax._recorder.Field`).
 """

@@ -26,14 +26,14 @@ What varies is plugged in (`Program`): a *stepper* (`rubjax._stepper`) takes
 steps, a *controller* (`rubjax._controller`) decides how a lane advances
 towards its instant and reports an `Event`, and *recorders*
 (`rubjax._recorder`) keep what is wanted of each point. The engine's own
-outputs (`ENGINE_FIELDS`) and the recorders' are declared alike
-(`rubjax._recorder.Field`), and `run_lanes` returns them by name in a
-`Record`.
+outputs (`rubjax._record.ENGINE_FIELDS`) and the recorders' are declared
+alike (`rubjax._recorder.Field`), and `run_lanes` returns them by name in a
+`rubjax._record.Record`.
 
 The loop is entered through one door, `rubjax._methods.run_method`: a method
 (`AbstractMethod`) names the plug-ins, the recorders and the protocol's step
-counts, and `devices_and_lanes` here chooses the devices and lanes of every
-batched run. A point's arithmetic
+counts, and `rubjax._schedule.devices_and_lanes` chooses the devices and
+lanes of every batched run. A point's arithmetic
 does not depend on the lane or device it runs on, so results do not depend on
 the lane count, the chunking or the device count (with at least two lanes per
 device: XLA compiles a lone lane differently).
@@ -44,7 +44,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -53,125 +53,23 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int, PyTree
 
-from ._checks import check_int, check_real
+from ._checks import check_real
 from ._controller.base import AbstractController, Target, where_lanes
-from ._recorder.base import (
-    AbstractRecorder,
-    Field,
-    Moment,
-    Sizes,
-    check_values,
-    gather_points,
-    put,
-)
+from ._record import ENGINE_FIELDS, Record, record_fields
+from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
-from ._schedule import Layout, lane_count, make_layout, predicted_iterations
+from ._schedule import (
+    Layout,
+    devices_and_lanes,
+    make_layout,
+    predicted_iterations,
+)
 from ._settle import Settle, cycle_states
 from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt
 from ._status import Status, first_of
 from ._stepper.base import AbstractStepper
 
-__all__ = [
-    "ENGINE_FIELDS",
-    "Program",
-    "Record",
-    "chain_start",
-    "devices_and_lanes",
-    "record_fields",
-    "run_lanes",
-]
-
-#: the engine's own outputs, declared as the recorders declare theirs
-ENGINE_FIELDS = (
-    Field("status", (), "int32", "", "the point's `Status` code (0: ok)"),
-    Field(
-        "final",
-        ("n_state",),
-        "float64",
-        "SI",
-        "the state the point ended with (settled: the cycle's at revolution n_rev)",
-    ),
-    Field(
-        "revolutions",
-        (),
-        "int64",
-        "",
-        "revolutions integrated (fewer than n_rev where it settled or failed)",
-    ),
-)
-
-
-def record_fields(recorders: Sequence[AbstractRecorder]) -> tuple[Field, ...]:
-    """The fields of a run with `recorders`: the engine's, then each
-    recorder's, in order; a name declared twice is an error."""
-    fields = (*ENGINE_FIELDS, *(f for r in recorders for f in r.fields()))
-    names = [f.name for f in fields]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"recorders declare the output fields {twice} twice")
-    return fields
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Record(Mapping):
-    """What a batched run returns: its declared fields by name (a mapping).
-
-    `record["samples"]` is the `Samples` recorder's `(P, n_keep, n)` array,
-    `record["status"]` the engine's `(P,)` codes, and so on for every field
-    in `fields`; a field that is not per point (`Field.per_point`, the dense
-    orbits) maps point indices to arrays.
-
-    Attributes:
-        fields: the declared fields (`ENGINE_FIELDS`, then the recorders'),
-            in order.
-        values: name -> value, one per field.
-        iterations: loop iterations of the busiest device.
-        n_lanes, n_devices: the lanes and devices the run used.
-    """
-
-    fields: tuple[Field, ...]
-    values: dict
-    iterations: int = 0
-    n_lanes: int = 0
-    n_devices: int = 0
-
-    def __post_init__(self):
-        if [f.name for f in self.fields] != list(self.values):
-            raise ValueError(
-                f"a record's values {list(self.values)} must be its fields "
-                f"{[f.name for f in self.fields]}, in order"
-            )
-
-    def __getitem__(self, name: str):
-        return self.values[name]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.values)
-
-    def __len__(self) -> int:
-        return len(self.values)
-
-    @classmethod
-    def checked(cls, fields, values: dict, n_points: int, **counts) -> Record:
-        """A record of `values` cast to the declared dtypes, after checking
-        every per-point field's shape against its declaration."""
-        out = {}
-        for f in fields:
-            v = values[f.name]
-            out[f.name] = np.asarray(v, dtype=f.dtype) if f.per_point else v
-        check_values(fields, out, (n_points,), "the engine's outputs")
-        return cls(tuple(fields), out, **counts)
-
-    def replace(self, **values) -> Record:
-        """The record with new values for some of its fields."""
-        unknown = set(values) - set(self.values)
-        if unknown:
-            raise KeyError(f"the record has no fields {sorted(unknown)}")
-        return dataclasses.replace(self, values={**self.values, **values})
-
-    def stored(self) -> tuple[Field, ...]:
-        """The fields written to checkpoints and result files (`Field.stored`)."""
-        return tuple(f for f in self.fields if f.stored)
+__all__ = ["Program", "chain_start", "run_lanes"]
 
 
 class Program(eqx.Module):
@@ -774,45 +672,6 @@ def _batch(n_points: int, n: int, n_steps, n_rev, n_keep, y0, chains, cost) -> _
     cost = n_rev * n_steps if cost is None else cost
     cost = np.broadcast_to(np.asarray(cost, dtype=float), (n_points,))
     return _Batch(n_steps, n_rev, n_keep, y0, _chains(n_points, chains), cost)
-
-
-def devices_and_lanes(
-    cost,
-    chains: Sequence[Sequence[int]],
-    controller: AbstractController,
-    n_devices: int | None = None,
-    n_lanes: int | None = None,
-    max_lanes: int | None = None,
-) -> tuple[int, int]:
-    """The devices and lanes of a batched run: the one place they are chosen.
-
-    Args:
-        cost: estimated tries per point (P,).
-        chains: the run's chains (lists of point indices).
-        controller: its controller (`max_lanes_per_device`, `simd_lanes`).
-        n_devices: JAX devices to split the lanes (and queues) over; default
-            all of them. No more are used than there are chains.
-        n_lanes: total lanes, a multiple of the devices; default
-            `rubjax._schedule.lane_count`: enough to spread the work, at most
-            the controller's lanes per device.
-        max_lanes: with the default lane count, at most this many lanes in
-            all (at least two per device) instead of the controller's cap.
-
-    Returns:
-        `(n_devices, n_lanes)`.
-    """
-    available = len(jax.devices())
-    n_devices = available if n_devices is None else n_devices
-    check_int("devices", n_devices, minimum=1, maximum=available)
-    n_devices = min(int(n_devices), len(chains))
-    if n_lanes is None:
-        per_device = controller.max_lanes_per_device
-        if max_lanes is not None:
-            per_device = max(2, check_int("max_lanes", max_lanes) // n_devices)
-        n_lanes = lane_count(cost, n_devices, per_device, chains, controller.simd_lanes)
-    if n_lanes % n_devices:
-        raise ValueError(f"'n_lanes' ({n_lanes}) must be a multiple of n_devices")
-    return n_devices, n_lanes
 
 
 def _place(n_devices: int, data, lanes, bufs):

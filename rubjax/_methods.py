@@ -9,7 +9,7 @@ point is expected to be (for the queue's order), and how it integrates one
 point for `simulate` (`run_point`). `run_method` is the one door into the
 lane engine: every batched run (sweeps, Lyapunov exponents, basins,
 waterfalls, ode45 batches, `simulate` on lanes) goes through it, and gets a
-`rubjax._lanes.Record` back.
+`rubjax._record.Record` back.
 
 * `FixedStep`: a diffrax solver (RK4) under `ConstantSteps`; one point in
   `lax.scan` (jit, vmap, grad);
@@ -39,7 +39,8 @@ from ._checks import check_int, check_real, check_step_budget
 from ._controller.base import AbstractController
 from ._controller.constant import ConstantSteps
 from ._controller.pi import PIController
-from ._lanes import Record, run_lanes
+from ._lanes import run_lanes
+from ._record import Record
 from ._recorder.base import AbstractRecorder
 from ._recorder.dense import Dense
 from ._recorder.samples import Samples, StepCounts
@@ -52,7 +53,7 @@ from ._stepper.rk4 import RK4
 from ._stepper.solver import SolverStepper
 from ._stepper.switching import Switching
 from ._stepping import fixed_steps
-from ._steps import DEFAULT_STEPS_PER_PERIOD, fast_periods, policy_steps
+from ._steps import DEFAULT_STEPS_PER_PERIOD, adaptive_cost, policy_steps
 
 __all__ = [
     "DENSE_POINTS_PER_REV",
@@ -75,17 +76,6 @@ DENSE_POINTS_PER_REV = 64
 #: what the lane engine records for a plain method: the Poincaré samples and
 #: the tries per point
 LANE_RECORDERS: tuple[AbstractRecorder, ...] = (Samples(), StepCounts())
-
-#: the adaptive cost estimate: tries per revolution ~ COST_SCALE * k**COST_POWER,
-#: k the fast periods per revolution, fitted to Figure 3 under the default
-#: `AdaptiveStep()` (both models measured 887-901 tries per revolution at
-#: s = 0.039 (k = 77), 180 at s = 0.31 (k = 9.6), 88-90 at s = 0.62, 35 at
-#: s = 1.95, 22-23 at s = 4 (k = 0.75); the fit is within 30 % at these and
-#: 16-64 Hz). It orders the queues, sizes the lane count and drives progress
-#: estimates: a poor estimate costs a little idling at the end and a wrong
-#: ETA, never a wrong result.
-COST_SCALE = 27.0
-COST_POWER = 0.8
 
 
 class PointRun(NamedTuple):
@@ -124,17 +114,6 @@ class LaneParts(eqx.Module):
 
     def from_lanes(self, y, t, coeffs):
         return y if self.form is None else self.form.from_lanes(y, t, coeffs)
-
-
-@eqx.filter_jit
-def _fast_periods(model, coeffs):
-    return fast_periods(model, coeffs)
-
-
-def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
-    """Estimated tries per point (P,), from the fast periods per revolution."""
-    k = np.asarray(_fast_periods(model, coeffs))
-    return np.asarray(n_rev) * COST_SCALE * np.maximum(k, 0.0) ** COST_POWER
 
 
 def with_events(stepper: AbstractStepper, events: bool) -> AbstractStepper:
@@ -257,7 +236,7 @@ def run_method(
     Every batched run in rubjax enters the lane loop here, so the method
     decides the plug-ins (`lane_parts`), the recorders (`recorders`), the
     step counts (`steps_per_rev`), the cost estimate and settling; the
-    devices and lanes are chosen by `rubjax._lanes.devices_and_lanes`.
+    devices and lanes are chosen by `rubjax._schedule.devices_and_lanes`.
 
     Args:
         model, method: the model and a method that runs on lanes.
@@ -273,11 +252,11 @@ def run_method(
         dense_points: points whose orbits are recorded at `n_sub` instants
             per kept revolution (an int, or one per point (P,)).
         n_lanes, n_devices, max_lanes: the lanes and devices
-            (`rubjax._lanes.devices_and_lanes`).
+            (`rubjax._schedule.devices_and_lanes`).
         segment_tries, on_segment: as for `run_lanes`.
 
     Returns:
-        A `rubjax._lanes.Record` of the declared fields: `status (P,)`,
+        A `rubjax._record.Record` of the declared fields: `status (P,)`,
         `final (P, n)`, `revolutions (P,)`, then the recorders' (by default
         `samples (P, n_keep, n)`, `accepted (P,)`, `rejected (P,)`, and
         `dense {point: (n_keep n_sub, n)}` with `dense_points`); states in

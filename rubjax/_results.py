@@ -257,7 +257,7 @@ class SweepResult:
     def from_record(
         cls, record, *, names, axes, n_steps, state_names, meta, lyapunov, settles
     ) -> SweepResult:
-        """The result of a sweep's record (`rubjax._lanes.Record`, points in
+        """The result of a sweep's record (`rubjax._record.Record`, points in
         flat C order over the grid): its own fields become attributes, the
         other stored fields `fields`, each reshaped to the grid."""
         shape = tuple(len(a) for a in axes)

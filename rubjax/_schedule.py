@@ -1,4 +1,4 @@
-"""Which lane runs which points: queues, chains and lane counts (NumPy, host side).
+"""Which lane runs which points: devices, queues, chains and lane counts (host side).
 
 The points of a batch differ wildly in cost (the steps per revolution scale
 like 1/s, so s = 0.04 costs ~100x s = 4), so the lane engine does not give
@@ -21,13 +21,17 @@ import itertools
 import math
 from collections.abc import Sequence
 
+import jax
 import numpy as np
+
+from ._checks import check_int
 
 __all__ = [
     "MIN_LANES_PER_DEVICE",
     "Layout",
     "bucket",
     "constant_block",
+    "devices_and_lanes",
     "lane_count",
     "make_layout",
     "predicted_iterations",
@@ -193,3 +197,42 @@ def predicted_iterations(iterations, layout: Layout, lanes_per_device: int) -> i
         if costs.size:
             worst = max(worst, max(_least_loaded(costs, lanes_per_device)[1]))
     return max(1, math.ceil(worst)) + 1
+
+
+def devices_and_lanes(
+    cost,
+    chains: Sequence[Sequence[int]],
+    controller,
+    n_devices: int | None = None,
+    n_lanes: int | None = None,
+    max_lanes: int | None = None,
+) -> tuple[int, int]:
+    """The devices and lanes of a batched run: the one place they are chosen.
+
+    Args:
+        cost: estimated tries per point (P,).
+        chains: the run's chains (lists of point indices).
+        controller: its controller (`max_lanes_per_device`, `simd_lanes`).
+        n_devices: JAX devices to split the lanes (and queues) over; default
+            all of them. No more are used than there are chains.
+        n_lanes: total lanes, a multiple of the devices; default
+            `rubjax._schedule.lane_count`: enough to spread the work, at most
+            the controller's lanes per device.
+        max_lanes: with the default lane count, at most this many lanes in
+            all (at least two per device) instead of the controller's cap.
+
+    Returns:
+        `(n_devices, n_lanes)`.
+    """
+    available = len(jax.devices())
+    n_devices = available if n_devices is None else n_devices
+    check_int("devices", n_devices, minimum=1, maximum=available)
+    n_devices = min(int(n_devices), len(chains))
+    if n_lanes is None:
+        per_device = controller.max_lanes_per_device
+        if max_lanes is not None:
+            per_device = max(2, check_int("max_lanes", max_lanes) // n_devices)
+        n_lanes = lane_count(cost, n_devices, per_device, chains, controller.simd_lanes)
+    if n_lanes % n_devices:
+        raise ValueError(f"'n_lanes' ({n_lanes}) must be a multiple of n_devices")
+    return n_devices, n_lanes

@@ -2,7 +2,8 @@
 
 One place for the rule that `simulate`, the sweep engine, shooting and
 identification all use, so that the same point gets the same step count (and
-the same arithmetic) wherever it is run.
+the same arithmetic) wherever it is run; and the error-controlled methods'
+estimate of the tries a point takes (`adaptive_cost`).
 """
 
 from __future__ import annotations
@@ -16,8 +17,11 @@ import numpy as np
 from ._checks import check_int
 
 __all__ = [
+    "COST_POWER",
+    "COST_SCALE",
     "DEFAULT_STEPS_PER_PERIOD",
     "STEP_MULTIPLE",
+    "adaptive_cost",
     "fast_periods",
     "fixed_step_count",
     "fixed_steps_array",
@@ -63,6 +67,25 @@ def policy_steps(model, coeffs, steps_per_period: int = DEFAULT_STEPS_PER_PERIOD
     """The policy's steps per revolution from the model's coefficients (P,)."""
     ratio = np.asarray(_fast_periods_of(model, coeffs))
     return steps_for_fast_periods(ratio, steps_per_period)
+
+
+#: the adaptive cost estimate: tries per revolution ~ COST_SCALE * k**COST_POWER,
+#: k the fast periods per revolution, fitted to Figure 3 under the default
+#: `AdaptiveStep()` (both models measured 887-901 tries per revolution at
+#: s = 0.039 (k = 77), 180 at s = 0.31 (k = 9.6), 88-90 at s = 0.62, 35 at
+#: s = 1.95, 22-23 at s = 4 (k = 0.75); the fit is within 30 % at these and
+#: 16-64 Hz). It orders the queues, sizes the lane count and drives progress
+#: estimates: a poor estimate costs a little idling at the end and a wrong
+#: ETA, never a wrong result.
+COST_SCALE = 27.0
+COST_POWER = 0.8
+
+
+def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
+    """Estimated tries per point (P,) of an error-controlled method, from the
+    fast periods per revolution."""
+    k = np.asarray(_fast_periods_of(model, coeffs))
+    return np.asarray(n_rev) * COST_SCALE * np.maximum(k, 0.0) ** COST_POWER
 
 
 def fixed_steps_array(

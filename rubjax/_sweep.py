@@ -5,7 +5,7 @@ map, with two names) on the lane engine (`rubjax._lanes`), chunk by chunk,
 through the method's door (`rubjax._methods.run_method`). Any scalar field of
 `Params` can be swept, and so can the speed ratio `s`.
 
-What comes back is a record of named fields (`rubjax._lanes.Record`): the
+What comes back is a record of named fields (`rubjax._record.Record`): the
 engine's and each recorder's, as declared (`rubjax._recorder.Field`). The
 chunk files (`rubjax._checkpoint`) and the `SweepResult` carry whatever
 stored fields the record has, so a recorder passed as `sweep(...,
@@ -43,9 +43,10 @@ from ._checks import (
     check_real,
     unknown_name_error,
 )
-from ._lanes import Record, chain_start, record_fields
+from ._lanes import chain_start
 from ._methods import AbstractMethod, AdaptiveStep, run_method
 from ._params import Params
+from ._record import Record, record_fields
 from ._recorder.base import AbstractRecorder
 from ._results import SweepResult, extra_fields, field_meta
 from ._steps import fixed_steps_array
@@ -584,7 +585,8 @@ def sweep(
             metadata (and so the checkpoint's fingerprint).
 
     Returns:
-        A `SweepResult` (grid, samples, status, final states, metadata).
+        A `SweepResult` (grid, samples, status, final states, metadata, and
+        the `recorders`' fields), built from the sweep's record.
     """
     mdl = make_model(model, contact, equations)
     params = model_params(mdl, params)

@@ -134,7 +134,7 @@ def _figure3_sweeps(params, s, method, checkpoint, *, n_rev, n_keep, **kw):
         `(lateral, torsional, orbits)`: the two `SweepResult`s over `s`, and
         {(model, s): `Solution`} of the orbits recorded.
     """
-    ride_along = isinstance(method, AdaptiveStep)
+    ride_along = method.records_dense
     s_run = np.concatenate([s, ORBIT_SPEEDS]) if ride_along else s
     dense = range(len(s), len(s_run)) if ride_along else ()
     results, orbits = {}, {}
@@ -239,6 +239,8 @@ def _take(res: SweepResult, index) -> SweepResult:
         n_steps=res.n_steps[index],
         lyapunov=None if res.lyapunov is None else res.lyapunov[index],
         dense=None,
+        revolutions=None if res.revolutions is None else res.revolutions[index],
+        fields={k: v[index] for k, v in res.fields.items()},
     )
 
 

@@ -2,9 +2,11 @@
 
 * every module under `rubjax/` is named on that page;
 * the library's imports (module-level and deferred ones alike) have no cycles;
-* there is exactly one lane loop: every batched entry point reaches
-  `rubjax._lanes` (shown by making the loop's compiled program raise before
-  anything is compiled, so the check costs no compilation), and no other
+* there is exactly one lane loop and one door into it: every batched entry
+  point reaches `rubjax._lanes` through a method, `rubjax._methods.run_method`
+  (shown by making the loop's compiled program raise before anything is
+  compiled, so the check costs no compilation, and refuse a call that did not
+  come through the door); only `_methods.py` imports `run_lanes`; and no other
   module runs a `lax.while_loop` but the two single-problem loops documented
   there (`dopri_solve`'s steps of one ODE, the lanes' Newton);
 * importing rubjax and its command line starts no JAX backend, so the
@@ -101,18 +103,52 @@ def test_only_the_documented_loops_use_while_loop():
     assert found == {"_lanes.py", "_classic.py", "_attractors/lanes.py"}
 
 
+def test_only_the_door_imports_the_lane_loop():
+    """`run_lanes` is imported by `_methods.py` (the door, `run_method`) alone."""
+    found = set()
+    for path, rel in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = getattr(node, "names", ())
+            if isinstance(node, ast.ImportFrom | ast.Import) and any(
+                a.name == "run_lanes" for a in names
+            ):
+                found.add(rel.as_posix())
+    assert found == {"_methods.py"}
+
+
 class Reached(Exception):
-    """Raised where the lane loop would be compiled."""
+    """Raised where the lane loop would be compiled, entered through the door."""
+
+
+class NotThroughTheDoor(Exception):
+    """Raised where the lane loop would be compiled, entered otherwise."""
 
 
 @pytest.fixture
 def lane_loop_raises(monkeypatch):
+    """The loop raises `Reached` where it would compile if the call came
+    through the door (`run_method`), else `NotThroughTheDoor`; the fixture's
+    list holds the method each call through the door ran."""
     import rubjax._lanes as lanes
+    import rubjax._methods as methods
+
+    through: list[str] = []
+    real_run_lanes = methods.run_lanes
+
+    def run_lanes(*args, **kw):
+        # The door's own reference to the loop is the only one patched: a
+        # caller that imported `run_lanes` itself never gets here.
+        door = sys._getframe(1)
+        assert door.f_code is methods.run_method.__code__
+        through.append(type(door.f_locals["method"]).__name__)
+        return real_run_lanes(*args, **kw)
 
     def compiled(n_devices):
-        raise Reached
+        raise Reached if through else NotThroughTheDoor
 
+    monkeypatch.setattr(methods, "run_lanes", run_lanes)
     monkeypatch.setattr(lanes, "_compiled", compiled)
+    return through
 
 
 def _entry_points():
@@ -121,29 +157,65 @@ def _entry_points():
     p = rj.Params()
     kw = dict(n_rev=2, n_keep=1)
     s2 = {"s": [1.0, 1.4]}
+    # name -> (the call, the method it must enter the loop with)
     return {
-        "sweep fixed": lambda: rj.sweep(p, s2, method=rj.FixedStep(), **kw),
-        "sweep adaptive": lambda: rj.sweep(p, s2, progress=False, **kw),
-        "sweep classic": lambda: rj.sweep(p, s2, method=rj.Classic(), **kw),
-        "sweep continuation": lambda: rj.sweep(p, s2, mode="continuation", **kw),
-        "simulate adaptive": lambda: rj.simulate(p, 1.0, method=rj.AdaptiveStep()),
-        "simulate classic": lambda: rj.simulate(p, 1.0, method=rj.Classic()),
-        "lyapunov": lambda: rj.lyapunov(p, [1.0, 1.4], model="lateral", **kw),
-        "basins": lambda: rj.basins(p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2),
-        "waterfall": lambda: rj.waterfall(p, [1.0, 1.4], n_rev=8, n_keep=4),
-        "classic batch": lambda: classic_batch(
-            rj.Torsional(), p.coefficients(np.array([1.0, 1.4])), 2, 1
+        "sweep fixed": (
+            lambda: rj.sweep(p, s2, method=rj.FixedStep(), **kw),
+            "FixedStep",
         ),
-        "classic run": lambda: classic_run(
-            rj.Torsional(), p.coefficients(1.0), np.zeros(6), 2, 1
+        "sweep adaptive": (
+            lambda: rj.sweep(p, s2, progress=False, **kw),
+            "AdaptiveStep",
+        ),
+        "sweep classic": (
+            lambda: rj.sweep(p, s2, method=rj.Classic(), **kw),
+            "Classic",
+        ),
+        "sweep continuation": (
+            lambda: rj.sweep(p, s2, mode="continuation", **kw),
+            "AdaptiveStep",
+        ),
+        "simulate adaptive": (
+            lambda: rj.simulate(p, 1.0, method=rj.AdaptiveStep()),
+            "AdaptiveStep",
+        ),
+        "simulate classic": (
+            lambda: rj.simulate(p, 1.0, method=rj.Classic()),
+            "Classic",
+        ),
+        "lyapunov": (
+            lambda: rj.lyapunov(p, [1.0, 1.4], model="lateral", **kw),
+            "TangentStep",
+        ),
+        "basins": (
+            lambda: rj.basins(p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2),
+            "FixedStep",
+        ),
+        "waterfall": (
+            lambda: rj.waterfall(p, [1.0, 1.4], n_rev=8, n_keep=4),
+            "FixedStep",
+        ),
+        "classic batch": (
+            lambda: classic_batch(
+                rj.Torsional(), p.coefficients(np.array([1.0, 1.4])), 2, 1
+            ),
+            "Classic",
+        ),
+        "classic run": (
+            lambda: classic_run(rj.Torsional(), p.coefficients(1.0), np.zeros(6), 2, 1),
+            "Classic",
         ),
     }
 
 
 @pytest.mark.parametrize("name", sorted(_entry_points()))
 def test_every_batched_entry_point_reaches_the_lane_loop(lane_loop_raises, name):
+    """Each entry reaches the loop, and through the door: a method named the
+    plug-ins (`NotThroughTheDoor` otherwise)."""
+    entry, method = _entry_points()[name]
     with pytest.raises(Reached):
-        _entry_points()[name]()
+        entry()
+    assert lane_loop_raises == [method]
 
 
 def test_importing_rubjax_starts_no_jax_backend():
@@ -159,3 +231,18 @@ def test_importing_rubjax_starts_no_jax_backend():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_call_around_the_door_is_refused(lane_loop_raises):
+    """The check above can fail: the loop entered without a method is caught."""
+    from rubjax._lanes import run_lanes
+    from rubjax._vector_field import point_coefficients
+
+    model = rj.Lateral()
+    parts = rj.FixedStep().lane_parts(model)
+    c = point_coefficients(model, rj.Params(), np.array([1.0, 1.4]))
+    with pytest.raises(NotThroughTheDoor):
+        run_lanes(
+            model, parts.stepper, parts.controller, c, n_steps=40, n_rev=2, n_keep=1
+        )
+    assert lane_loop_raises == []

@@ -29,8 +29,8 @@ import pytest
 
 import rubjax as rj
 from rubjax._checkpoint import ChunkStore
-from rubjax._lanes import Record, record_fields
 from rubjax._methods import LANE_RECORDERS
+from rubjax._record import Record, record_fields
 from rubjax._recorder.base import AbstractRecorder, Field, gather_points, put
 from rubjax._sweep import Progress
 

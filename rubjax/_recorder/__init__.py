@@ -5,9 +5,22 @@
 * `StepCounts`: accepted and rejected tries per point;
 * `Lyapunov`: running sums of the tangents' growth, the exponents at the end;
 * `Periods`: lag differences and the last samples (basin maps, bounded memory).
+
+Each declares its outputs (`fields()`, `Field`: name, shape per point, dtype,
+unit); a recorder of one's own subclasses `AbstractRecorder` (or
+`AbstractStatelessRecorder`) and is passed as `rubjax.sweep(...,
+recorders=...)`.
 """
 
-from .base import AbstractRecorder, Moment, Sizes, gather_points
+from .base import (
+    AbstractRecorder,
+    AbstractStatelessRecorder,
+    Field,
+    Moment,
+    Sizes,
+    gather_points,
+    put,
+)
 from .dense import Dense
 from .lyapunov import Lyapunov
 from .periods import Periods
@@ -15,7 +28,9 @@ from .samples import Samples, StepCounts
 
 __all__ = [
     "AbstractRecorder",
+    "AbstractStatelessRecorder",
     "Dense",
+    "Field",
     "Lyapunov",
     "Moment",
     "Periods",
@@ -23,4 +38,5 @@ __all__ = [
     "Sizes",
     "StepCounts",
     "gather_points",
+    "put",
 ]
