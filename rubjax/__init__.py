@@ -51,8 +51,9 @@ from ._identify import (  # noqa: E402
     simulate_recording,
     synthesize,
 )
-from ._methods import Adaptive, AdaptiveStep, FixedStep  # noqa: E402
+from ._methods import AdaptiveStep, FixedStep  # noqa: E402
 from ._params import Coefficients, Params  # noqa: E402
+from ._reference import Adaptive  # noqa: E402
 from ._results import SweepResult  # noqa: E402
 from ._solve import Solution, simulate  # noqa: E402
 from ._status import Status  # noqa: E402
