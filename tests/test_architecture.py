@@ -6,7 +6,8 @@
   point reaches `rubjax._lanes` through a method, `rubjax._methods.run_method`
   (shown by making the loop's compiled program raise before anything is
   compiled, so the check costs no compilation, and refuse a call that did not
-  come through the door); only `_methods.py` imports `run_lanes`; and no other
+  come through the door); only `_methods.py` imports `run_lanes`; the devices
+  and lanes of a run are chosen in one function; and no other
   module runs a `lax.while_loop` but the two single-problem loops documented
   there (`dopri_solve`'s steps of one ODE, the lanes' Newton);
 * importing rubjax and its command line starts no JAX backend, so the
@@ -114,6 +115,36 @@ def test_only_the_door_imports_the_lane_loop():
             ):
                 found.add(rel.as_posix())
     assert found == {"_methods.py"}
+
+
+def _calls(name: str) -> dict[str, set[str]]:
+    """module -> the functions (by name) in which `name(...)` is called."""
+    found: dict[str, set[str]] = {}
+    for path, rel in _modules():
+        for fn in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(fn, ast.FunctionDef):
+                continue
+            for node in ast.walk(fn):
+                f = getattr(node, "func", None)
+                if isinstance(node, ast.Call) and name in (
+                    getattr(f, "id", None),
+                    getattr(f, "attr", None),
+                ):
+                    found.setdefault(rel.as_posix(), set()).add(fn.name)
+    return found
+
+
+def test_devices_and_lanes_are_chosen_in_one_function():
+    """How many devices and lanes a batched run takes is decided in
+    `_schedule.devices_and_lanes` alone, and only the loop calls it."""
+    assert _calls("lane_count") == {"_schedule.py": {"devices_and_lanes"}}
+    assert _calls("devices_and_lanes") == {"_lanes.py": {"run_lanes"}}
+    counts = {
+        rel.as_posix()
+        for path, rel in _modules()
+        if "len(jax.devices())" in path.read_text()
+    }
+    assert counts == {"_schedule.py"}
 
 
 class Reached(Exception):
