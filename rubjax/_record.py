@@ -63,32 +63,32 @@ class Record(Mapping):
     Attributes:
         fields: the declared fields (`ENGINE_FIELDS`, then the recorders'),
             in order.
-        values: name -> value, one per field.
+        data: name -> value, one per field (`record[name]`).
         iterations: loop iterations of the busiest device.
         n_lanes, n_devices: the lanes and devices the run used.
     """
 
     fields: tuple[Field, ...]
-    values: dict
+    data: dict
     iterations: int = 0
     n_lanes: int = 0
     n_devices: int = 0
 
     def __post_init__(self):
-        if [f.name for f in self.fields] != list(self.values):
+        if [f.name for f in self.fields] != list(self.data):
             raise ValueError(
-                f"a record's values {list(self.values)} must be its fields "
+                f"a record's values {list(self.data)} must be its fields "
                 f"{[f.name for f in self.fields]}, in order"
             )
 
     def __getitem__(self, name: str):
-        return self.values[name]
+        return self.data[name]
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self.values)
+        return iter(self.data)
 
     def __len__(self) -> int:
-        return len(self.values)
+        return len(self.data)
 
     @classmethod
     def checked(cls, fields, values: dict, n_points: int, **counts) -> Record:
@@ -103,10 +103,10 @@ class Record(Mapping):
 
     def replace(self, **values) -> Record:
         """The record with new values for some of its fields."""
-        unknown = set(values) - set(self.values)
+        unknown = set(values) - set(self.data)
         if unknown:
             raise KeyError(f"the record has no fields {sorted(unknown)}")
-        return dataclasses.replace(self, values={**self.values, **values})
+        return dataclasses.replace(self, data={**self.data, **values})
 
     def stored(self) -> tuple[Field, ...]:
         """The fields written to checkpoints and result files (`Field.stored`)."""
