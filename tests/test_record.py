@@ -143,8 +143,8 @@ def _chunk_values(n, n_keep=3, n_state=4, with_revolutions=True):
         "final": np.ones((n, n_state)),
         "samples": np.full((n, n_keep, n_state), 2.0),
     }
-    if with_revolutions:
-        values["revolutions"] = np.full(n, 7, np.int64)
+    if with_revolutions:  # int32, as the code before the record wrote it
+        values["revolutions"] = np.full(n, 7, np.int32)
     return values
 
 
@@ -178,6 +178,18 @@ def test_chunks_refuse_values_unlike_their_declarations(tmp_path):
     store.save(0, np.array([0, 1]), bad, fields)
     with pytest.raises(ValueError, match=r"'samples' has shape \(2, 3, 4\), expect"):
         _store(tmp_path, resume=True).load(0, [0, 1], fields)
+
+
+def test_sweep_refuses_what_is_not_a_recorder_or_takes_a_result_name():
+    with pytest.raises(TypeError, match="'recorders' must hold recorders"):
+        rj.sweep(over=GRID, recorders=[object()], **KW)
+
+    class Clash(MaxAbsX):
+        def fields(self):
+            return (Field("x", (), "float64", "m", "a name the result uses"),)
+
+    with pytest.raises(ValueError, match=r"fields \['x'\] take names"):
+        rj.sweep(over=GRID, recorders=[Clash()], **KW)
 
 
 def test_a_record_refuses_a_name_declared_twice_or_a_bad_shape():
