@@ -220,7 +220,9 @@ def _entry_points():
             "TangentStep",
         ),
         "basins": (
-            lambda: rj.basins(p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2, model="lateral"),
+            lambda: rj.basins(
+                p, 2.5, grid=2, floquet=False, n_rev=3, n_keep=2, model="lateral"
+            ),
             "FixedStep",
         ),
         "waterfall": (
