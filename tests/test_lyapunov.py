@@ -231,6 +231,7 @@ def test_bifurcation_coloured_by_class(rotor_runs):
     assert ax2.figure is not None
 
 
+@pytest.mark.slow
 def test_sweep_adds_the_exponent_of_every_point(tmp_path):
     """`sweep(..., lyapunov=True)` gives each point the exponent `lyapunov`
     computes for it alone (the same fixed-step tangent run: to 1e-9
@@ -254,6 +255,7 @@ def test_sweep_adds_the_exponent_of_every_point(tmp_path):
     np.testing.assert_array_equal(rj.SweepResult.load(path).lyapunov, res.lyapunov)
 
 
+@pytest.mark.slow
 def test_step_check_falls_at_rk4_order_at_a_periodic_point():
     """At the lateral period-2 point s = 2.5 the exponent's change on
     doubling the steps (tangent steps cut at the contact switch) falls by

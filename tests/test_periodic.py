@@ -134,6 +134,7 @@ def switched_orbit():
     )
 
 
+@pytest.mark.slow
 def test_orbit_from_a_solution(switched_orbit):
     _, sol, po = switched_orbit
     assert po.period == 1 and bool(po.converged)
@@ -141,6 +142,7 @@ def test_orbit_from_a_solution(switched_orbit):
     assert po.stable and np.max(po.moduli) < 0.9
 
 
+@pytest.mark.slow
 def test_smooth_multipliers_converge_to_switched(switched_orbit):
     """Two implementations of the contact force on the same discrete map: the
     smooth law's steps, like the plain fixed-step map's, straddle the kink (a

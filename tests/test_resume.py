@@ -96,6 +96,7 @@ def _chunks(ck: Path) -> list[Path]:
     return sorted(ck.glob("chunk_*.npz"))
 
 
+@pytest.mark.slow
 def test_sigint_then_sigkill_then_resume_is_bit_identical(tmp_path, uninterrupted):
     """SIGINT after the first chunk (exit 130, one line, complete chunks only),
     SIGKILL of the resumed run after its first new chunk, a last --resume: the

@@ -163,6 +163,7 @@ def torsional_orbit():
     return po, p.coefficients(2.60)
 
 
+@pytest.mark.slow
 def test_torsional_multipliers_converge_at_rk4_order(torsional_orbit):
     """The period-2 orbit at s = 2.60 crosses the switch four times a period.
     The largest multiplier's error against 1792 steps a revolution falls at
@@ -186,6 +187,7 @@ def test_torsional_multipliers_converge_at_rk4_order(torsional_orbit):
     assert errs[1] < 0.01
 
 
+@pytest.mark.slow
 def test_step_check_reports_and_warns(torsional_orbit):
     """The orbit carries its step check (converged with the cut); the same
     orbit on the uncut map (`events=False`) moves its multipliers by ~0.2 on

@@ -88,6 +88,7 @@ def test_vmap_over_batched_params_pytree(table1, n_steps, amplitude):
         )
 
 
+@pytest.mark.slow
 def test_grad_matches_finite_differences(table1):
     """d mean(y) / d mu and d mean(y) / d beta, smooth contact, torsional model.
 
