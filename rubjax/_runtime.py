@@ -2,15 +2,24 @@
 
 The library itself changes nothing global beyond float64 (see the README);
 these are called by the `rubjax` command, by Dask workers, and by users who
-want the same behaviour in a notebook.
+want the same behaviour in a notebook. `release_programs` is the exception the
+analyses call themselves: it drops compiled programs of rubjax's own that a
+call will not run again, and hands the freed memory back to the system.
 """
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import os
 from pathlib import Path
 
-__all__ = ["default_cache_dir", "use_all_cores", "use_compilation_cache"]
+__all__ = [
+    "default_cache_dir",
+    "release_programs",
+    "use_all_cores",
+    "use_compilation_cache",
+]
 
 #: compilations shorter than this are not written to the cache. Zero: reading a
 #: small program back (~5 ms) beats compiling it (20-40 ms), and a command-line
@@ -61,3 +70,37 @@ def use_compilation_cache(folder: str | None = None) -> str:
             "jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_S
         )
     return folder
+
+
+def release_programs(*functions) -> None:
+    """Drop the compiled programs of `functions` and return the freed memory.
+
+    On XLA:CPU one compiled program of the shooting family (a Newton solve or
+    a Jacobian through the switched map) holds 100-300 MB, and loading or
+    compiling it as much again in transient heap, which glibc keeps for the
+    process after it is freed. An analysis that runs one such program per
+    period (basins' Floquet multipliers, continuation's step checks) would
+    hold them all at once; it releases each when it is done with it instead,
+    so its peak is one program's. A later call loads the program again (from
+    the persistent compilation cache when there is one).
+
+    Args:
+        functions: `jax.jit` or `equinox.filter_jit` wrapped functions (others
+            are ignored).
+    """
+    for f in functions:
+        # equinox's filter_jit keeps its jax.jit function as `_cached`
+        clear = getattr(getattr(f, "_cached", f), "clear_cache", None)
+        if clear is not None:
+            clear()
+    gc.collect()
+    trim_heap()
+
+
+def trim_heap() -> None:
+    """Hand the heap's free pages back to the system (glibc's `malloc_trim`;
+    nothing elsewhere)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

@@ -15,6 +15,7 @@ import pytest
 
 import rubjax as rj
 from rubjax._attractors.basins import BasinResult, basins
+from rubjax._attractors.lanes import shoot_lanes
 from rubjax._attractors.plot import basins as plot_basins
 
 P = rj.Params()
@@ -49,6 +50,14 @@ def test_reproduces_the_25_start_table(grid5):
 def test_both_orbits_are_stable(grid5):
     assert list(grid5.stable) == [1, 1]
     assert np.all(grid5.max_modulus < 1.0)
+
+
+def test_floquet_holds_one_shooting_program_at_a_time(grid5):
+    """Bounded memory: each period's shooting program (a few hundred MB on
+    XLA:CPU) is released before the next period's is loaded, so after a map
+    with two periods only the last one's is held."""
+    assert list(grid5.periods) == [2, 5]
+    assert shoot_lanes._cached._cache_size() == 1
 
 
 def test_labels_are_canonical_across_grids(grid5, grid4):

@@ -20,6 +20,8 @@ import pytest
 
 import rubjax as rj
 from rubjax._attractors import bifset as bs
+from rubjax._attractors.convergence import refined_monodromy
+from rubjax._attractors.shooting import map_and_jacobian
 from rubjax.cli import main
 from tests.test_grazing import P2_GUESS
 
@@ -87,6 +89,15 @@ def test_grazing_curve_is_followed(chart, tmp_path):
 def _cp(p1, p2, mult, crossings=2, n_same=1, kind="period-doubling"):
     pt = types.SimpleNamespace(mult=np.asarray(mult, complex), crossings=crossings)
     return bs._CurvePoint(p1, p2, types.SimpleNamespace(kind=kind, pt=pt), n_same)
+
+
+def test_programs_run_once_are_released(chart):
+    """Bounded memory: the step checks' doubled-map programs and, before the
+    class map, the curves' (a few hundred MB each on XLA:CPU) are not held
+    once the chart no longer runs them."""
+    assert chart.curve_type.size
+    assert refined_monodromy._cached._cache_size() == 0
+    assert map_and_jacobian._cached._cache_size() == 0
 
 
 def test_codimension_two_flags():

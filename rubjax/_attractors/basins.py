@@ -48,10 +48,12 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._recorder.periods import Periods
 from .._results import check_shapes, load_result, save_result
+from .._runtime import release_programs, trim_heap
 from .._status import Status
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._sweep import SEGMENT_TRIES, Progress
 from .._vector_field import make_model, model_params, point_coefficients
+from .lanes import shoot_lanes
 from .shooting import STABILITY_CODES, newton_shoot, sorted_eigvals, stability_code
 
 __all__ = ["BasinResult", "basins"]
@@ -79,7 +81,9 @@ def _run_starts(
     B = U.shape[0]
     parts = FixedStep().lane_parts(model)
     recorder = Periods(max_period=max_period)
-    out: dict[str, list] = {}
+    # Filled chunk by chunk: a list of chunks and its concatenation would
+    # hold every start's outputs twice (`last` alone is B K n floats).
+    out: dict[str, np.ndarray] = {}
     for lo in range(0, B, CHUNK_STARTS):
         hi = min(B, lo + CHUNK_STARTS)
         coeffs = jax.tree_util.tree_map(
@@ -100,9 +104,13 @@ def _run_starts(
             on_segment=on_segment,
         )
         for k in _KEPT:
-            out.setdefault(k, []).append(r[k])
+            a = np.asarray(r[k])
+            if k not in out:
+                out[k] = np.empty((B, *a.shape[1:]), a.dtype)
+            out[k][lo:hi] = a
+        del r
     progress.update(B, B, final=True)
-    return {k: np.concatenate(v) for k, v in out.items()}
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -410,6 +418,9 @@ def basins(
     shown.total_work = U.shape[0]
     runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, shown)
     labels, table = _classify(runs, n_keep, tol, reference)
+    final = runs.pop("final")
+    del runs, U  # the table holds the points it needs
+    trim_heap()  # the shooting programs load on the heap the runs left free
     fractions = np.array([np.mean(labels == i) for i in range(len(table))], float)
     periods, points, modulus, stable = _attractors(
         mdl, params, s, table, n_steps, floquet
@@ -443,7 +454,7 @@ def basins(
         points=points,
         max_modulus=modulus,
         stable=stable,
-        final=runs["final"].reshape(grid, grid, mdl.n_state),
+        final=final.reshape(grid, grid, mdl.n_state),
         s=float(s),
         state_names=tuple(mdl.state_names),
         meta=meta,
@@ -490,11 +501,21 @@ def _attractors(mdl, params, s, table, n_steps: int, floquet: bool):
     sv = jnp.asarray(float(s))
     for i, (k, pts) in enumerate(table):
         periods[i] = k
-        if not k:
-            continue
-        points[i, :k] = pts
-        if floquet:
-            modulus[i], stable[i] = _stability(mdl, params, sv, pts[-1], n_steps, k)
+        if k:
+            points[i, :k] = pts
+    if not floquet:
+        return periods, points, modulus, stable
+    # Period by period, each period's shooting program released before the
+    # next one's is loaded (`release_programs`): one is held at a time. The
+    # last stays, for a next call at the same period.
+    ks = sorted({int(k) for k in periods if k})
+    for j, k in enumerate(ks):
+        if j:
+            release_programs(shoot_lanes)
+        for i in np.flatnonzero(periods == k):
+            modulus[i], stable[i] = _stability(
+                mdl, params, sv, table[i][1][-1], n_steps, k
+            )
     return periods, points, modulus, stable
 
 

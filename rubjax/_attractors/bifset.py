@@ -50,6 +50,7 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._results import check_shapes, load_result, save_result
+from .._runtime import release_programs
 from .._vector_field import make_model, model_params
 from .continuation import (
     _Bif,
@@ -61,7 +62,8 @@ from .continuation import (
     _trace,
     continuation,
 )
-from .shooting import ShootingError, check_param_name, with_param
+from .grazing import contact_profile
+from .shooting import ShootingError, check_param_name, map_and_jacobian, with_param
 
 __all__ = ["CODIM2_TYPES", "CURVE_TYPES", "BifSet", "bifset"]
 
@@ -505,6 +507,9 @@ def bifset(
                 f"curve {i + 1}/{len(seeds)}: {kind} (period {k}) from {p1n} = {p1:.6g}"
             )
         curves.append(_both_ways(slicer, seed, kind, k, p1, p2_0, grid2))
+    # The curves' programs (a few hundred MB on XLA:CPU) are not run again:
+    # the class map's is loaded without them.
+    release_programs(map_and_jacobian, contact_profile)
     cmap = _class_map(params, s, mdl, names, ranges, class_map, progress)
     protocol = {
         "kind": "two-parameter continuation by slices",

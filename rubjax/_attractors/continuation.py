@@ -61,10 +61,12 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._results import check_shapes, load_result, save_result
+from .._runtime import release_programs, trim_heap
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import AbstractSwitchedModel, make_model, model_params
-from .convergence import check_steps
+from .convergence import check_steps, refined_monodromy
 from .grazing import contact_profile
+from .lanes import shoot_lanes
 from .shooting import (
     STABLE,
     UNIT_TOL,
@@ -74,6 +76,7 @@ from .shooting import (
     periodic_orbit,
     sorted_eigvals,
     stability_code,
+    warmup,
     with_param,
 )
 
@@ -975,7 +978,7 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         guess = orbit.state
     else:
         guess = orbit
-    return periodic_orbit(
+    po = periodic_orbit(
         params,
         s,
         model=mdl,
@@ -985,6 +988,10 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         steps_per_rev=n_steps,
         record=False,
     )
+    # The branch runs on map_and_jacobian: the start's programs (a few
+    # hundred MB each on XLA:CPU) are not run again.
+    release_programs(warmup, shoot_lanes, refined_monodromy)
+    return po
 
 
 def _switch(pt: _Point, prob: _Problem, prob2: _Problem, step: float):
@@ -1120,9 +1127,13 @@ def _step_check(mdl, b: _Bif) -> tuple[float, float]:
     prm, sv = with_param(prob.params, prob.s, prob.param, jnp.asarray(value))
     c = mdl.coefficients(prm, sv)
     where = f"at the {b.kind} at {prob.param} = {value:.7g}"
+    # The doubled map's program is loaded on a trimmed heap and released
+    # after: one period's program is run once, and held by no one after.
+    trim_heap()
     check = check_steps(
         mdl, c, prob.state(b.pt.X), prob.n_steps, prob.k, b.pt.mult, where=where
     )
+    release_programs(refined_monodromy)
     crit = _critical(b.kind, b.pt.mult)
     doubled = check.doubled[np.argmin(np.abs(check.doubled - crit))]
     change = _measure(b.kind, doubled) - _measure(b.kind, crit)

@@ -90,12 +90,20 @@ def refined_monodromy(model, c, u, n_steps, k: int, iters: int = 3, stepper=STEP
         out = fixed_steps(model, stepper, c, z * scale, n_steps, k)[0] / scale
         return out, out
 
-    z = u / scale
-    eye = jnp.eye(z.shape[0])
-    for _ in range(iters):
+    eye = jnp.eye(u.shape[0])
+
+    def newton(_, carry):
+        z = carry[0]
         mono, f = jax.jacfwd(phi, has_aux=True)(z)
-        z = z - jnp.linalg.solve(mono - eye, f - z)
-    mono, f = jax.jacfwd(phi, has_aux=True)(z)
+        return z - jnp.linalg.solve(mono - eye, f - z), z, mono, f
+
+    # One loop of iters + 1 Jacobians, keeping the last one's point, rather
+    # than iters + 1 copies of the Jacobian in the program: the same
+    # arithmetic, a quarter of the program (on XLA:CPU a copy of the
+    # switched map's Jacobian holds ~250 MB once compiled).
+    z0 = u / scale
+    init = (z0, z0, jnp.zeros((u.shape[0],) * 2), z0)
+    _, z, mono, f = jax.lax.fori_loop(0, iters + 1, newton, init)
     return z * scale, mono, jnp.max(jnp.abs(f - z))
 
 
