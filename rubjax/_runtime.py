@@ -17,6 +17,7 @@ from pathlib import Path
 __all__ = [
     "default_cache_dir",
     "release_programs",
+    "trim_heap",
     "use_all_cores",
     "use_compilation_cache",
 ]

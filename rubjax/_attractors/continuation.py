@@ -1047,6 +1047,9 @@ def _assemble(mdl, params, param, period, branches, bifs, protocol):
 
 def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
     """The `bif_*` fields of a `BranchResult`, each bifurcation step-checked."""
+    # The branch is done: its programs (a few hundred MB each on XLA:CPU)
+    # are released before the step checks load theirs.
+    release_programs(map_and_jacobian, contact_profile)
     checks = [_step_check(mdl, b) for b in bifs]
     bifs, checks = _folds_at_grazings(bifs, checks)
     m, ns = len(bifs), mdl.n_state
