@@ -22,9 +22,11 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from .._runtime import release_programs, trim_heap
 from .arclength import _Point, _Problem
-from .convergence import check_steps
-from .shooting import UNIT_TOL, stability_code, with_param
+from .convergence import check_steps, refined_monodromy
+from .grazing import contact_profile
+from .shooting import UNIT_TOL, map_and_jacobian, stability_code, with_param
 
 __all__ = ["BIFURCATION_TYPES", "CRITICAL_TOL", "FOLD_CHECK_TOL"]
 
@@ -220,6 +222,9 @@ def _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif):
 
 def _bif_arrays(mdl, bifs: list[_Bif]) -> dict[str, np.ndarray]:
     """The `bif_*` fields of a `BranchResult`, each bifurcation step-checked."""
+    # The branch is done: its programs (a few hundred MB each on XLA:CPU)
+    # are released before the step checks load theirs.
+    release_programs(map_and_jacobian, contact_profile)
     checks = [_step_check(mdl, b) for b in bifs]
     bifs, checks = _folds_at_grazings(bifs, checks)
     m, ns = len(bifs), mdl.n_state
@@ -300,9 +305,13 @@ def _step_check(mdl, b: _Bif) -> tuple[float, float]:
     prm, sv = with_param(prob.params, prob.s, prob.param, jnp.asarray(value))
     c = mdl.coefficients(prm, sv)
     where = f"at the {b.kind} at {prob.param} = {value:.7g}"
+    # The doubled map's program is loaded on a trimmed heap and released
+    # after: one period's program is run once, and held by no one after.
+    trim_heap()
     check = check_steps(
         mdl, c, prob.state(b.pt.X), prob.n_steps, prob.k, b.pt.mult, where=where
     )
+    release_programs(refined_monodromy)
     crit = _critical(b.kind, b.pt.mult)
     doubled = check.doubled[np.argmin(np.abs(check.doubled - crit))]
     change = _measure(b.kind, doubled) - _measure(b.kind, crit)

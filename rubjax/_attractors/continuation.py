@@ -65,6 +65,7 @@ import numpy as np
 from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
+from .._runtime import release_programs
 from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import make_model, model_params
 from .arclength import _first_point, _Point, _Problem
@@ -76,11 +77,14 @@ from .bifurcations import (
     _tests,
 )
 from .branch_result import BranchResult
+from .convergence import refined_monodromy
+from .lanes import shoot_lanes
 from .shooting import (
     UNIT_TOL,
     check_param_name,
     periodic_orbit,
     stability_code,
+    warmup,
     with_param,
 )
 
@@ -361,7 +365,7 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         guess = orbit.state
     else:
         guess = orbit
-    return periodic_orbit(
+    po = periodic_orbit(
         params,
         s,
         model=mdl,
@@ -371,6 +375,10 @@ def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
         steps_per_rev=n_steps,
         record=False,
     )
+    # The branch runs on map_and_jacobian: the start's programs (a few
+    # hundred MB each on XLA:CPU) are not run again.
+    release_programs(warmup, shoot_lanes, refined_monodromy)
+    return po
 
 
 def _switch(pt: _Point, prob: _Problem, prob2: _Problem, step: float):
