@@ -20,7 +20,7 @@ speeds), for a smoke run. Methods, everything else equal, progress off:
   try on the other, and the error the controller sees is the second part's);
 * `events_stop` (unless `--no-stop`): the same pair wrapped in
   `Switching(..., stop=True)` (a try that crosses stops at the crossing; the
-  PI controller advances by `step_taken`). The library has no public switch
+  PI controller advances by the step's `h_taken`). The library has no public switch
   for it, so this benchmark subclasses `AdaptiveStep` (`_StopAtSwitch`).
 
 All runs in one process, with one XLA host device per core (as the `rubjax`

@@ -254,10 +254,12 @@ def try_flops(rj, lanes: int = 64) -> dict:
         return mdl(t, y, c)
 
     def tsit5(mdl, c, t, h, y, k0):
-        return EmbeddedPair("tsit5").step(mdl, c, t, h, y, PairState(k0))[:2]
+        step = EmbeddedPair("tsit5").step(mdl, c, t, h, y, PairState(k0))
+        return step.y1, step.err
 
     def dopri5(mdl, c, t, h, y, k0):
-        return EmbeddedPair("dopri5").step(mdl, c, t, h, y, PairState(k0))[:2]
+        step = EmbeddedPair("dopri5").step(mdl, c, t, h, y, PairState(k0))
+        return step.y1, step.err
 
     def rk4(mdl, c, t, h, y, k0):
         return _rk4_step(mdl, c, t, h, y)

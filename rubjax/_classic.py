@@ -46,6 +46,7 @@ from ._checks import check_choice, check_int, check_real
 from ._controller.ode45 import (  # _B4: Octave's 4th-order weights, for the tests
     _B4,  # noqa: F401
     FLAVORS,
+    ODE45_PAIR,
     Ode45,
     _interpolate,
     hermite_quartic,
@@ -62,9 +63,9 @@ from ._methods import (
     run_point_on_lanes,
 )
 from ._params import Coefficients, Params
-from ._shapes import Scalar, ScalarInt
+from ._shapes import Scalar, ScalarInt, where_lanes
 from ._status import Status
-from ._stepper.pair import TABLEAUX, EmbeddedPair, PairState, stages
+from ._stepper.pair import TABLEAUX, PairState, stages
 from ._vector_field import AbstractModel, Torsional
 
 __all__ = [
@@ -224,7 +225,7 @@ class Classic(AbstractStepControlMethod):
         field = classic_field(model, self)
         return LaneParts(
             field,
-            EmbeddedPair("ode45", keep_stages=True),
+            ODE45_PAIR,
             self.controller(),
             form=field if isinstance(field, PhiForm) else None,
             # a phi-form state at the end of a run is not a start at t = 0
@@ -361,9 +362,7 @@ def _solve_step(method, fun, check, t_out, tf, hmax, run: _Run) -> _Run:
     return _Run(
         t=jnp.where(acc, tr.t_new, run.t),
         y=jnp.where(acc, tr.y1, run.y),
-        state=jax.tree_util.tree_map(
-            lambda a, b: jnp.where(acc, a, b), tr.state, run.state
-        ),
+        state=where_lanes(acc, tr.state, run.state),
         h=tr.h_next,
         count=tr.count,
         comp=tr.comp,

@@ -46,12 +46,12 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array, Float, Int, PyTree
 
 from ._checks import check_int, check_real
-from ._controller.base import AbstractController, Target, where_lanes
+from ._controller.base import AbstractController, Target
 from ._recorder.base import AbstractRecorder, Moment, Sizes, gather_points, put
 from ._recorder.samples import Samples
 from ._schedule import Layout, lane_count, make_layout, predicted_iterations
 from ._settle import Settle, cycle_states
-from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt
+from ._shapes import LaneBool, LaneFloat, LaneInt, LaneState, PointInt, where_lanes
 from ._status import Status, first_of
 from ._stepper.base import AbstractStepper
 
@@ -68,6 +68,9 @@ class Program(eqx.Module):
     controller: AbstractController
     recorders: tuple[AbstractRecorder, ...]
     settle: Settle | None = None
+
+    def __check_init__(self):
+        self.controller.check_stepper(self.stepper)
 
 
 class PointData(eqx.Module):

@@ -50,8 +50,8 @@ def fixed_steps(
     def step(k, carry):
         y, st = carry
         # Time since the start of the revolution keeps the phase Omega t exact.
-        y, _, st = stepper.step(model, c, k * h, h, y, st)
-        return y, st
+        s = stepper.step(model, c, k * h, h, y, st)
+        return s.y1, s.state
 
     if record:
 

@@ -358,8 +358,8 @@ def test_stages_equal_diffrax_step(lateral, pair):
     @jax.jit
     def ours(y):
         k0 = lateral(jnp.asarray(t0), y, c)
-        z1, zerr, state = EmbeddedPair(pair).step(lateral, c, t0, h, y, PairState(k0))
-        return z1, state.k0, zerr
+        step = EmbeddedPair(pair).step(lateral, c, t0, h, y, PairState(k0))
+        return step.y1, step.state.k0, step.err
 
     z1, k1, zerr = ours(y)
     np.testing.assert_allclose(z1, y1, rtol=1e-14, atol=1e-18)

@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from .._shapes import where_lanes
 from .._stepper import RK4, SolverStepper, Switching, Tangent, TangentState
 from .._stepping import fixed_steps
 
@@ -205,9 +206,6 @@ def _newton(evaluate, z0, kept0, newton: NewtonSettings):
     """
     eye = jnp.eye(z0.shape[0])
 
-    def lanes_where(mask, a, b):
-        return jax.tree_util.tree_map(lambda x, y: jnp.where(mask, x, y), a, b)
-
     rtol, atol = newton.rtol, newton.atol
 
     def cond(carry):
@@ -221,7 +219,7 @@ def _newton(evaluate, z0, kept0, newton: NewtonSettings):
         # df[j, :, l] is column j of lane l's Jacobian of phi.
         a = jnp.moveaxis(df, (0, 1), (2, 1)) - eye  # (lanes, n, n)
         dz = -jnp.linalg.solve(a, jnp.moveaxis(r, 0, -1)[..., None])[..., 0].T
-        kept = lanes_where(done, kept, (z, dz, record))
+        kept = where_lanes(done, kept, (z, dz, record))
         z_new = z + dz
         step_ok = jnp.max(jnp.abs(dz) / (atol + rtol * jnp.abs(z_new)), axis=0) < 1
         f_ok = jnp.max(jnp.abs(r) / (atol + rtol * jnp.abs(r)), axis=0) < 1

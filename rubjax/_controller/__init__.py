@@ -5,7 +5,7 @@
 * `Ode45`: MATLAB's and Octave's ode45 rules, global time, outputs interpolated.
 """
 
-from .base import AbstractController, Event, Target, where_lanes
+from .base import AbstractController, Event, Target
 from .constant import ConstantState, ConstantSteps
 from .ode45 import FLAVORS, Ode45, hermite_quartic, ntrp45
 from .pi import PIController, PIState
@@ -22,5 +22,4 @@ __all__ = [
     "Target",
     "hermite_quartic",
     "ntrp45",
-    "where_lanes",
 ]

@@ -15,7 +15,6 @@ import abc
 from typing import Any, ClassVar
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Int, PyTree
 
@@ -27,7 +26,6 @@ __all__ = [
     "Event",
     "Target",
     "tried",
-    "where_lanes",
 ]
 
 
@@ -131,15 +129,15 @@ class AbstractController(eqx.Module):
         `n_steps` the policy's steps per revolution and `nsub` the instants
         per kept revolution of each point (P,), and the recorders in use."""
 
+    def check_stepper(self, stepper) -> None:
+        """Refuse, with a TypeError, a stepper this controller cannot drive
+        (host side; the lane engine asks before it compiles).
 
-def where_lanes(mask: LaneBool, new: PyTree, old: PyTree) -> PyTree:
-    """`new` where `mask`, else `old`, leaf by leaf; the lanes are each leaf's
-    last axis."""
-    return jax.tree_util.tree_map(
-        lambda a, b: jnp.where(mask.reshape((1,) * (jnp.ndim(a) - 1) + (-1,)), a, b),
-        new,
-        old,
-    )
+        A controller drives any stepper through `AbstractStepper`'s `init`
+        and `step` (the time a step advanced is `Step.h_taken`), unless it
+        says otherwise here: `Ode45`'s rules weigh the stages of one pair.
+        """
+        del stepper
 
 
 class AbstractTryController(AbstractController):

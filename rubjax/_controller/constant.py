@@ -104,7 +104,8 @@ class ConstantSteps(AbstractController):
             y, k, st, at, reached = carry
             for j in range(self.unroll):
                 # Time since the start of the revolution keeps Omega t exact.
-                y, _, st = stepper.step(model, c, (k + j) * h, h, y, st)
+                s = stepper.step(model, c, (k + j) * h, h, y, st)
+                y, st = s.y1, s.state
             k = k + self.unroll
             hit = ~reached & (k >= k_target)
             at = jnp.where(hit, y, at)

@@ -1,7 +1,10 @@
 """MATLAB's and Octave's `ode45` step-size rules, emulated (the classic method).
 
 The pair is Dormand-Prince 5(4), seven stages, first same as last, the
-fifth-order solution propagated (`rubjax._stepper.EmbeddedPair("ode45")`).
+fifth-order solution propagated: the controller's stepper, which must be
+`ODE45_PAIR` (`EmbeddedPair("ode45", keep_stages=True)`: the rules weigh the
+stages themselves, for their error estimates and continuous extensions, so
+`Ode45.check_stepper` refuses any other).
 Time is global, t from 0 to tf = n_rev T, and enters the field through the
 drive angle Omega t, as in a 1999 script. Steps do not stop at output times:
 outputs (t = m T, and the orbit's instants) come from the flavour's
@@ -59,13 +62,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._shapes import LaneFloat, LaneInt, LaneState
+from .._shapes import LaneFloat, LaneInt, LaneState, where_lanes
 from .._status import Status
-from .._stepper.pair import TABLEAUX, PairState, _combo, stages
-from .base import AbstractTryController, tried, where_lanes
+from .._stepper.pair import EmbeddedPair, PairState, _combo
+from .base import AbstractTryController, tried
 
 __all__ = [
     "FLAVORS",
+    "ODE45_PAIR",
     "Ode45",
     "Ode45State",
     "hermite_quartic",
@@ -107,8 +111,10 @@ _U_HALF = np.array(
 #: Octave's step factor constant 0.38^(1/6)
 _FAC = 0.38 ** (1 / 6)
 
-#: the pair: Dormand-Prince's stages with ode45's error weights
-_TABLEAU = TABLEAUX["ode45"]
+#: the stepper of the ode45 rules: Dormand-Prince's stages with ode45's error
+#: weights, the stages of each step kept (the rules' error estimates and
+#: continuous extensions weigh them)
+ODE45_PAIR = EmbeddedPair("ode45", keep_stages=True)
 
 
 def _eps(t):
@@ -183,8 +189,14 @@ def matlab_initial_step(f0, y0, htspan, hmax, rtol, threshold):
     return jnp.maximum(absh, 16 * _eps(jnp.zeros_like(absh)))
 
 
-def matlab_try(model, c, t, y, state, absh, nfail, tf, hmax, rtol, threshold):
-    """One attempt of MATLAB's ode45 from (t, y); `nfail` failures so far."""
+def matlab_try(
+    model, c, t, y, state, absh, nfail, tf, hmax, rtol, threshold, pair=ODE45_PAIR
+):
+    """One attempt of MATLAB's ode45 from (t, y); `nfail` failures so far.
+
+    `pair` takes the step (`ODE45_PAIR`; its own error estimate, h E K, is
+    not MATLAB's, which weighs the stages after scaling: it goes unused).
+    """
     hmin = 16 * _eps(t)
     first = nfail == 0
     absh = jnp.where(first, jnp.minimum(hmax, jnp.maximum(hmin, absh)), absh)
@@ -192,10 +204,10 @@ def matlab_try(model, c, t, y, state, absh, nfail, tf, hmax, rtol, threshold):
     h = jnp.where(stretch, tf - t, absh)
     absh = jnp.abs(h)
     t_new = jnp.where(stretch, tf, t + h)
-    y1, ks = stages(model, _TABLEAU, c, t, h, y, state.k0, t_new)
-    K = jnp.stack(ks)
+    step = pair.step(model, c, t, h, y, state, t_end=t_new)
+    y1, K = step.y1, step.state.ks
     errwt = jnp.maximum(jnp.maximum(jnp.abs(y), jnp.abs(y1)), threshold)
-    err = absh * jnp.max(jnp.abs(_weigh(_TABLEAU.e, K)) / errwt, axis=0)
+    err = absh * jnp.max(jnp.abs(_weigh(pair.tableau.e, K)) / errwt, axis=0)
     failed = err > rtol  # NaN compares False: accepted, as in MATLAB
     too_small = failed & (absh <= hmin)
     absh_fail = jnp.where(
@@ -212,7 +224,7 @@ def matlab_try(model, c, t, y, state, absh, nfail, tf, hmax, rtol, threshold):
         t_new=t_new,
         h=t_new - t,
         y1=y1,
-        state=PairState(ks[-1], K),
+        state=step.state,
         h_next=jnp.where(failed, absh_fail, absh_ok),
         count=jnp.where(failed, nfail + 1, 0).astype(jnp.int32),
         comp=jnp.zeros_like(t),
@@ -243,20 +255,23 @@ def octave_initial_step(model, c, t0, y0, f0, atol, rtol, order=5):
 
 
 def octave_try(
-    model, c, t, y, state, dt, nrej, comp, last_output, tf, hmax, rtol, atol
-):
+    model, c, t, y, state, dt, nrej, comp, last_output, tf, hmax, rtol, atol,
+    pair=ODE45_PAIR,
+):  # fmt: skip
     """One attempt of Octave's ode45 from (t, y): Kahan-summed time, the
     Hermite error estimate, the step factor after every attempt.
 
     `last_output(t_new, accepted)` is the time of the last output written up
-    to this attempt's end (Octave's step-size floor is eps of it).
+    to this attempt's end (Octave's step-size floor is eps of it). `pair`
+    takes the step (`ODE45_PAIR`; Octave's error estimate is its own, from
+    the stages).
     """
     # [t_new, comp] = kahan(t, comp, dt)
     yk = dt - comp
     t_new = t + yk
     comp = (t_new - t) - yk
-    y1, ks = stages(model, _TABLEAU, c, t, dt, y, state.k0, t_new)
-    K = jnp.stack(ks)
+    step = pair.step(model, c, t, dt, y, state, t_end=t_new)
+    y1, K = step.y1, step.state.ks
     yest = y + dt * _weigh(_B4, K)
     sc = jnp.maximum(atol, rtol * jnp.maximum(jnp.abs(y1), jnp.abs(y)))
     err = jnp.max(jnp.abs(y1 - yest) / sc, axis=0)
@@ -278,7 +293,7 @@ def octave_try(
         t_new=t_new,
         h=t_new - t,
         y1=y1,
-        state=PairState(ks[-1], K),
+        state=step.state,
         h_next=dt,
         count=nrej,
         comp=comp,
@@ -352,12 +367,19 @@ class Ode45(AbstractTryController):
         state = Ode45State(t0, h, zero, t0, t0, tf, hmax, t0, y)
         return state, st
 
-    def _try(self, model, c, y, state, st, goal):
+    def check_stepper(self, stepper):
+        if stepper != ODE45_PAIR:
+            raise TypeError(
+                "the ode45 rules weigh the stages of ode45's own pair: Ode45 "
+                f"drives only the stepper {ODE45_PAIR!r}, got {stepper!r}"
+            )
+
+    def _try(self, pair, model, c, y, state, st, goal):
         rtol = self._rtol()
         if self.flavor == "matlab":
             return matlab_try(
                 model, c, state.t, y, st, state.h, state.count, state.tf,
-                state.hmax, rtol, self.atol / rtol,
+                state.hmax, rtol, self.atol / rtol, pair,
             )  # fmt: skip
 
         def last_output(t_new, accepted):
@@ -365,11 +387,10 @@ class Ode45(AbstractTryController):
 
         return octave_try(
             model, c, state.t, y, st, state.h, state.count, state.comp,
-            last_output, state.tf, state.hmax, rtol, self.atol,
+            last_output, state.tf, state.hmax, rtol, self.atol, pair,
         )  # fmt: skip
 
     def advance(self, stepper, model, c, T, y, state, step_state, target):
-        del stepper
         goal = jnp.where(
             target.last,
             (target.rev + 1) * T,
@@ -378,7 +399,7 @@ class Ode45(AbstractTryController):
         # An output inside the last accepted step, not written yet: this lane
         # writes it now and does not try a step in this iteration.
         pending = goal <= state.t
-        tr = self._try(model, c, y, state, step_state, goal)
+        tr = self._try(stepper, model, c, y, state, step_state, goal)
         take = ~pending
         accepted = take & tr.accepted
         h_prev = state.t - state.t_prev

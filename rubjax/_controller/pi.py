@@ -25,10 +25,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._shapes import LaneFloat, LaneState
+from .._shapes import LaneFloat, LaneState, where_lanes
 from .._status import Status
-from .._stepper.switching import step_taken
-from .base import AbstractTryController, tried, where_lanes
+from .base import AbstractTryController, tried
 
 __all__ = ["ERROR_ORDER", "H_MIN_FRACTION", "PIController", "PIState"]
 
@@ -126,13 +125,14 @@ class PIController(AbstractTryController):
         rem = goal - t
         hit = h * 1.0001 >= rem
         hu = jnp.where(hit, rem, h)
-        y1, err, st1 = stepper.step(model, c, t, hu, y, step_state)
+        s = stepper.step(model, c, t, hu, y, step_state)
+        y1, st1, taken = s.y1, s.state, s.h_taken
         accept, factor, log_inv, finite = self.adapt(
-            err, y, y1, hu, state.lpe, state.tol
+            s.err, y, y1, hu, state.lpe, state.tol
         )
         h_new = hu * factor
-        # A try that stopped at a switching surface did not reach its instant.
-        taken = step_taken(st1, hu)
+        # A try that stopped short (at a switching surface, `Step.h_taken`)
+        # did not reach its instant.
         hit = hit & (taken == hu)
         # After a step clipped onto an instant, keep the unclipped proposal.
         h_new = jnp.where(accept & hit, jnp.maximum(h_new, h), h_new)

@@ -7,7 +7,7 @@
   switching surface (the switched contact law's r = R0).
 """
 
-from .base import AbstractStepper
+from .base import AbstractStepper, Step
 from .pair import EmbeddedPair, PairState, Tableau, stages
 from .rk4 import RK4, TableauRK4
 from .solver import SolverStepper
@@ -20,6 +20,7 @@ __all__ = [
     "EmbeddedPair",
     "PairState",
     "SolverStepper",
+    "Step",
     "SwitchState",
     "Switching",
     "Tableau",

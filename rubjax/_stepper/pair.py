@@ -23,7 +23,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .base import AbstractStepper
+from .base import AbstractStepper, Step
 
 __all__ = ["ODE45_ERROR", "EmbeddedPair", "PairState", "Tableau", "stages"]
 
@@ -137,6 +137,9 @@ class EmbeddedPair(AbstractStepper):
         return PairState(k0, ks)
 
     def step(self, model, c, t, h, y, state, t_end=None):
+        """A step (`Step`); `t_end` the time of the last (FSAL) stage, as for
+        `stages` (the ode45 controller's stretched or Kahan-summed end)."""
         y1, ks = stages(model, self.tableau, c, t, h, y, state.k0, t_end)
         err = h * _combo(self.tableau.e, ks)
-        return y1, err, PairState(ks[-1], jnp.stack(ks) if self.keep_stages else None)
+        state1 = PairState(ks[-1], jnp.stack(ks) if self.keep_stages else None)
+        return Step(y1, err, state1, h)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import diffrax
 
-from .base import AbstractStepper
+from .base import AbstractStepper, Step
 from .rk4 import RK4
 
 __all__ = ["SolverStepper"]
@@ -31,4 +31,4 @@ class SolverStepper(AbstractStepper):
         y1, err, _, state1, _ = self.solver.step(
             diffrax.ODETerm(model), t, t + h, y, c, state, made_jump=False
         )
-        return y1, err, state1
+        return Step(y1, err, state1, h)

@@ -41,40 +41,20 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool
 
-from .base import AbstractStepper
+from .._shapes import where_lanes
+from .base import AbstractStepper, Step
 from .pair import PairState
 
-__all__ = ["SwitchState", "Switching", "step_taken"]
+__all__ = ["SwitchState", "Switching"]
 
 
 class SwitchState(eqx.Module):
-    """The wrapped stepper's state, the side of the surface per lane, and the
-    fraction of the last step that was taken (1 unless it stopped at a
-    crossing)."""
+    """The wrapped stepper's state and the side of the surface per lane."""
 
     inner: Any
     side: Bool[Array, "..."]
-    taken: Float[Array, "..."]
-
-
-def step_taken(state, h):
-    """How far the last step advanced: h, or the part up to the crossing
-    where a `Switching(stop=True)` step stopped."""
-    return state.taken * h if isinstance(state, SwitchState) else h
-
-
-def _where(mask, a, b):
-    return jax.tree_util.tree_map(
-        lambda x, y: (
-            jnp.where(mask.reshape((1,) * (jnp.ndim(x) - 1) + (-1,)), x, y)
-            if jnp.ndim(x)
-            else jnp.where(mask, x, y)
-        ),
-        a,
-        b,
-    )
 
 
 class Switching(AbstractStepper):
@@ -85,7 +65,8 @@ class Switching(AbstractStepper):
     Attributes:
         stepper: the stepper wrapped.
         stop: a crossing step stops there (its state there from the step's
-            interpolant; the time advanced is `step_taken`), for controllers
+            interpolant; the time advanced, `Step.h_taken`, is the part up
+            to it), for controllers
             free to choose their steps; else (fixed steps) the step goes on
             from the crossing to its end on the other side.
         newton_iters: Newton iterations that locate a crossing on the step's
@@ -101,14 +82,15 @@ class Switching(AbstractStepper):
             return self.stepper.init(model, c, t, h, y)
         side = model.surface(y, c) > 0
         inner = self.stepper.init(model.on_side(side), c, t, h, y)
-        return SwitchState(inner, side, jnp.ones_like(side, dtype=float))
+        return SwitchState(inner, side)
 
     def step(self, model, c, t, h, y, state):
         if not _switches(model):
             return self.stepper.step(model, c, t, h, y, state)
         side = state.side
         first = model.on_side(side)
-        y1, err, inner = self.stepper.step(first, c, t, h, y, state.inner)
+        s = self.stepper.step(first, c, t, h, y, state.inner)
+        y1, err, inner = s.y1, s.err, s.state
         g1 = model.surface(y1, c)
         cross = (g1 > 0) != side
         if self.stop:
@@ -119,9 +101,11 @@ class Switching(AbstractStepper):
             tau = theta * h
             other = model.on_side(~side)
             inner_c = self.stepper.init(other, c, t + tau, h - tau, yc)
-            y1, inner = _where(cross, (yc, inner_c), (y1, inner))
-            taken = jnp.where(cross, theta, 1.0)
-            return y1, err, SwitchState(inner, jnp.where(cross, ~side, side), taken)
+            y1, inner = where_lanes(cross, (yc, inner_c), (y1, inner))
+            taken = jnp.where(cross, theta, 1.0) * h
+            return Step(
+                y1, err, SwitchState(inner, jnp.where(cross, ~side, side)), taken
+            )
 
         def cut(_):
             return self._split(model, c, t, h, y, state, y1, g1, inner)
@@ -129,11 +113,12 @@ class Switching(AbstractStepper):
         y2, err2, inner2 = jax.lax.cond(
             jnp.any(cross), cut, lambda _: (y1, err, inner), None
         )
-        y1, err, inner = _where(cross, (y2, err2, inner2), (y1, err, inner))
+        y1, err, inner = where_lanes(cross, (y2, err2, inner2), (y1, err, inner))
         # The side where the step ended: the other one, unless the second part
         # crossed back (then the next step starts on its own side).
         side = jnp.where(cross, model.surface(y1, c) > 0, side)
-        return y1, err, SwitchState(inner, side, jnp.ones_like(g1))
+        # Cut or not, the step ends at t + h.
+        return Step(y1, err, SwitchState(inner, side), s.h_taken)
 
     def _split(self, model, c, t, h, y, state, y1, g1, inner1):
         """The step in two parts, at the located crossing.
@@ -149,10 +134,12 @@ class Switching(AbstractStepper):
         first = model.on_side(state.side)
         theta, _ = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
         tau = theta * h
-        yc, err1, _ = self.stepper.step(first, c, t, tau, y, state.inner)
+        part1 = self.stepper.step(first, c, t, tau, y, state.inner)
+        yc, err1 = part1.y1, part1.err
         other = model.on_side(~state.side)
         inner = self.stepper.init(other, c, t + tau, h - tau, yc)
-        y2, err2, inner = self.stepper.step(other, c, t + tau, h - tau, yc, inner)
+        part2 = self.stepper.step(other, c, t + tau, h - tau, yc, inner)
+        y2, err2, inner = part2.y1, part2.err, part2.state
         if err2 is not None:
             err2 = jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2)
         return y2, err2, inner

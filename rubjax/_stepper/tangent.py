@@ -15,7 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .base import AbstractStepper
+from .base import AbstractStepper, Step
 
 __all__ = ["Tangent", "TangentState"]
 
@@ -54,22 +54,24 @@ class Tangent(AbstractStepper):
 
     def step(self, model, c, t, h, y, state):
         def f(u, cc):
-            y1, err, inner = self.stepper.step(model, cc, t, h, u, state.inner)
-            return y1, (err, inner)
+            s = self.stepper.step(model, cc, t, h, u, state.inner)
+            return s.y1, (s.err, s.state, s.h_taken)
 
         if state.dc is not None:
             # One forward pass per direction in (state, coefficients).
             def along(v, d):
                 return jax.jvp(f, (y, c), (v, d), has_aux=True)
 
-            y1, V1, (err, inner) = jax.vmap(
+            y1, V1, (err, inner, taken) = jax.vmap(
                 along, in_axes=(1, 0), out_axes=(None, 1, None)
             )(state.V, state.dc)
         elif self.spectrum:
-            y1, lin, (err, inner) = jax.linearize(lambda u: f(u, c), y, has_aux=True)
+            y1, lin, (err, inner, taken) = jax.linearize(
+                lambda u: f(u, c), y, has_aux=True
+            )
             V1 = jax.vmap(lin, in_axes=1, out_axes=1)(state.V)
         else:
-            y1, V1, (err, inner) = jax.jvp(
+            y1, V1, (err, inner, taken) = jax.jvp(
                 lambda u: f(u, c), (y,), (state.V,), has_aux=True
             )
-        return y1, err, TangentState(inner, V1, state.dc)
+        return Step(y1, err, TangentState(inner, V1, state.dc), taken)
