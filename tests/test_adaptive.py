@@ -3,8 +3,9 @@
 * per-lane acceptance: a batch gives each point the bits it gets alone;
 * exact sampling instants: steps end exactly on t = m T (a clock model that
   turns NaN past T), and on the dense instants of flagged points;
-* the dynamic queue: results independent of the lane count and (in a
-  subprocess with two XLA host devices) of the device count; segments;
+* the dynamic queue: segments that lengthen as they go (the independence of
+  the lane count, the segments and the device count is the lane contract's,
+  tests/test_lane_contract.py, for every method);
 * continuation chains, including the restart after a failed point;
 * status codes: NaN, divergence, step budget, step collapse;
 * the straight-line stages equal diffrax's Dopri5 / Tsit5 step to round-off;
@@ -17,11 +18,6 @@ program (lateral model, 4 lanes, 4 kept samples) serves most tests.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import textwrap
-from pathlib import Path
 from typing import ClassVar
 
 import diffrax
@@ -204,12 +200,6 @@ def test_dense_instants_and_samples(clock_runs):
 # queue, lanes, devices, segments, chains
 
 
-def test_results_do_not_depend_on_the_lane_count(lateral, batch):
-    c, y0, r4 = batch
-    r2 = _run(lateral, c, y0=y0, n_lanes=2)
-    _assert_same(r2, r4)
-
-
 def test_single_point_path_matches_the_batch(lateral, batch):
     """`run_point_on_lanes` (2 lanes, one idle) gives a sweep's bits."""
     c, _, r = batch
@@ -225,18 +215,6 @@ def test_single_point_path_matches_the_batch(lateral, batch):
         assert one["status"] == 0 and one["accepted"] == r["accepted"][p]
 
 
-def test_segments_give_the_same_bits(lateral, batch, monkeypatch):
-    c, y0, r = batch
-    # Segments of 500 tries throughout (the engine would lengthen quick ones).
-    monkeypatch.setattr(_lanes, "SEGMENT_S", 0.0)
-    calls = []
-    seg = _run(
-        lateral, c, y0=y0, segment_tries=500, on_segment=lambda *a: calls.append(a)
-    )
-    _assert_same(seg, r)
-    assert len(calls) > 3 and calls[-1][0] == len(y0)
-
-
 def test_lengthened_segments_give_the_same_bits(lateral, batch, monkeypatch):
     c, y0, r = batch
     # Every call counts as quick, so each segment is twice the one before.
@@ -248,43 +226,6 @@ def test_lengthened_segments_give_the_same_bits(lateral, batch, monkeypatch):
     _assert_same(seg, r)
     iterations = [a[2] for a in calls]
     assert iterations[:3] == [20, 60, 140]
-
-
-def test_results_do_not_depend_on_the_device_count(tmp_path):
-    """Two XLA host devices (set before JAX starts) against one."""
-    script = textwrap.dedent(
-        f"""
-        import numpy as np
-        import rubjax
-        from rubjax._methods import AdaptiveStep, run_method
-        from rubjax._vector_field import make_model, point_coefficients
-        import jax
-        assert len(jax.devices()) == 2
-        m = make_model("lateral")
-        c = point_coefficients(m, rubjax.Params(), np.array({S.tolist()}))
-        meth = AdaptiveStep(pair="tsit5", rtol=5e-7, atol=5e-7)
-        out = {{}}
-        for nd in (1, 2):
-            r = run_method(m, meth, c, n_rev=20, n_keep=2, n_devices=nd, n_lanes=4)
-            for k in ("samples", "status", "accepted", "rejected", "final"):
-                out[f"{{k}}{{nd}}"] = r[k]
-        np.savez(r"{tmp_path / "out.npz"}", **out)
-        """
-    )
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1])
-    proc = subprocess.run(
-        [sys.executable, "-c", script],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    with np.load(tmp_path / "out.npz") as f:
-        for k in ("samples", "status", "accepted", "rejected", "final"):
-            np.testing.assert_array_equal(f[f"{k}1"], f[f"{k}2"], err_msg=k)
 
 
 def test_continuation_chains(lateral):
