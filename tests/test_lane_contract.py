@@ -274,9 +274,8 @@ assert len(jax.devices()) == 2
 out = {{}}
 for case in t.CASES:
     if case.slow == {slow}:
-        for nd in (1, 2):
-            for k, v in t.engine(case, n_devices=nd).items():
-                out[f"{{case.name}}/{{k}}/{{nd}}"] = v
+        for k, v in t.engine(case, n_devices=2).items():
+            out[f"{{case.name}}/{{k}}"] = v
 np.savez({path!r}, **out)
 """
 
@@ -284,8 +283,8 @@ _DEVICE_RUNS: dict[bool, dict] = {}
 
 
 def device_runs(slow: bool, tmp_dir: Path) -> dict:
-    """Every case of a tier (`Case.slow`) on one XLA host device and on two,
-    in one subprocess (the device count is set before JAX starts)."""
+    """Every case of a tier (`Case.slow`) on two XLA host devices, in one
+    subprocess (the device count is set before JAX starts)."""
     if slow not in _DEVICE_RUNS:
         path = tmp_dir / "out.npz"
         tests = str(Path(__file__).resolve().parent)
@@ -316,13 +315,11 @@ def _device_param(case: Case):
 
 @pytest.mark.parametrize("case", [_device_param(c) for c in CASES])
 def test_results_do_not_depend_on_the_device_count(case, tmp_path_factory):
-    """Two XLA host devices (2 lanes each) against one (4 lanes)."""
+    """Two XLA host devices (2 lanes each, in a subprocess) against one (4
+    lanes, here)."""
     runs = device_runs(case.slow, tmp_path_factory.mktemp("devices"))
-    outputs = {k.split("/")[1] for k in runs if k.split("/")[0] == case.name}
-    assert "samples" in outputs
-    for k in sorted(outputs):
-        a, b = runs[f"{case.name}/{k}/1"], runs[f"{case.name}/{k}/2"]
-        np.testing.assert_array_equal(a, b, err_msg=k)
+    two = {k.split("/")[1]: v for k, v in runs.items() if k.split("/")[0] == case.name}
+    assert_same_bits(two, reference(case))
 
 
 # ---------------------------------------------------------------------------
@@ -448,7 +445,9 @@ BAD = {
         (lambda: rj.Classic(rtol=-1.0), ValueError, "'rtol'"),
         (_ode45_with_another_pair, TypeError, "Ode45 drives only the stepper"),
     ],
-    "classic-octave": [(lambda: rj.Classic(flavor="julia"), ValueError, "'flavor'")],
+    "classic-octave": [
+        (lambda: rj.Classic(flavor="julia"), ValueError, "unknown flavor 'julia'")
+    ],
     "tangent": [(_tangents_that_settle, ValueError, "'settle'")],
 }
 
