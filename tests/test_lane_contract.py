@@ -107,6 +107,14 @@ class Case:
     method: AbstractMethod | None = None
     lane: tuple | None = None
     slow: bool = False
+    params: rj.Params | None = None
+
+    @property
+    def coeffs(self):
+        """The points' coefficients (`params`, Table 1 by default)."""
+        if self.params is None:
+            return COEFFS
+        return point_coefficients(MODEL, self.params, S)
 
     def parts(self):
         """`(stepper, controller)` of the case."""
@@ -126,7 +134,14 @@ TANGENT = Tangent(Switching(SolverStepper(RK4())))
 
 CASES = (
     Case("fixed", rj.FixedStep()),
-    Case("fixed-settle", rj.FixedStep(settle=1e-4), slow=True),
+    # damped 20 times more than Table 1 (zeta_l 0.2), so that the first
+    # point settles (at revolution 8 of 12) and the others do not
+    Case(
+        "fixed-settle",
+        rj.FixedStep(settle=1e-4),
+        slow=True,
+        params=rj.Params(zeta_l=0.2),
+    ),
     Case("fixed-events", rj.FixedStep(events=True), slow=True),
     Case("adaptive", rj.AdaptiveStep()),
     Case("adaptive-dopri5", rj.AdaptiveStep(pair="dopri5"), slow=True),
@@ -141,8 +156,8 @@ CASES = (
 METHOD_CASES = tuple(c for c in CASES if c.method is not None)
 
 
-def engine(case: Case, coeffs=COEFFS, y0=Y0, **kw) -> dict:
-    """Every point of `coeffs` on the lane engine: the outputs compared.
+def engine(case: Case, y0=Y0, **kw) -> dict:
+    """Every point of the case on the lane engine: the outputs compared.
 
     `kw`: `n_lanes`, `n_devices`, `segment_tries`, `on_segment`.
     """
@@ -150,7 +165,7 @@ def engine(case: Case, coeffs=COEFFS, y0=Y0, **kw) -> dict:
     kw.setdefault("n_devices", 1)
     if case.method is not None:
         r = run_method(
-            MODEL, case.method, coeffs, n_rev=N_REV, n_keep=N_KEEP, y0=y0, **kw
+            MODEL, case.method, case.coeffs, n_rev=N_REV, n_keep=N_KEEP, y0=y0, **kw
         )
     else:
         stepper, controller, recorders = case.lane
@@ -158,8 +173,8 @@ def engine(case: Case, coeffs=COEFFS, y0=Y0, **kw) -> dict:
             MODEL,
             stepper,
             controller,
-            coeffs,
-            n_steps=policy_steps(MODEL, coeffs, DEFAULT_STEPS_PER_PERIOD),
+            case.coeffs,
+            n_steps=policy_steps(MODEL, case.coeffs, DEFAULT_STEPS_PER_PERIOD),
             n_rev=N_REV,
             n_keep=N_KEEP,
             recorders=recorders,
@@ -242,6 +257,8 @@ def test_results_do_not_depend_on_the_lane_count(case):
     ref = reference(case)
     assert list(ref["status"]) == [0, 0, 0, 0, Status.NONFINITE]
     assert np.all(np.isfinite(ref["samples"][:4]))
+    if getattr(case.method, "settle", None):
+        assert list(ref["revolutions"]) == [8, N_REV, N_REV, N_REV, 0]
     assert_same_bits(engine(case, n_lanes=2), ref)
 
 
@@ -339,9 +356,9 @@ def test_simulate_equals_a_one_point_sweep(case):
     same steps at t0 = k h since the revolution's start) but another XLA
     fusion of it: the samples agree to rounding, not bit for bit (measured
     2e-13 of the amplitude here), and are held to 1e-12 of it, as
-    tests/test_sweep.py holds them at 200 revolutions; settling
-    (`settle`) does not end a point within 12 revolutions from rest, so the
-    sweep integrates them all as `simulate` does.
+    tests/test_sweep.py holds them at 200 revolutions; settling (`settle`)
+    does not end a point within 12 revolutions from rest at Table 1's
+    damping, so the sweep integrates them all as `simulate` does.
     """
     s = float(S[1])
     sol = rj.simulate(s=s, method=case.method, **SIMULATE_KW)

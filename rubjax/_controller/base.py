@@ -19,6 +19,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Int, PyTree
 
 from .._shapes import LaneBool, LaneInt, LaneState
+from .._stepper.base import AbstractStepper
 
 __all__ = [
     "AbstractController",
@@ -89,12 +90,16 @@ class AbstractController(eqx.Module):
         max_lanes_per_device: most lanes per device worth running side by side.
         simd_lanes: whether lane counts are rounded up to the SIMD width
             (`rubjax._schedule.lane_count`).
-        check_every_step: whether the model's failure test runs on every
-            accepted state (else only at revolution ends).
+        required_stepper: the one stepper the controller drives, or None
+            (default) for any: a controller steps only through
+            `AbstractStepper`'s `init` and `step` (the time a step advanced
+            is `Step.h_taken`), unless its rules need one stepper's insides
+            (`Ode45` weighs the stages of ode45's pair, `ODE45_PAIR`).
     """
 
     max_lanes_per_device: eqx.AbstractClassVar[int]
     simd_lanes: ClassVar[bool] = True
+    required_stepper: ClassVar[AbstractStepper | None] = None
 
     @abc.abstractmethod
     def init(
@@ -130,14 +135,14 @@ class AbstractController(eqx.Module):
         per kept revolution of each point (P,), and the recorders in use."""
 
     def check_stepper(self, stepper) -> None:
-        """Refuse, with a TypeError, a stepper this controller cannot drive
-        (host side; the lane engine asks before it compiles).
-
-        A controller drives any stepper through `AbstractStepper`'s `init`
-        and `step` (the time a step advanced is `Step.h_taken`), unless it
-        says otherwise here: `Ode45`'s rules weigh the stages of one pair.
-        """
-        del stepper
+        """Refuse, with a TypeError, a stepper other than `required_stepper`
+        (host side; the lane engine asks before it compiles)."""
+        want = self.required_stepper
+        if want is not None and stepper != want:
+            raise TypeError(
+                f"{type(self).__name__} drives only the stepper {want!r} (its "
+                f"required_stepper), got {stepper!r}"
+            )
 
 
 class AbstractTryController(AbstractController):

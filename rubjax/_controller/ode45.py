@@ -4,7 +4,8 @@ The pair is Dormand-Prince 5(4), seven stages, first same as last, the
 fifth-order solution propagated: the controller's stepper, which must be
 `ODE45_PAIR` (`EmbeddedPair("ode45", keep_stages=True)`: the rules weigh the
 stages themselves, for their error estimates and continuous extensions, so
-`Ode45.check_stepper` refuses any other).
+the controller names it as its `required_stepper` and the lane engine
+refuses any other).
 Time is global, t from 0 to tf = n_rev T, and enters the field through the
 drive angle Omega t, as in a 1999 script. Steps do not stop at output times:
 outputs (t = m T, and the orbit's instants) come from the flavour's
@@ -343,6 +344,8 @@ class Ode45(AbstractTryController):
     flavor: str = eqx.field(default="matlab", static=True)
 
     max_lanes_per_device: ClassVar[int] = 64
+    #: the rules weigh the pair's stages (error estimates, interpolation)
+    required_stepper: ClassVar[EmbeddedPair] = ODE45_PAIR
 
     def _rtol(self):
         if self.flavor == "matlab":
@@ -366,13 +369,6 @@ class Ode45(AbstractTryController):
         zero = jnp.zeros(T.shape, jnp.int32)
         state = Ode45State(t0, h, zero, t0, t0, tf, hmax, t0, y)
         return state, st
-
-    def check_stepper(self, stepper):
-        if stepper != ODE45_PAIR:
-            raise TypeError(
-                "the ode45 rules weigh the stages of ode45's own pair: Ode45 "
-                f"drives only the stepper {ODE45_PAIR!r}, got {stepper!r}"
-            )
 
     def _try(self, pair, model, c, y, state, st, goal):
         rtol = self._rtol()
