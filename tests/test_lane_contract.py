@@ -124,6 +124,14 @@ class Case:
         return self.lane[:2]
 
     @property
+    def entry(self) -> dict:
+        """What `simulate` and `sweep` take to run the case: its method, or
+        for the tangents a fixed-step run's Lyapunov exponent."""
+        if self.method is not None:
+            return {"method": self.method}
+        return {"method": rj.FixedStep(), "lyapunov": True}
+
+    @property
     def param(self):
         marks = (pytest.mark.slow,) if self.slow else ()
         return pytest.param(self, id=self.name, marks=marks)
@@ -346,7 +354,7 @@ SIMULATE_KW = dict(model="lateral", n_rev=N_REV, n_keep=N_KEEP)
 SWEEP_KW = {**SIMULATE_KW, "progress": False}
 
 
-@pytest.mark.parametrize("case", [c.param for c in METHOD_CASES])
+@pytest.mark.parametrize("case", [c.param for c in CASES])
 def test_simulate_equals_a_one_point_sweep(case):
     """`simulate` at one speed against the `sweep` of that speed alone.
 
@@ -358,14 +366,17 @@ def test_simulate_equals_a_one_point_sweep(case):
     2e-13 of the amplitude here), and are held to 1e-12 of it, as
     tests/test_sweep.py holds them at 200 revolutions; settling (`settle`)
     does not end a point within 12 revolutions from rest at Table 1's
-    damping, so the sweep integrates them all as `simulate` does.
+    damping, so the sweep integrates them all as `simulate` does. Lyapunov
+    exponents run on lanes in both: the same bits.
     """
     s = float(S[1])
-    sol = rj.simulate(s=s, method=case.method, **SIMULATE_KW)
-    res = rj.sweep(over={"s": [s]}, method=case.method, **SWEEP_KW)
+    sol = rj.simulate(s=s, **case.entry, **SIMULATE_KW)
+    res = rj.sweep(over={"s": [s]}, **case.entry, **SWEEP_KW)
     assert int(sol.status) == int(res.status[0]) == 0
     got, want = res.samples[0], np.asarray(sol.state)
-    if case.method.traceable:
+    if sol.lyapunov is not None:
+        np.testing.assert_array_equal(sol.lyapunov, res.lyapunov[0])
+    if case.entry["method"].traceable:
         amp = np.abs(want[:, :2]).max()
         np.testing.assert_allclose(got[:, :2], want[:, :2], rtol=0, atol=1e-12 * amp)
         # Velocities scale with the contact frequency Omega2 ~ 1.9e3 rad/s.
@@ -390,7 +401,7 @@ class _StopAfter(Progress):
 
 
 def _assert_same_sweep(a, b):
-    for k in ("samples", "status", "final", "n_steps", "revolutions"):
+    for k in ("samples", "status", "final", "n_steps", "revolutions", "lyapunov"):
         x, y = getattr(a, k), getattr(b, k)
         if x is None or y is None:
             assert x is y, k
@@ -398,11 +409,11 @@ def _assert_same_sweep(a, b):
             np.testing.assert_array_equal(x, y, err_msg=k)
 
 
-@pytest.mark.parametrize("case", [c.param for c in METHOD_CASES])
+@pytest.mark.parametrize("case", [c.param for c in CASES])
 def test_resumed_sweep_equals_an_uninterrupted_one(case, tmp_path):
     """Interrupted after its first chunk of two points, then resumed."""
     grid = {"s": S[:4]}
-    kw = {**SWEEP_KW, "method": case.method, "chunk_size": 2}
+    kw = {**SWEEP_KW, **case.entry, "chunk_size": 2}
     whole = rj.sweep(over=grid, **kw)
     ck = tmp_path / "ck"
     with pytest.raises(KeyboardInterrupt):
