@@ -15,11 +15,11 @@ import abc
 from typing import Any, ClassVar
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Int, PyTree
 
 from .._shapes import LaneBool, LaneInt, LaneState
+from .._stepper.base import AbstractStepper
 
 __all__ = [
     "AbstractController",
@@ -27,7 +27,6 @@ __all__ = [
     "Event",
     "Target",
     "tried",
-    "where_lanes",
 ]
 
 
@@ -91,12 +90,16 @@ class AbstractController(eqx.Module):
         max_lanes_per_device: most lanes per device worth running side by side.
         simd_lanes: whether lane counts are rounded up to the SIMD width
             (`rubjax._schedule.lane_count`).
-        check_every_step: whether the model's failure test runs on every
-            accepted state (else only at revolution ends).
+        required_stepper: the one stepper the controller drives, or None
+            (default) for any: a controller steps only through
+            `AbstractStepper`'s `init` and `step` (the time a step advanced
+            is `Step.h_taken`), unless its rules need one stepper's insides
+            (`Ode45` weighs the stages of ode45's pair, `ODE45_PAIR`).
     """
 
     max_lanes_per_device: eqx.AbstractClassVar[int]
     simd_lanes: ClassVar[bool] = True
+    required_stepper: ClassVar[AbstractStepper | None] = None
 
     @abc.abstractmethod
     def init(
@@ -131,15 +134,15 @@ class AbstractController(eqx.Module):
         `n_steps` the policy's steps per revolution and `nsub` the instants
         per kept revolution of each point (P,), and the recorders in use."""
 
-
-def where_lanes(mask: LaneBool, new: PyTree, old: PyTree) -> PyTree:
-    """`new` where `mask`, else `old`, leaf by leaf; the lanes are each leaf's
-    last axis."""
-    return jax.tree_util.tree_map(
-        lambda a, b: jnp.where(mask.reshape((1,) * (jnp.ndim(a) - 1) + (-1,)), a, b),
-        new,
-        old,
-    )
+    def check_stepper(self, stepper) -> None:
+        """Refuse, with a TypeError, a stepper other than `required_stepper`
+        (host side; the lane engine asks before it compiles)."""
+        want = self.required_stepper
+        if want is not None and stepper != want:
+            raise TypeError(
+                f"{type(self).__name__} drives only the stepper {want!r} (its "
+                f"required_stepper), got {stepper!r}"
+            )
 
 
 class AbstractTryController(AbstractController):
