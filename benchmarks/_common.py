@@ -317,7 +317,7 @@ def table(header, rows) -> str:
 #: every private rubjax name the benchmarks' sweep code uses, all of them in
 #: `fixed_steps_per_rev` below (keep this list in step with it); the first one
 #: found is used
-RUBJAX_PRIVATES = ("rubjax._steps.fixed_steps_array", "rubjax._solve.steps_array")
+RUBJAX_PRIVATES = ("rubjax._step_policy.fixed_step_counts", "rubjax._solve.steps_array")
 
 
 def _private_steps(s, rts, steps_per_period: int):
@@ -328,12 +328,12 @@ def _private_steps(s, rts, steps_per_period: int):
     if np.any(rts != 1.0):
         params = params.replace(rts=rts)
     try:
-        from rubjax._steps import fixed_steps_array
+        from rubjax._step_policy import fixed_step_counts
     except ImportError:
         pass
     else:
         model = rj.make_model("torsional")  # both rotor models: one fastest mode
-        return fixed_steps_array(model, params, s, steps_per_period)
+        return fixed_step_counts(model, params, s, steps_per_period)
     try:
         from rubjax._solve import steps_array
     except ImportError:

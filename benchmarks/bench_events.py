@@ -50,7 +50,7 @@ speed the ratio of each method's rejected tries to plain's.
 Results, each method on its own: the speeds periodic (`_common.period_of`,
 period <= 12, to 1e-3 and to 1e-5 of the amplitude), how exactly the samples
 repeat at the periodic speeds (max |u[k+p] - u[k]| / amplitude), and the
-error against a converged reference (`Adaptive(rtol=atol=1e-11)`, as
+error against a converged reference (`Reference(rtol=atol=1e-11)`, as
 `bench_sweep`'s) at the accuracy gate's speeds (`GATE_HZ`, where the
 reference is periodic), `_common.sample_error`. Each events variant against
 plain: the distinct-value count of the y samples per speed
@@ -245,7 +245,7 @@ def _reference(rj, params, s, model) -> np.ndarray:
         model=model,
         n_rev=N_REV,
         n_keep=N_KEEP,
-        method=rj.Adaptive(rtol=1e-11, atol=1e-11),
+        method=rj.Reference(rtol=1e-11, atol=1e-11),
         steps_per_rev=64,
     )
     return np.asarray(sol.state)
@@ -656,7 +656,7 @@ def markdown(r: dict) -> str:
         )
     lines += [
         "",
-        "Gate speeds (reference `Adaptive(rtol=atol=1e-11)`, periodic there): "
+        "Gate speeds (reference `Reference(rtol=atol=1e-11)`, periodic there): "
         + "; ".join(
             f"{model}: "
             + ", ".join(

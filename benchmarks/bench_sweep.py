@@ -46,7 +46,7 @@ Fairness: the adaptive contenders get the loosest tolerance of a ladder (1e-6,
 1e-7, ...) that meets the accuracy bar; the fixed-step ones use rubjax's step
 counts. The bar: at speeds in periodic regimes (verified on the reference), the
 (x, y) Poincaré samples must agree with a converged reference, rubjax
-`Adaptive(Dopri8, rtol=atol=1e-11)` (checked itself against SciPy DOP853 at
+`Reference(Dopri8, rtol=atol=1e-11)` (checked itself against SciPy DOP853 at
 rtol 1e-12), to within 1e-3 of the response amplitude, or the contender's
 timing does not count. The errors are printed and recorded.
 

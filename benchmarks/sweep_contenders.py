@@ -130,7 +130,7 @@ def _reference_point(rj, model: str, s: float, spec: dict) -> dict:
         model=model,
         n_rev=spec["n_rev"],
         n_keep=spec["n_keep"],
-        method=rj.Adaptive(rtol=1e-11, atol=1e-11),
+        method=rj.Reference(rtol=1e-11, atol=1e-11),
         steps_per_rev=64,
     )
     ref = np.asarray(sol.state)

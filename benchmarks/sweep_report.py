@@ -232,7 +232,7 @@ def section_accuracy(r: dict) -> list[str]:
         columns.append(("ref. vs solve_ivp 1e-12", "ivp"))
     columns += [(c, c) for c in names]
     intro = (
-        "Reference: rubjax `Adaptive(Dopri8, rtol=atol=1e-11)`. Error = max |(x, y) - "
+        "Reference: rubjax `Reference(Dopri8, rtol=atol=1e-11)`. Error = max |(x, y) - "
         "reference| over the kept samples / max radius of the reference samples. "
         f"Bar: {ACCURACY_BAR:g} at the periodic points (period marked)."
     )

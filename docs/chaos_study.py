@@ -28,7 +28,7 @@ from rubjax._chaos.lyapunov import lyapunov, lyapunov_points
 from rubjax._chaos.runup import runup
 from rubjax._chaos.spectra import WaterfallResult, waterfall
 from rubjax._contact import Smooth
-from rubjax._steps import fixed_steps_array
+from rubjax._step_policy import fixed_step_counts
 from rubjax._sweep import point_coefficients
 from rubjax.examples import Lorenz, LorenzParams
 
@@ -79,7 +79,7 @@ def figure3_classified(model: str):
         s = grid()
         mdl = rubjax.make_model(model)
         coeffs = point_coefficients(mdl, P, s)
-        n = fixed_steps_array(mdl, P, s)
+        n = fixed_step_counts(mdl, P, s)
         c0 = time.process_time()
         res = lyapunov_points(mdl, coeffs, n, n_rev=500, n_keep=125)
         cpu = time.process_time() - c0
@@ -101,7 +101,7 @@ def cost():
         s = grid()
         mdl = rubjax.make_model("lateral")
         coeffs = point_coefficients(mdl, P, s)
-        n = fixed_steps_array(mdl, P, s)
+        n = fixed_step_counts(mdl, P, s)
         out = {}
         for rep in range(2):  # the second run is warm (compiled)
             t0, c0 = time.perf_counter(), time.process_time()

@@ -480,7 +480,7 @@ def solver_accuracy(speeds):
         "fixed48": rj.FixedStep(),
         "fixed96": rj.FixedStep(steps_per_period=96),
         "fixed192": rj.FixedStep(steps_per_period=192),
-        "adaptive1e-10": rj.Adaptive(rtol=1e-10, atol=1e-10),
+        "adaptive1e-10": rj.Reference(rtol=1e-10, atol=1e-10),
     }
     out = {}
     for sv in speeds:

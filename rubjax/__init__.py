@@ -54,12 +54,12 @@ from ._identify import (  # noqa: E402
 )
 from ._methods import AdaptiveStep, FixedStep  # noqa: E402
 from ._params import Coefficients, Params  # noqa: E402
-from ._reference import Adaptive  # noqa: E402
+from ._reference import Reference  # noqa: E402
 from ._results import SweepResult  # noqa: E402
 from ._solve import Solution, simulate  # noqa: E402
 from ._status import Status  # noqa: E402
+from ._step_policy import fixed_step_count  # noqa: E402
 from ._stepper import RK4  # noqa: E402
-from ._steps import fixed_step_count  # noqa: E402
 from ._sweep import sweep  # noqa: E402
 from ._vector_field import (  # noqa: E402
     MODELS,
@@ -74,9 +74,23 @@ from ._vector_field import (  # noqa: E402
 _LAZY = ("examples", "figures", "plot")
 
 
+#: former names, still answered (with a DeprecationWarning)
+_RENAMED = {"Adaptive": "Reference"}
+
+
 def __getattr__(name):
     if name in _LAZY:
         return _importlib.import_module(f"{__name__}.{name}")
+    if name in _RENAMED:
+        import warnings
+
+        warnings.warn(
+            f"rubjax.{name} is now rubjax.{_RENAMED[name]} (the diffrax reference "
+            "solver, not to be confused with AdaptiveStep)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return globals()[_RENAMED[name]]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -92,7 +106,6 @@ __all__ = [
     "AbstractContact",
     "AbstractModel",
     "AbstractRotorModel",
-    "Adaptive",
     "AdaptiveStep",
     "BasinResult",
     "BifSet",
@@ -111,6 +124,7 @@ __all__ = [
     "RampLateral",
     "RampTorsional",
     "Recording",
+    "Reference",
     "RunupResult",
     "ShootingError",
     "Smooth",

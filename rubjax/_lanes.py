@@ -24,7 +24,7 @@ vector field takes as it is and XLA:CPU fuses best), in one
 
 What varies is plugged in (`Program`): a *stepper* (`rubjax._stepper`) takes
 steps, a *controller* (`rubjax._controller`) decides how a lane advances
-towards its instant and reports an `Event`, and *recorders*
+towards its instant and reports an `Advance`, and *recorders*
 (`rubjax._recorder`) keep what is wanted of each point. The engine's own
 outputs (`rubjax._record.ENGINE_FIELDS`) and the recorders' are declared
 alike (`rubjax._recorder.Field`), and `run_lanes` returns them by name in a

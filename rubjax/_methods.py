@@ -17,7 +17,7 @@ waterfalls, ode45 batches, `simulate` on lanes) goes through it, and gets a
   the lane engine (2 lanes);
 * `Classic` (`rubjax._classic`): ode45's Dormand-Prince under `Ode45`; one
   point on the lane engine (2 lanes);
-* `Adaptive` (`rubjax._reference`): not on lanes; one point by
+* `Reference` (`rubjax._reference`): not on lanes; one point by
   `diffrax.diffeqsolve` (reference solutions).
 
 `simulate(..., method=AdaptiveStep())` runs the same program as a sweep, on
@@ -40,6 +40,7 @@ from ._checks import check_int, check_real, check_step_budget
 from ._controller.base import AbstractController
 from ._controller.constant import ConstantSteps
 from ._controller.pi import PIController
+from ._fixed_run import run_fixed_steps
 from ._lanes import run_lanes
 from ._record import Record
 from ._recorder.base import AbstractRecorder
@@ -48,13 +49,12 @@ from ._recorder.samples import Samples, StepCounts
 from ._schedule import MIN_LANES_PER_DEVICE
 from ._settle import Settle, make_settle
 from ._status import first_failure
+from ._step_policy import DEFAULT_STEPS_PER_PERIOD, adaptive_cost, policy_steps
 from ._stepper.base import AbstractStepper
 from ._stepper.pair import TABLEAUX, EmbeddedPair
 from ._stepper.rk4 import RK4
 from ._stepper.solver import SolverStepper
 from ._stepper.switching import Switching
-from ._stepping import fixed_steps
-from ._steps import DEFAULT_STEPS_PER_PERIOD, adaptive_cost, policy_steps
 
 __all__ = [
     "DENSE_POINTS_PER_REV",
@@ -493,8 +493,8 @@ class FixedStep(AbstractMethod):
     def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
         stepper = self.stepper()
         n_trans = n_rev - n_keep
-        y, st, ends0, _ = fixed_steps(model, stepper, c, y0, n_steps, n_trans)
-        _, _, ends1, every = fixed_steps(
+        y, st, ends0, _ = run_fixed_steps(model, stepper, c, y0, n_steps, n_trans)
+        _, _, ends1, every = run_fixed_steps(
             model, stepper, c, y, n_steps, n_keep, record=dense, state=st
         )
         T = model.period(c)

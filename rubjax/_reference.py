@@ -1,4 +1,4 @@
-"""`Adaptive`: `diffrax.diffeqsolve` on one point, for reference solutions.
+"""`Reference`: `diffrax.diffeqsolve` on one point, for reference solutions.
 
 The one method that does not run on the lane engine (sweeps refuse it): a
 converged solution of one operating point, by any diffrax solver (Dopri8 by
@@ -24,13 +24,13 @@ from ._methods import (
     unit_steps,
 )
 from ._status import Status
+from ._step_policy import DEFAULT_STEPS_PER_PERIOD
 from ._stepper.rk4 import RK4
-from ._steps import DEFAULT_STEPS_PER_PERIOD
 
-__all__ = ["Adaptive"]
+__all__ = ["Reference"]
 
 
-class Adaptive(AbstractMethod):
+class Reference(AbstractMethod):
     """`diffrax.diffeqsolve` with a PID step controller (reference solutions).
 
     `atol` is dimensionless: it multiplies natural scales of the state (1 µm

@@ -8,10 +8,10 @@ integration method (`rubjax._methods`) decides how:
 * `FixedStep()` (default): a whole number of steps per revolution in
   `lax.scan`, so the samples fall exactly on step boundaries, every run of a
   batch does the same work per revolution, and `jit`, `vmap` and `grad` go
-  through (`rubjax._stepping`);
+  through (`rubjax._fixed_run`);
 * `AdaptiveStep()`, `Classic()`: the lane engine on two lanes, the same
   program and bits as a sweep's;
-* `Adaptive()`: `diffrax.diffeqsolve`, for reference solutions.
+* `Reference()`: `diffrax.diffeqsolve`, for reference solutions.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from jaxtyping import Array, Float, Int
 from ._checks import check_int, check_real
 from ._methods import AbstractMethod, FixedStep
 from ._params import Params
-from ._steps import is_traced, resolve_steps
+from ._step_policy import is_traced, resolve_steps
 from ._vector_field import make_model, model_params, point_coefficients
 
 __all__ = ["Solution", "simulate"]
@@ -142,7 +142,7 @@ def simulate(
         method: `FixedStep()` (default: differentiable, and what `jit`,
             `vmap` and `grad` go through), `AdaptiveStep()` (the sweep's
             default engine on one point: the same samples as in a sweep),
-            `Adaptive()` (diffrax, for reference solutions) or `Classic()`
+            `Reference()` (diffrax, for reference solutions) or `Classic()`
             (an emulation of MATLAB's ode45).
         steps_per_rev: override the step count per revolution (required when s,
             beta or rts are traced by a surrounding jit/vmap/grad).
@@ -173,7 +173,7 @@ def simulate(
     if not isinstance(method, AbstractMethod):
         raise TypeError(
             "'method' must be one of FixedStep(...), AdaptiveStep(...), "
-            f"Adaptive(...), Classic(...); got {method!r}"
+            f"Reference(...), Classic(...); got {method!r}"
         )
     y0 = _initial_state(mdl, y0)
     if method.traceable:

@@ -49,7 +49,7 @@ from ._params import Params
 from ._record import Record, record_fields
 from ._recorder.base import AbstractRecorder
 from ._results import SweepResult, extra_fields, field_meta
-from ._steps import fixed_steps_array
+from ._step_policy import fixed_step_counts
 from ._vector_field import make_model, model_params, point_coefficients
 
 __all__ = [
@@ -198,7 +198,7 @@ def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
     # dataclasses.replace runs the constructor: swept values are range-checked.
     point_params = dataclasses.replace(params, **flat) if flat else params
     n_steps = np.broadcast_to(
-        fixed_steps_array(mdl, point_params, s_flat, method.steps_per_period),
+        fixed_step_counts(mdl, point_params, s_flat, method.steps_per_period),
         (n_points,),
     ).copy()
     method.check_budget(s_flat, n_steps, n_rev)

@@ -313,7 +313,7 @@ def test_stages_equal_diffrax_step(lateral, pair):
 @pytest.fixture(scope="module")
 def reference(lateral):
     """Dopri8 at rtol = atol = 1e-11, N_REV revolutions from rest."""
-    method = rubjax.Adaptive(solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-11)
+    method = rubjax.Reference(solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-11)
     out = {}
     for s in (0.8968, 2.8463):
         sol = rubjax.simulate(
@@ -376,7 +376,7 @@ def test_run_validation(lateral):
     with pytest.raises(ValueError, match="'chains'"):
         run_method(lateral, METHOD, c, n_rev=2, n_keep=1, chains=[[0]])
     with pytest.raises(TypeError, match="'method'"):
-        run_method(lateral, rubjax.Adaptive(), c, n_rev=2, n_keep=1)
+        run_method(lateral, rubjax.Reference(), c, n_rev=2, n_keep=1)
 
 
 def test_default_keeps_the_slow_speeds_periodic():

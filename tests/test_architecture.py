@@ -102,7 +102,7 @@ def test_only_the_documented_loops_use_while_loop():
         for path, rel in _modules()
         if "lax.while_loop(" in path.read_text()
     }
-    assert found == {"_lanes.py", "_classic.py", "_attractors/lanes.py"}
+    assert found == {"_lanes.py", "_classic.py", "_attractors/lane_newton.py"}
 
 
 def test_only_the_door_imports_the_lane_loop():
@@ -327,3 +327,10 @@ def test_a_call_around_the_door_is_refused(lane_loop_raises):
             model, parts.stepper, parts.controller, c, n_steps=40, n_rev=2, n_keep=1
         )
     assert lane_loop_raises == []
+
+
+def test_a_renamed_public_name_still_answers_with_a_warning():
+    """`rubjax.Adaptive` (the diffrax reference, beside `AdaptiveStep`) is
+    `rubjax.Reference` now; the old name still works, and says so."""
+    with pytest.warns(DeprecationWarning, match="rubjax.Reference"):
+        assert rj.Adaptive is rj.Reference

@@ -19,9 +19,9 @@ import pytest
 
 import rubjax
 from rubjax import (
-    Adaptive,
     FixedStep,
     Params,
+    Reference,
     Smooth,
     SweepResult,
     _io,
@@ -357,7 +357,7 @@ CASES = [
     (
         "sweep-adaptive",
         _sweep,
-        {"method": Adaptive()},
+        {"method": Reference()},
         TypeError,
         r"'method' must be AdaptiveStep\(...\) or FixedStep",
     ),

@@ -15,7 +15,7 @@ import pytest
 
 import rubjax as rj
 from rubjax._attractors.basins import BasinResult, basins
-from rubjax._attractors.lanes import shoot_lanes
+from rubjax._attractors.lane_newton import shoot_lanes
 from rubjax._attractors.plot import basins as plot_basins
 
 #: basin maps with Floquet multipliers: tens of seconds

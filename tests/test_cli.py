@@ -336,7 +336,7 @@ def test_method_objects():
     assert isinstance(m, rubjax.FixedStep) and m.steps_per_period == 64
     assert _method("--method", "fixed") == rubjax.FixedStep()
     m = _method("--method", "reference", "--rtol", "1e-7", "--atol", "1e-8")
-    assert isinstance(m, rubjax.Adaptive) and (m.rtol, m.atol) == (1e-7, 1e-8)
+    assert isinstance(m, rubjax.Reference) and (m.rtol, m.atol) == (1e-7, 1e-8)
     m = _method("--rtol", "1e-6")
     assert isinstance(m, rubjax.AdaptiveStep) and m.rtol == 1e-6
     m = _method("--method", "classic", "--state-form", "phi")

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rubjax import Adaptive, FixedStep, Smooth, fixed_step_count, simulate
+from rubjax import FixedStep, Reference, Smooth, fixed_step_count, simulate
 
 #: converged references and step-count studies: minutes on 2 cores
 pytestmark = pytest.mark.slow
@@ -44,8 +44,8 @@ def test_rk4_order_on_linear_rotor(linear_params, jeffcott):
 
 @pytest.fixture(scope="module")
 def references(table1):
-    """Adaptive Dopri8 at rtol = atol = 1e-11, lateral model, 500 revolutions."""
-    ref = Adaptive(rtol=1e-11, atol=1e-11)
+    """Reference Dopri8 at rtol = atol = 1e-11, lateral model, 500 revolutions."""
+    ref = Reference(rtol=1e-11, atol=1e-11)
     return {
         s: np.asarray(simulate(table1, s, model="lateral", method=ref).y)
         for s in SPEEDS
@@ -103,7 +103,7 @@ def test_step_refinement_converges(references, fixed_runs, amplitude, s):
 def test_default_step_accuracy_torsional(table1, amplitude):
     """Torsional model, s = 2.85: default vs adaptive reference (measured 5.0e-5)."""
     s = 2.85
-    ref = np.asarray(simulate(table1, s, method=Adaptive(rtol=1e-11, atol=1e-11)).y)
+    ref = np.asarray(simulate(table1, s, method=Reference(rtol=1e-11, atol=1e-11)).y)
     ours = np.asarray(simulate(table1, s).y)
     assert np.max(np.abs(ours - ref)) / amplitude(ref) <= 1e-3
 

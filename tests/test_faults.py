@@ -35,9 +35,9 @@ import pytest
 
 from rubjax import (
     AbstractContact,
-    Adaptive,
     FixedStep,
     Params,
+    Reference,
     Status,
     SweepResult,
     simulate,
@@ -175,7 +175,7 @@ def test_legitimate_divergence_is_reported():
 
 def test_step_budget_exhaustion_is_reported():
     sol = simulate(
-        None, 1.4, model="lateral", method=Adaptive(max_steps=10), n_rev=5, n_keep=2
+        None, 1.4, model="lateral", method=Reference(max_steps=10), n_rev=5, n_keep=2
     )
     assert int(sol.status) == Status.MAX_STEPS
 

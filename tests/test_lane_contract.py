@@ -16,7 +16,7 @@ keeps the lists complete). For each case:
   uninterrupted one;
 * a bad input is refused with a clear error that names it.
 
-`Adaptive` (diffrax's `diffeqsolve`, the reference) does not run on lanes:
+`Reference` (diffrax's `diffeqsolve`, the reference) does not run on lanes:
 `sweep` refuses it.
 
 Cost: tiny grids (the lateral model, 5 points, 12 revolutions, 3 kept), and
@@ -482,8 +482,8 @@ def test_bad_inputs_are_refused(case):
 
 
 def test_a_method_not_on_lanes_is_refused_by_sweep():
-    """`Adaptive` (diffrax's diffeqsolve) runs `simulate` only."""
+    """`Reference` (diffrax's diffeqsolve) runs `simulate` only."""
     with pytest.raises(TypeError, match="sweep's 'method' must be"):
-        rj.sweep(over={"s": [1.0]}, method=rj.Adaptive(), **SWEEP_KW)
+        rj.sweep(over={"s": [1.0]}, method=rj.Reference(), **SWEEP_KW)
     with pytest.raises(TypeError, match="'method' must run on the lane engine"):
-        run_method(MODEL, rj.Adaptive(), COEFFS, n_rev=2, n_keep=1)
+        run_method(MODEL, rj.Reference(), COEFFS, n_rev=2, n_keep=1)

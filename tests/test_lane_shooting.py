@@ -1,4 +1,4 @@
-"""Shooting on lanes with forward tangents (`rubjax._attractors.lanes`).
+"""Shooting on lanes with forward tangents (`rubjax._attractors.lane_newton`).
 
 Checked against independent code paths: each lane's orbit and Floquet
 multipliers against `periodic_orbit` at that speed alone (a host Newton loop
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import rubjax as rj
-from rubjax._attractors.lanes import lane_warmup, shoot_lanes
+from rubjax._attractors.lane_newton import lane_warmup, shoot_lanes
 from rubjax._attractors.shooting import periodic_orbit
 from rubjax._vector_field import make_model
 

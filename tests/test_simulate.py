@@ -14,9 +14,9 @@ import pytest
 import rubjax
 from benchmarks.baselines import poincare_numba_rk4
 from rubjax import (
-    Adaptive,
     FixedStep,
     Params,
+    Reference,
     Smooth,
     Status,
     fixed_step_count,
@@ -240,9 +240,9 @@ def test_matches_numba_baseline(table1, amplitude, model, s):
 
 
 def test_adaptive_matches_numba_baseline_short(table1, amplitude):
-    """The Adaptive path (diffeqsolve in global time) on the same short run.
+    """The Reference path (diffeqsolve in global time) on the same short run.
 
-    Adaptive Dopri8 at rtol = atol = 1e-10 (3e-9 of the amplitude from
+    Reference Dopri8 at rtol = atol = 1e-10 (3e-9 of the amplitude from
     Dopri8 at 1e-12) vs the baseline's RK4 at 32x the default steps over 50
     revolutions of the start-up transient, where the impacts are hardest and RK4
     needs the extra steps (8x: 7.1e-6, 16x: 2.2e-6, 32x: 1.7e-7 measured);
@@ -257,7 +257,7 @@ def test_adaptive_matches_numba_baseline_short(table1, amplitude):
             model="torsional",
             n_rev=50,
             n_keep=10,
-            method=Adaptive(rtol=1e-10, atol=1e-10),
+            method=Reference(rtol=1e-10, atol=1e-10),
         ).y
     )
     ref = poincare_numba_rk4(s, "torsional", n_rev=50, n_keep=10, steps_per_rev=n)[:, 1]

@@ -33,8 +33,8 @@ from rubjax._attractors.convergence import (
     refined_monodromy,
 )
 from rubjax._attractors.shooting import periodic_orbit, sorted_eigvals
+from rubjax._fixed_run import run_fixed_steps
 from rubjax._stepper import RK4, SolverStepper, Switching
-from rubjax._stepping import fixed_steps
 from rubjax._vector_field import AbstractSwitchedModel
 
 PLAIN = SolverStepper(RK4())
@@ -114,7 +114,7 @@ def _monodromies(stepper):
 
     def mono(n):
         return np.asarray(
-            jax.jacfwd(lambda u: fixed_steps(model, stepper, c, u, n, 1)[0])(u0)
+            jax.jacfwd(lambda u: run_fixed_steps(model, stepper, c, u, n, 1)[0])(u0)
         )
 
     return [mono(n) for n in STEPS]
@@ -150,7 +150,7 @@ def test_bilinear_trajectory_keeps_its_grid():
     """A cut step still ends at t + h: the state after one cycle is the
     closed-form rho * u0, to RK4's global error (C h^4 with h = T / 256)."""
     model, c, u0, _, multipliers = _bilinear()
-    y = fixed_steps(model, EVENTS, c, u0, 256, 1)[0]
+    y = run_fixed_steps(model, EVENTS, c, u0, 256, 1)[0]
     assert np.allclose(np.asarray(y), multipliers.max() * np.asarray(u0), atol=1e-8)
 
 

@@ -50,10 +50,10 @@ from .._recorder.periods import Periods
 from .._results import check_shapes, load_result, save_result
 from .._runtime import release_programs, trim_heap
 from .._status import Status
-from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._sweep import SEGMENT_TRIES, Progress
 from .._vector_field import make_model, model_params, point_coefficients
-from .lanes import shoot_lanes
+from .lane_newton import shoot_lanes
 from .shooting import STABILITY_CODES, newton_shoot, sorted_eigvals, stability_code
 
 __all__ = ["BasinResult", "basins"]

@@ -66,7 +66,7 @@ from .. import _io
 from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._runtime import release_programs
-from .._steps import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._vector_field import make_model, model_params
 from .arclength import _first_point, _Point, _Problem
 from .bifurcations import (
@@ -78,7 +78,7 @@ from .bifurcations import (
 )
 from .branch_result import BranchResult
 from .convergence import refined_monodromy
-from .lanes import shoot_lanes
+from .lane_newton import shoot_lanes
 from .shooting import (
     UNIT_TOL,
     check_param_name,

@@ -9,7 +9,7 @@ change is reported with it: with the steps cut at the switch
 (`rubjax._stepper.Switching`) it falls 16-fold per doubling (RK4's order),
 and a change above `STEP_TOL` means the result is not converged.
 
-The doubled map is `rubjax._stepping.fixed_steps` with the step count as a
+The doubled map is `rubjax._fixed_run.run_fixed_steps` with the step count as a
 traced argument (its loop over the steps becomes a `lax.while_loop`, which
 forward-mode AD goes through), so one compiled program serves every step
 count: the check costs one compilation per model and period, not one per
@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._stepping import fixed_steps
-from .lanes import STEPPER
+from .._fixed_run import run_fixed_steps
+from .lane_newton import STEPPER
 
 __all__ = [
     "STEP_TOL",
@@ -87,7 +87,7 @@ def refined_monodromy(model, c, u, n_steps, k: int, iters: int = 3, stepper=STEP
     scale = model.scales(c)
 
     def phi(z):
-        out = fixed_steps(model, stepper, c, z * scale, n_steps, k)[0] / scale
+        out = run_fixed_steps(model, stepper, c, z * scale, n_steps, k)[0] / scale
         return out, out
 
     eye = jnp.eye(u.shape[0])

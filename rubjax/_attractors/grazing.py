@@ -32,8 +32,8 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
-from .._stepping import fixed_steps
-from .lanes import STEPPER
+from .._fixed_run import run_fixed_steps
+from .lane_newton import STEPPER
 from .shooting import with_param
 
 __all__ = ["contact_profile", "surface_extrema"]
@@ -67,7 +67,7 @@ def contact_profile(model, params, s, param: str, z, p, scale, n_steps: int, k: 
     """
     prm, sv = with_param(params, s, param, p)
     c = model.coefficients(prm, sv)
-    _, _, _, every = fixed_steps(model, STEPPER, c, z * scale, n_steps, k, True)
+    _, _, _, every = run_fixed_steps(model, STEPPER, c, z * scale, n_steps, k, True)
     g = model.surface(every[0].T, c)
     crossings = jnp.sum(jnp.sign(g) != jnp.sign(jnp.roll(g, 1)))
     return crossings, surface_extrema(g)

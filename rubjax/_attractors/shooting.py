@@ -11,7 +11,7 @@ costs one k-revolution tangent (or cotangent) pass and one small linear solve,
 whatever the length of the transient was.
 
 The k-revolution map is the same fixed-step RK4 integration that `simulate`
-uses (`rubjax._stepping.fixed_steps`), so the steady state found here is the one a
+uses (`rubjax._fixed_run.run_fixed_steps`), so the steady state found here is the one a
 long `simulate` run converges to, to the Newton tolerance.
 
 The Newton iteration runs on the scaled state `z = u / scale` (1 µm for
@@ -53,14 +53,14 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .._checks import check_int, check_real
+from .._fixed_run import run_fixed_steps
 from .._params import Params
 from .._solve import Solution
-from .._stepping import fixed_steps
-from .._steps import resolve_steps
+from .._step_policy import resolve_steps
 from .._vector_field import make_model, model_params
 from .convergence import StepCheck, sorted_eigvals
 from .convergence import check_steps as _check
-from .lanes import NEWTON, STEPPER, NewtonSettings, shoot_lanes, shooting_stepper
+from .lane_newton import NEWTON, STEPPER, NewtonSettings, shoot_lanes, shooting_stepper
 
 __all__ = [
     "UNIT_TOL",
@@ -187,7 +187,7 @@ class PeriodicOrbit(eqx.Module):
 
 
 def _k_rev_map(model, c, u, n_steps: int, k: int, record: bool, stepper=STEPPER):
-    y, _, ends, every = fixed_steps(model, stepper, c, u, n_steps, k, record)
+    y, _, ends, every = run_fixed_steps(model, stepper, c, u, n_steps, k, record)
     return y, ends, None if every is None else every[0]
 
 
@@ -296,7 +296,7 @@ def newton_shoot(
     """Concrete Newton shooting: one orbit on the lanes' Newton (`shoot_lanes`).
 
     The same Newton iteration and forward tangents as the fit's orbits
-    (`rubjax._attractors.lanes`): full Newton on the scaled state with
+    (`rubjax._attractors.lane_newton`): full Newton on the scaled state with
     optimistix's Cauchy test, the monodromy from the state tangents of the
     last pass along the orbit (so the Floquet multipliers come at no extra
     cost).
@@ -385,8 +385,8 @@ def warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int, stepper=STEPPER
     (n_tail, n_state): a transient before Newton, and samples to read a
     period from.
     """
-    y, _, _, _ = fixed_steps(model, stepper, c, y0, n_steps, n_warm)
-    y, _, ends, _ = fixed_steps(model, stepper, c, y, n_steps, n_tail)
+    y, _, _, _ = run_fixed_steps(model, stepper, c, y0, n_steps, n_warm)
+    y, _, ends, _ = run_fixed_steps(model, stepper, c, y, n_steps, n_tail)
     return y, ends
 
 

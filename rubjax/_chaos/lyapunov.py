@@ -56,11 +56,11 @@ from .._controller.constant import ConstantSteps
 from .._methods import AbstractMethod, LaneParts, run_method
 from .._recorder.lyapunov import ESTIMATORS, Lyapunov
 from .._recorder.samples import Samples
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, fixed_step_counts, policy_steps
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
 from .._stepper.switching import Switching
 from .._stepper.tangent import Tangent
-from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array, policy_steps
 from .._vector_field import make_model, model_params, point_coefficients
 
 __all__ = [
@@ -322,7 +322,7 @@ def lyapunov(
         )
     else:
         n_steps = np.broadcast_to(
-            fixed_steps_array(mdl, params, s_arr, steps_per_period), s_arr.shape
+            fixed_step_counts(mdl, params, s_arr, steps_per_period), s_arr.shape
         )
     coeffs = point_coefficients(mdl, params, s_arr)
     if y0 is not None:

@@ -44,14 +44,14 @@ from jaxtyping import Array, Float
 
 from .. import _io
 from .._checks import check_int, check_real
+from .._fixed_run import run_fixed_steps
 from .._methods import FixedStep
 from .._params import Coefficients, Params
 from .._results import SavedInFolder, load_result
 from .._status import Status
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, fixed_step_counts
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
-from .._stepping import fixed_steps
-from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
 from .._vector_field import (
     AbstractModel,
     AbstractRotorModel,
@@ -398,7 +398,7 @@ def per_revolution(t, states):
 
 @eqx.filter_jit
 def _settle(model, c, y0, n_steps: int, n_rev: int):
-    return fixed_steps(model, SolverStepper(RK4()), c, y0, n_steps, n_rev)[0]
+    return run_fixed_steps(model, SolverStepper(RK4()), c, y0, n_steps, n_rev)[0]
 
 
 @eqx.filter_jit
@@ -406,7 +406,7 @@ def _ramp(model, c, y0, h, every: int, n_blocks: int):
     # Blocks of `every` steps of size h; the field is autonomous, so the
     # block-relative time of the steps is irrelevant.
     stepper = SolverStepper(RK4())
-    return fixed_steps(model, stepper, c, y0, every, n_blocks, period=h * every)[2]
+    return run_fixed_steps(model, stepper, c, y0, every, n_blocks, period=h * every)[2]
 
 
 def runup(
@@ -488,7 +488,7 @@ def _settled(base, params, start, steps_per_period: int, n_settle: int, y0):
     """The base model's state after `n_settle` revolutions at the start speed
     ratio `start`, from `y0` (None: rest), with the fixed-step policy's steps."""
     c_base = base.coefficients(params, jnp.asarray(float(start)))
-    n_steps = int(fixed_steps_array(base, params, float(start), steps_per_period))
+    n_steps = int(fixed_step_counts(base, params, float(start), steps_per_period))
     y = jnp.zeros(base.n_state) if y0 is None else jnp.asarray(y0, dtype=float)
     if n_settle:
         y = _settle(base, c_base, y, n_steps, n_settle)

@@ -37,7 +37,7 @@ from .._methods import FixedStep, run_method
 from .._recorder.dense import Dense
 from .._results import SavedInFolder, check_shapes, load_result
 from .._status import Status
-from .._steps import DEFAULT_STEPS_PER_PERIOD, fixed_steps_array
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, fixed_step_counts
 from .._vector_field import AbstractModel, make_model, point_coefficients
 
 __all__ = ["WaterfallResult", "amplitude_spectrum", "waterfall"]
@@ -228,7 +228,7 @@ def waterfall(
     params = Params() if params is None else params
     s, n_rev, n_keep, n_freq, lanes = _checked(speeds_s, n_rev, n_keep, n_freq, lanes)
     n_steps = np.broadcast_to(
-        fixed_steps_array(mdl, params, s, steps_per_period), s.shape
+        fixed_step_counts(mdl, params, s, steps_per_period), s.shape
     ).astype(np.int64)
     coeffs = point_coefficients(mdl, params, s)
     T = np.asarray(params.period(s), dtype=float)

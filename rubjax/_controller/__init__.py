@@ -5,7 +5,7 @@
 * `Ode45`: MATLAB's and Octave's ode45 rules, global time, outputs interpolated.
 """
 
-from .base import AbstractController, Event, Target
+from .base import AbstractController, Advance, Target
 from .constant import ConstantState, ConstantSteps
 from .ode45 import FLAVORS, Ode45, hermite_quartic, ntrp45
 from .pi import PIController, PIState
@@ -13,9 +13,9 @@ from .pi import PIController, PIState
 __all__ = [
     "FLAVORS",
     "AbstractController",
+    "Advance",
     "ConstantState",
     "ConstantSteps",
-    "Event",
     "Ode45",
     "PIController",
     "PIState",

@@ -5,7 +5,7 @@ to advance towards its next *instant*: the end of the current revolution
 (t = m T, a Poincaré sample) or, for a point whose orbit is recorded, the next
 of `nsub` equally spaced instants in the revolution. A controller decides how
 (how many steps, of what size, which tries to keep) and reports what happened
-in an `Event`; the engine does the rest (status, revolutions, samples, the
+in an `Advance`; the engine does the rest (status, revolutions, samples, the
 queue). A stepper (`rubjax._stepper`) takes the steps.
 """
 
@@ -24,7 +24,7 @@ from .._stepper.base import AbstractStepper
 __all__ = [
     "AbstractController",
     "AbstractTryController",
-    "Event",
+    "Advance",
     "Target",
     "tried",
 ]
@@ -48,7 +48,7 @@ class Target(eqx.Module):
         return self.sub + 1 >= self.nsub
 
 
-class Event(eqx.Module):
+class Advance(eqx.Module):
     """What one advance of the lanes did (lanes last).
 
     Attributes:
@@ -70,10 +70,10 @@ class Event(eqx.Module):
     rejected: LaneInt
 
 
-def tried(reached, at, accepted, rejected, y1, code) -> Event:
+def tried(reached, at, accepted, rejected, y1, code) -> Advance:
     """The event of one try per lane: the failure test runs on the accepted
     states `y1`; `accepted`, `rejected` are per-lane masks of the tries."""
-    return Event(
+    return Advance(
         reached, at, accepted, y1, code, accepted.astype(jnp.int32),
         rejected.astype(jnp.int32),
     )  # fmt: skip
@@ -112,7 +112,7 @@ class AbstractController(eqx.Module):
     @abc.abstractmethod
     def advance(
         self, stepper, model, c, T, y, state, step_state, target: Target
-    ) -> tuple[LaneState, PyTree[Any], PyTree[Any], Event]:
+    ) -> tuple[LaneState, PyTree[Any], PyTree[Any], Advance]:
         """Advance every lane towards `target`; `(y, state, step_state, event)`.
 
         A lane that reaches its target at the end of a revolution restarts

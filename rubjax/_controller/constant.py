@@ -1,7 +1,7 @@
 """A whole number of equal steps per revolution: the fixed-step policy's controller.
 
 The step is h = T / n with n the policy's count for the point (a multiple of
-`rubjax._steps.STEP_MULTIPLE`), taken from t0 = k h, k the step's index in the
+`rubjax._step_policy.STEP_MULTIPLE`), taken from t0 = k h, k the step's index in the
 revolution, exactly as `simulate`'s fixed-step run takes it, so a point gives
 the same arithmetic wherever it runs.
 
@@ -9,7 +9,7 @@ An advance is a *block*: `block` iterations of `unroll` steps each, with only
 the stepping inside; the engine's bookkeeping (status, samples, the queue)
 runs once per block. A block is never longer than the shortest stretch
 between two instants of any point (the scheduler sees to it), so a lane meets
-at most one instant per block; the state there is kept (`Event.at`) while the
+at most one instant per block; the state there is kept (`Advance.at`) while the
 lane steps on to the block's end. A lane that finishes its point mid-block
 runs on to the block's end and its extra steps are thrown away.
 """
@@ -26,8 +26,8 @@ import numpy as np
 from .._schedule import constant_block
 from .._shapes import LaneFloat, LaneInt
 from .._status import Status
-from .._steps import STEP_MULTIPLE
-from .base import AbstractController, Event
+from .._step_policy import STEP_MULTIPLE
+from .base import AbstractController, Advance
 
 __all__ = ["UNROLL", "ConstantState", "ConstantSteps"]
 
@@ -114,7 +114,7 @@ class ConstantSteps(AbstractController):
         init = (y, state.k, step_state, y, jnp.zeros(b, bool))
         y, k, step_state, at, reached = jax.lax.fori_loop(0, self.block, body, init)
         zero = jnp.zeros(b, jnp.int32)
-        event = Event(
+        event = Advance(
             reached=reached,
             at=at,
             check=reached & target.last,

@@ -18,7 +18,7 @@ its s). Two kinds of data:
   is then measured from the keyphasor mark and is fitted by default.
 
 How. For each speed the model's periodic steady state is found by Newton
-shooting and differentiated implicitly (`rubjax._attractors.lanes`: all speeds of
+shooting and differentiated implicitly (`rubjax._attractors.lane_newton`: all speeds of
 one period at once, as lanes of one state), so the residuals and their
 Jacobian cost a few k-revolution passes, independent of the transient.
 Parameters are fitted in unconstrained coordinates (`transforms`) by

@@ -8,9 +8,9 @@ from here, so that identification depends on the simulation through this
 one module and a rename there is one line to change here.
 """
 
-from .._attractors.lanes import lane_warmup, shoot_lanes
+from .._attractors.lane_newton import lane_warmup, shoot_lanes
 from .._attractors.shooting import ShootingError, detect_period
-from .._steps import resolve_steps
+from .._step_policy import resolve_steps
 
 __all__ = [
     "ShootingError",

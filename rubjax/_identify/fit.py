@@ -21,7 +21,7 @@ from .._params import Params
 from .dataset import as_data, contact_note, fit_problem, model_orbits, phase_shift_deg
 from .engine import ShootingError, detect_period
 from .groups import FitProblem, Point
-from .lm import Progress, Settings, iterate
+from .lm import FitProgress, Settings, iterate
 from .measurements import Measurements
 from .profiles import Profile, profiles
 from .signal import MAX_PERIOD, POINTS_PER_REV
@@ -450,7 +450,7 @@ def identify(
     if not isinstance(data, Measurements) and phase and "alpha" not in free:
         free = (*free, "alpha")
     transforms = tuple(transform_for(n) for n in free)
-    progress = Progress(free, transforms, callback, verbose, t_start)
+    progress = FitProgress(free, transforms, callback, verbose, t_start)
     options = _Options(
         model, contact, steps_per_period, n_warmup, points_per_rev, max_period, free
     )

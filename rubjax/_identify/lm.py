@@ -31,7 +31,7 @@ from .._checks import check_int, check_real
 from .groups import Point
 from .transforms import natural_values
 
-__all__ = ["Progress", "Settings", "iterate"]
+__all__ = ["FitProgress", "Settings", "iterate"]
 
 #: trial points in a row whose shooting fails before the fit gives up
 MAX_FAILED_IN_ROW = 8
@@ -128,7 +128,7 @@ class Settings:
 
 
 @dataclasses.dataclass
-class Progress:
+class FitProgress:
     """The loop's history, callback and progress lines (stderr, when verbose).
 
     Attributes:
@@ -291,7 +291,7 @@ def iterate(
     speeds_hz,
     first: Point,
     settings: Settings,
-    progress: Progress,
+    progress: FitProgress,
 ) -> Iteration:
     """Levenberg-Marquardt from `first` until a tolerance, a limit or a failure.
 

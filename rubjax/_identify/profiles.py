@@ -27,7 +27,7 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from .groups import FitProblem, Point
-from .lm import Progress, Settings, iterate
+from .lm import FitProgress, Settings, iterate
 from .transforms import dnatural_dtheta, natural_value
 
 __all__ = ["PROFILE_SPAN", "Profile", "profiles"]
@@ -105,7 +105,7 @@ def _refit(problem, j, theta_j, start: Point, settings, names, transforms):
         return first, bool(np.all(first.ok))
     rest_names = [n for i, n in enumerate(names) if i != j]
     rest_kinds = [k for i, k in enumerate(transforms) if i != j]
-    progress = Progress(rest_names, rest_kinds, None, False, time.perf_counter())
+    progress = FitProgress(rest_names, rest_kinds, None, False, time.perf_counter())
     it = iterate(held, problem.speeds_hz, first, settings, progress)
     return it.final, it.done
 

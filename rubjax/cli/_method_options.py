@@ -144,7 +144,7 @@ def method_from_args(args: argparse.Namespace):
         spp = {} if spp is None else {"steps_per_period": spp}
         return rubjax.FixedStep(**spp, **settle)
     if m == "reference":
-        return rubjax.Adaptive(**tol)
+        return rubjax.Reference(**tol)
     if m == "classic":
         given = api_kwargs(args, "state_form", "flavor")
         return rubjax.Classic(

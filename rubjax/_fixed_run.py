@@ -13,10 +13,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["fixed_steps"]
+__all__ = ["run_fixed_steps"]
 
 
-def fixed_steps(
+def run_fixed_steps(
     model,
     stepper,
     c,

@@ -20,7 +20,7 @@ around one flat loop:
   `vmap` over speeds is traced;
 * one `lax.scan` (or `fori_loop`) runs all k * n_steps RK4 steps, with the
   time since the start of the current revolution, (i mod n_steps) h, exactly
-  the value the two-level loop of `_stepping.fixed_steps` passes;
+  the value the two-level loop of `_fixed_run.run_fixed_steps` passes;
 * Newton runs per lane in a `lax.while_loop` whose one pass along the orbit
   carries n + p forward tangents, step by step (`jax.jvp` of one RK4 step,
   batched over the directions): the n state directions give Newton's
@@ -45,9 +45,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from .._fixed_run import run_fixed_steps
 from .._shapes import where_lanes
 from .._stepper import RK4, SolverStepper, Switching, Tangent, TangentState
-from .._stepping import fixed_steps
 
 __all__ = [
     "NEWTON",
@@ -109,13 +109,13 @@ def lane_steps(
         n_state, lanes). Entries that were not asked for are None.
     """
     if tangents is None:
-        y, _, _, every = fixed_steps(model, stepper, c, y0, n_steps, n_revs, record)
+        y, _, _, every = run_fixed_steps(model, stepper, c, y0, n_steps, n_revs, record)
         return y, None, None if every is None else every[0], None
     dy0, dc = tangents
     h = model.period(c) / n_steps
     inner = stepper.init(model, c, jnp.zeros_like(h), h, y0)
     state = TangentState(inner, jnp.moveaxis(dy0, 0, 1), dc)
-    y, state, _, every = fixed_steps(
+    y, state, _, every = run_fixed_steps(
         model, Tangent(stepper, spectrum=True), c, y0, n_steps, n_revs, record,
         state=state,
     )  # fmt: skip
@@ -133,8 +133,8 @@ def lane_warmup(model, c, y0, n_steps: int, n_warm: int, n_tail: int, stepper=ST
     Returns the final state (n_state, lanes) and the tail's revolution-end
     states (n_tail, n_state, lanes).
     """
-    y, _, _, _ = fixed_steps(model, stepper, c, y0, n_steps, n_warm)
-    y, _, ends, _ = fixed_steps(model, stepper, c, y, n_steps, n_tail)
+    y, _, _, _ = run_fixed_steps(model, stepper, c, y0, n_steps, n_warm)
+    y, _, ends, _ = run_fixed_steps(model, stepper, c, y, n_steps, n_tail)
     return y, ends
 
 

@@ -24,7 +24,7 @@ __all__ = [
     "adaptive_cost",
     "fast_periods",
     "fixed_step_count",
-    "fixed_steps_array",
+    "fixed_step_counts",
     "is_traced",
     "policy_steps",
     "resolve_steps",
@@ -88,7 +88,7 @@ def adaptive_cost(model, coeffs, n_rev) -> np.ndarray:
     return np.asarray(n_rev) * COST_SCALE * np.maximum(k, 0.0) ** COST_POWER
 
 
-def fixed_steps_array(
+def fixed_step_counts(
     model, params, s, steps_per_period: int = DEFAULT_STEPS_PER_PERIOD
 ) -> np.ndarray:
     """Steps per period of the fixed-step policy, per point (concrete values only).
@@ -144,7 +144,7 @@ def fixed_step_count(
     from ._vector_field import make_model
 
     return int(
-        np.max(fixed_steps_array(make_model(model), params, s, steps_per_period))
+        np.max(fixed_step_counts(make_model(model), params, s, steps_per_period))
     )
 
 
@@ -164,7 +164,7 @@ def resolve_steps(
     """
     if steps_per_rev is not None:
         return check_int("steps_per_rev", steps_per_rev, minimum=1)
-    n = int(np.max(fixed_steps_array(model, params, s, steps_per_period)))
+    n = int(np.max(fixed_step_counts(model, params, s, steps_per_period)))
     if multiple_of:
         n = multiple_of * -(-n // multiple_of)
     return n
