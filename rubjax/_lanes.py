@@ -35,8 +35,11 @@ The loop is entered through one door, `rubjax._methods.run_method`: a method
 counts, and `rubjax._schedule.devices_and_lanes` chooses the devices and
 lanes of every batched run. A point's arithmetic
 does not depend on the lane or device it runs on, so results do not depend on
-the lane count, the chunking or the device count (with at least two lanes per
-device: XLA compiles a lone lane differently).
+the lane count or the chunking (with at least two lanes per device: XLA
+compiles a lone lane differently), nor on the device count for the default
+methods (`FixedStep`, `AdaptiveStep`, settling); steps cut at the contact
+switch, ode45's MATLAB rules and the Lyapunov tangents move in the last bits
+between one device and two (`tests/test_lane_contract.py`, `DEVICE_DEPENDENT`).
 """
 
 from __future__ import annotations
