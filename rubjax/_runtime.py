@@ -2,21 +2,26 @@
 
 The library itself changes nothing global beyond float64 (see the README);
 these are called by the `rubjax` command, by Dask workers, and by users who
-want the same behaviour in a notebook. `release_programs` is the exception the
-analyses call themselves: it drops compiled programs of rubjax's own that a
-call will not run again, and hands the freed memory back to the system.
+want the same behaviour in a notebook. `release_programs` is called by the
+analyses themselves, and does something only where `release_programs_after_use`
+turned it on (the command line does): it drops compiled programs of rubjax's
+own that a call will not run again, and hands the freed memory back to the
+system.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = [
     "default_cache_dir",
     "release_programs",
+    "release_programs_after_use",
     "trim_heap",
     "use_all_cores",
     "use_compilation_cache",
@@ -73,8 +78,31 @@ def use_compilation_cache(folder: str | None = None) -> str:
     return folder
 
 
+#: whether `release_programs` drops programs: off in the library, where a
+#: notebook or a test session calls `continuation` or `basins` again and again
+#: and should reuse what it compiled; on in the `rubjax` command, which runs
+#: each program once and should hold one at a time
+_RELEASE = {"on": False}
+
+
+@contextlib.contextmanager
+def release_programs_after_use() -> Iterator[None]:
+    """Within the block, the analyses drop their compiled shooting programs
+    once run (`release_programs`): bounded memory for a one-shot command (the
+    `rubjax` command runs inside one), at the price of loading a program
+    again (from the persistent compilation cache) when a later call needs it.
+    """
+    before = _RELEASE["on"]
+    _RELEASE["on"] = True
+    try:
+        yield
+    finally:
+        _RELEASE["on"] = before
+
+
 def release_programs(*functions) -> None:
-    """Drop the compiled programs of `functions` and return the freed memory.
+    """Drop the compiled programs of `functions` and return the freed memory,
+    where `release_programs_after_use` turned it on; nothing otherwise.
 
     On XLA:CPU one compiled program of the shooting family (a Newton solve or
     a Jacobian through the switched map) holds 100-300 MB, and loading or
@@ -89,6 +117,8 @@ def release_programs(*functions) -> None:
         functions: `jax.jit` or `equinox.filter_jit` wrapped functions (others
             are ignored).
     """
+    if not _RELEASE["on"]:
+        return
     for f in functions:
         # equinox's filter_jit keeps its jax.jit function as `_cached`
         clear = getattr(getattr(f, "_cached", f), "clear_cache", None)

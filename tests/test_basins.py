@@ -17,6 +17,7 @@ import rubjax as rj
 from rubjax._attractors.basins import BasinResult, basins
 from rubjax._attractors.lane_newton import shoot_lanes
 from rubjax._attractors.plot import basins as plot_basins
+from rubjax._runtime import release_programs_after_use
 
 #: basin maps with Floquet multipliers: tens of seconds
 pytestmark = pytest.mark.slow
@@ -26,7 +27,11 @@ P = rj.Params()
 
 @pytest.fixture(scope="module")
 def grid5():
-    return basins(P, 2.5, x0=(-1e-5, 1e-5), y0=(-1e-5, 1e-5), grid=5, model="lateral")
+    # as the command line runs it: programs released once run
+    with release_programs_after_use():
+        return basins(
+            P, 2.5, x0=(-1e-5, 1e-5), y0=(-1e-5, 1e-5), grid=5, model="lateral"
+        )
 
 
 @pytest.fixture(scope="module")

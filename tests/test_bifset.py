@@ -22,6 +22,7 @@ import rubjax as rj
 from rubjax._attractors import bifset as bs
 from rubjax._attractors.convergence import refined_monodromy
 from rubjax._attractors.shooting import map_and_jacobian
+from rubjax._runtime import release_programs_after_use
 from rubjax.cli import main
 from tests.test_grazing import P2_GUESS
 
@@ -31,6 +32,12 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def chart():
+    # as the command line runs it: programs released once run
+    with release_programs_after_use():
+        return _chart()
+
+
+def _chart():
     return rj.bifset(
         rj.Params(),
         ("s", "mu"),

@@ -167,7 +167,11 @@ def _run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `rubjax` console script; returns the exit status."""
     # Before JAX starts: every core a JAX device, so sweeps shard over them.
-    from .._runtime import use_all_cores, use_compilation_cache
+    from .._runtime import (
+        release_programs_after_use,
+        use_all_cores,
+        use_compilation_cache,
+    )
 
     use_all_cores()
     use_compilation_cache()
@@ -180,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
 
     with contextlib.suppress(ValueError):  # not in the main thread: leave it
         signal.signal(signal.SIGTERM, _terminate)
-    with _cache_write_failures() as held:
+    # One command runs each shooting program once: it holds one at a time.
+    with _cache_write_failures() as held, release_programs_after_use():
         code = _run(args)
     if code == 0:  # otherwise the command's own line covers the same cause
         _report_cache_failures(held)
