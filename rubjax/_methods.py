@@ -60,6 +60,7 @@ __all__ = [
     "DENSE_POINTS_PER_REV",
     "LANE_RECORDERS",
     "AbstractMethod",
+    "AbstractPolicyStepMethod",
     "AbstractStepControlMethod",
     "AdaptiveStep",
     "FixedStep",
@@ -412,7 +413,20 @@ class AbstractStepControlMethod(AbstractMethod):
         return _lane_point_run(self, model, c, y0, n_rev, n_keep, dense)
 
 
-class FixedStep(AbstractMethod):
+class AbstractPolicyStepMethod(AbstractMethod):
+    """A method that takes the fixed-step policy's steps per revolution
+    (abstract; `FixedStep`, and the tangents' `TangentStep`): its cost is
+    the steps it takes."""
+
+    def steps_per_rev(self, model, coeffs):
+        return policy_steps(model, coeffs, self.steps_per_period)
+
+    def estimate_cost(self, model, coeffs, n_steps, n_rev):
+        del model, coeffs
+        return np.asarray(n_rev) * np.asarray(n_steps)
+
+
+class FixedStep(AbstractPolicyStepMethod):
     """A diffrax solver with a fixed whole number of steps per revolution.
 
     The step count per revolution is `ceil(steps_per_period * T / T_fast)`,
@@ -482,13 +496,6 @@ class FixedStep(AbstractMethod):
         return LaneParts(
             model, self.stepper(), ConstantSteps(), settle=make_settle(self.settle)
         )
-
-    def steps_per_rev(self, model, coeffs):
-        return policy_steps(model, coeffs, self.steps_per_period)
-
-    def estimate_cost(self, model, coeffs, n_steps, n_rev):
-        del model, coeffs
-        return np.asarray(n_rev) * np.asarray(n_steps)
 
     def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
         stepper = self.stepper()

@@ -53,10 +53,10 @@ import numpy as np
 
 from .._checks import check_choice, check_int, check_real
 from .._controller.constant import ConstantSteps
-from .._methods import AbstractMethod, LaneParts, run_method
+from .._methods import AbstractPolicyStepMethod, LaneParts, run_method
 from .._recorder.lyapunov import ESTIMATORS, Lyapunov
 from .._recorder.samples import Samples
-from .._step_policy import DEFAULT_STEPS_PER_PERIOD, fixed_step_counts, policy_steps
+from .._step_policy import DEFAULT_STEPS_PER_PERIOD, fixed_step_counts
 from .._stepper.rk4 import RK4
 from .._stepper.solver import SolverStepper
 from .._stepper.switching import Switching
@@ -75,7 +75,7 @@ __all__ = [
 DEFAULT_LANES = 32
 
 
-class TangentStep(AbstractMethod):
+class TangentStep(AbstractPolicyStepMethod):
     """Fixed steps with tangent vectors: the method of `lyapunov_points`.
 
     The fixed-step map of `FixedStep(solver)`, its steps cut at the contact
@@ -127,13 +127,6 @@ class TangentStep(AbstractMethod):
 
     def check_budget(self, s, n_steps, n_rev, *, explicit=False):
         del s, n_steps, n_rev, explicit  # the caller's step counts are taken
-
-    def steps_per_rev(self, model, coeffs):
-        return policy_steps(model, coeffs, self.steps_per_period)
-
-    def estimate_cost(self, model, coeffs, n_steps, n_rev):
-        del model, coeffs
-        return np.asarray(n_rev) * np.asarray(n_steps)
 
     def run_point(self, model, c, y0, *, n_rev, n_keep, n_steps, dense):
         raise TypeError(
