@@ -626,3 +626,54 @@ def test_identify_data_that_is_not_npz(cli, tmp_path, no_compute):
     argv = ["identify", "--data", "m.npz", "--set", "mu=0.3", "--init-mu", "0.2"]
     code, _, err = cli(argv)
     _one_error_line(code, err, "--set mu=... or --init-mu, not both")
+
+
+def test_negative_numbers_after_a_space_are_values():
+    """`--x0 -1e-5,1e-5` (as the README writes it) is a value, not an option."""
+    parser = build_parser()
+    for argv in (
+        [
+            "basins",
+            "--s",
+            "2.5",
+            "--x0",
+            "-1e-5,1e-5",
+            "--y0",
+            "-2e-5,1e-5",
+            "--out",
+            "b",
+        ],
+        ["basins", "--s", "2.5", "--x0=-1e-5,1e-5", "--y0=-2e-5,1e-5", "--out", "b"],
+    ):
+        args = parser.parse_args(argv)
+        assert args.x0 == (-1e-5, 1e-5) and args.y0 == (-2e-5, 1e-5)
+
+
+def test_an_unknown_option_is_suggested_from_its_own_subcommand(cli):
+    """The suggestion comes from the subcommand typed: an option that only
+    another subcommand has is reported as unknown, not 'did you mean' itself."""
+    code, _, err = cli(["simulate", "--s", "1", "--out", "a.npz", "--n-kep", "2"])
+    assert "did you mean '--n-keep'" in _one_error_line(code, err)
+    code, _, err = cli(["figure3", "--out", "d", "--x0", "1e-5,1e-5"])
+    line = _one_error_line(code, err, "unrecognized arguments: --x0")
+    assert "did you mean '--x0'" not in line
+
+
+def test_warnings_are_one_line_without_source(cli, monkeypatch):
+    """A warning raised while a command runs is shown as one `rubjax: warning:`
+    line: no file path of the installed package and no source line."""
+    import warnings
+
+    import rubjax.figures
+
+    def run(out, **kw):
+        warnings.warn(
+            "the step did not\nconverge at 3 points", UserWarning, stacklevel=1
+        )
+        r = types.SimpleNamespace(status=np.zeros(2, dtype=np.int32))
+        return {"lateral": r, "torsional": r}
+
+    monkeypatch.setattr(rubjax.figures, "figure3", run)
+    code, _, err = cli(["figure3", "--reduced", "--quiet", "--out", "d"])
+    assert code == 0
+    assert err == ["rubjax: warning: the step did not converge at 3 points"]

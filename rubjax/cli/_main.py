@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import difflib
 import os
+import re
 import signal
 import sys
 import warnings
@@ -60,38 +61,61 @@ def build_parser() -> argparse.ArgumentParser:
         module.register(sub)
 
     def _error(message):  # one line, status 2, instead of argparse's usage dump
-        print(f"rubjax: error: {_suggest_option(parser, message)}", file=sys.stderr)
+        print(f"rubjax: error: {message}", file=sys.stderr)
         raise SystemExit(2)
 
     parser.error = _error
-    for sp in _subparsers(parser):
+    for sp in (parser, *_subparsers(parser)):
         sp.error = _error
+        # argparse takes `-1e-5,1e-5` (after a space) for an option, as it
+        # only knows `-1` and `-1.5` as numbers; no rubjax option starts with
+        # a digit, so anything that does is a value.
+        sp._negative_number_matcher = _NEGATIVE_NUMBER
     return parser
 
 
+#: a value that begins like a negative number: `-1`, `-1e-5,1e-5`, `-.5:0.5`
+_NEGATIVE_NUMBER = re.compile(r"^-\.?\d")
+
+
 def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
-    out = []
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            out.extend(action.choices.values())
-    return out
+    return [sp for _, sp in _subcommands(parser)]
 
 
 def _suggest_option(parser: argparse.ArgumentParser, message: str) -> str:
-    """Add a 'did you mean' to argparse's unrecognized-option message."""
+    """Add a 'did you mean' to argparse's unrecognized-option message.
+
+    The options suggested are those of `parser` alone (the subcommand's own,
+    when it is a subcommand's parser): an option that another subcommand has
+    is no help to this one.
+    """
     prefix = "unrecognized arguments: "
     if not message.startswith(prefix):
         return message
-    known = {o for a in parser._actions for o in a.option_strings}
-    for sp in _subparsers(parser):
-        known |= {o for a in sp._actions for o in a.option_strings}
+    known = sorted({o for a in parser._actions for o in a.option_strings})
     for word in message[len(prefix) :].split():
-        close = difflib.get_close_matches(
-            word.split("=")[0], sorted(known), n=1, cutoff=0.6
-        )
-        if word.startswith("-") and close:
+        flag = word.split("=")[0]
+        close = difflib.get_close_matches(flag, known, n=1, cutoff=0.6)
+        if word.startswith("-") and close and close[0] != flag:
             return f"{message}; did you mean {close[0]!r}?"
     return message
+
+
+def _parse(parser: argparse.ArgumentParser, argv: list[str] | None):
+    """Parse `argv`; an unknown option is reported against its subcommand."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        sub = dict(_subcommands(parser)).get(args.command, parser)
+        message = f"unrecognized arguments: {' '.join(extra)}"
+        print(f"rubjax: error: {_suggest_option(sub, message)}", file=sys.stderr)
+        raise SystemExit(2)
+    return args
+
+
+def _subcommands(parser: argparse.ArgumentParser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.items()
 
 
 def _one_line(err: BaseException) -> str:
@@ -104,28 +128,34 @@ _CACHE_WRITE_FAILED = "Error writing persistent compilation cache entry"
 
 
 @contextlib.contextmanager
-def _cache_write_failures() -> Iterator[list[str]]:
-    """Hold back JAX's warnings that its compilation cache could not be written.
+def _warnings_as_lines() -> Iterator[list[str]]:
+    """Show each warning as one `rubjax: warning:` line, without its source.
 
-    What stops JAX writing its cache (a full disk, a file-size limit) mostly
-    stops the command's own writes too, and their one-line error says what
-    matters; JAX would print two lines per compiled program around it. The
-    held messages are yielded (as a list that fills up) for the caller to
-    summarise or drop. Other warnings are shown as usual.
+    A warning printed the Python way names the installed file and repeats a
+    source line, which says nothing to a person at a command line; the
+    message alone is what they can act on. (In Python the warnings keep
+    their classes and are shown as Python shows them.)
+
+    JAX's warnings that it could not write an entry of its persistent
+    compilation cache are held back instead: what stops JAX writing its cache
+    (a full disk, a file-size limit) mostly stops the command's own writes
+    too, and their one-line error says what matters, where JAX would print
+    one warning per compiled program. The held messages are yielded (as a
+    list that fills up) for the caller to summarise or drop.
     """
     held: list[str] = []
-    show = warnings.showwarning
 
-    def hold(message, category, filename, lineno, file=None, line=None):
-        if str(message).startswith(_CACHE_WRITE_FAILED):
-            held.append(str(message))
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = _one_line(message)
+        if text.startswith(_CACHE_WRITE_FAILED):
+            held.append(text)
         else:
-            show(message, category, filename, lineno, file, line)
+            print(f"rubjax: warning: {text}", file=file or sys.stderr)
 
     with warnings.catch_warnings():
         # "always": a failing write is counted each time, not once per place.
         warnings.filterwarnings("always", message=_CACHE_WRITE_FAILED)
-        warnings.showwarning = hold
+        warnings.showwarning = show
         yield held
 
 
@@ -175,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
 
     use_all_cores()
     use_compilation_cache()
-    args = build_parser().parse_args(argv)
+    args = _parse(build_parser(), argv)
 
     # SIGTERM (a batch system's kill) unwinds like Ctrl-C: temporary files are
     # removed and finished checkpoint chunks stay.
@@ -185,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     with contextlib.suppress(ValueError):  # not in the main thread: leave it
         signal.signal(signal.SIGTERM, _terminate)
     # One command runs each shooting program once: it holds one at a time.
-    with _cache_write_failures() as held, release_programs_after_use():
+    with _warnings_as_lines() as held, release_programs_after_use():
         code = _run(args)
     if code == 0:  # otherwise the command's own line covers the same cause
         _report_cache_failures(held)
