@@ -74,3 +74,20 @@ def jeffcott():
         return np.array([Z.real, Z.imag, V.real, V.imag]), abs(Z)
 
     return _steady
+
+
+#: test files that share one session's work and so must run in one process
+#: when the suite is spread over processes (pytest-xdist): the site is
+#: rendered from the notebooks the notebook tests executed
+_SHARED_SESSION = {"test_notebooks.py": "notebooks", "test_site.py": "notebooks"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Group the tests by file for `--dist loadgroup`.
+
+    A file's module-scoped fixtures (a continuation, a class map) cost tens
+    of seconds; a file kept in one worker computes them once.
+    """
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(_SHARED_SESSION.get(name, name)))
