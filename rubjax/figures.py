@@ -27,7 +27,7 @@ from ._results import SweepResult
 from ._solve import Solution, simulate
 from ._sweep import Progress, sweep
 from ._vector_field import make_model
-from .plot import bifurcation, orbit
+from .plot import _params_note, bifurcation, orbit, orbit_legend_handles
 
 __all__ = ["ORBIT_SPEEDS", "figure3", "figure3_speeds", "figure4", "figure4_rts"]
 
@@ -113,7 +113,7 @@ def figure3(
         _figure3_panels(lat, tor, params, lyapunov), out / "figure3_classes.png"
     )
     _missing_orbits(orbits, params, n_rev, n_keep, method, progress)
-    _io.save_figure(_orbits_figure(orbits), out / "orbits.png")
+    _io.save_figure(_orbits_figure(orbits, params, n_rev, n_keep), out / "orbits.png")
     return {"lateral": lat, "torsional": tor, "orbits": orbits}
 
 
@@ -196,7 +196,18 @@ def _figure3_panels(lat: SweepResult, tor: SweepResult, params, lyapunov=None):
             hz_per_s=float(params.Omega_s1) / (2 * np.pi),
         )
     axes[0].set_xlabel("")
+    fig.suptitle(_samples_title(tor, params))
     return fig
+
+
+def _samples_title(r: SweepResult, params, swept: tuple[str, ...] = ()) -> str:
+    """What a diagram shows, and at which parameters: "Poincaré samples of y
+    over the last 125 of 500 revolutions from rest (Table 1)"."""
+    prot = r.meta["protocol"]
+    return (
+        f"Poincaré samples of $y$, last {prot['n_keep']} of {prot['n_rev']}"
+        f" revolutions from rest ({_params_note(params, swept)})"
+    )
 
 
 #: what the classes figure's classes come from, with Lyapunov exponents or without
@@ -206,9 +217,13 @@ _CLASSES_FROM = {
 }
 
 
-def _orbits_figure(orbits) -> Figure:
-    """The orbits at `ORBIT_SPEEDS` (columns): lateral above, torsional below."""
-    fig = Figure(figsize=(12.0, 6.0), layout="constrained")
+def _orbits_figure(orbits, params, n_rev: int, n_keep: int) -> Figure:
+    """The orbits at `ORBIT_SPEEDS` (columns): lateral above, torsional below.
+
+    Each panel is equal-aspect (x and y both in µm) with the stator's surface
+    r = R0 drawn and the Poincaré samples marked; one legend serves all.
+    """
+    fig = Figure(figsize=(12.0, 6.6), layout="constrained")
     axes = fig.subplots(2, len(ORBIT_SPEEDS))
     for j, sv in enumerate(ORBIT_SPEEDS):
         for i, name in enumerate(_MODELS):
@@ -217,8 +232,21 @@ def _orbits_figure(orbits) -> Figure:
                 sol.orbit[:, 0],
                 sol.orbit[:, 1],
                 ax=axes[i, j],
-                title=f"{'(a)' if i == 0 else '(b)'} {name}, s = {sv}",
+                title=f"{_PANELS[i]}, s = {sv}",
+                params=params,
+                samples=(sol.x, sol.y),
+                legend=False,
             )
+    fig.legend(
+        *orbit_legend_handles(axes[0, 0]),
+        loc="outside lower center",
+        ncols=3,
+        fontsize="small",
+    )
+    fig.suptitle(
+        f"Orbits over the last {n_keep} of {n_rev} revolutions from rest"
+        f" ({_params_note(params)})"
+    )
     return fig
 
 
@@ -335,7 +363,8 @@ def figure4(
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.subplots()
     bifurcation(
-        rts, r.y, r.status, ax=ax, xlabel="rts", title=f"torsional model, s = {s}"
+        rts, r.y, r.status, ax=ax, xlabel="rts", title=f"torsional model, s = {s:g}"
     )
+    fig.suptitle(_samples_title(r, params, swept=("rts",)))
     _io.save_figure(fig, out / "figure4.png")
     return r

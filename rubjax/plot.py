@@ -26,6 +26,7 @@ __all__ = [
     "branches",
     "lyapunov",
     "orbit",
+    "orbit_legend_handles",
     "runup",
     "waterfall",
 ]
@@ -33,7 +34,8 @@ __all__ = [
 #: Matplotlib colours of the non-periodic classes of `rubjax.classify`, by class
 #: name ("quasi-periodic", "chaotic", "unresolved"), used when a plot is given
 #: `classes=`; periodic points ("period-k") are coloured by their period k
-#: from a fixed cycle of eight colours instead.
+#: from a fixed cycle of twelve colours instead (`rubjax.classify` looks for
+#: periods up to 12 by default, so no two of its classes share a colour).
 CLASS_COLORS = {
     "quasi-periodic": "tab:green",
     "chaotic": "tab:red",
@@ -48,6 +50,11 @@ _PERIOD_COLORS = (
     "tab:pink",
     "tab:olive",
     "tab:cyan",
+    # periods 9-12: the light partners (tab20) of blue, orange, purple, brown
+    "#aec7e8",
+    "#ffbb78",
+    "#c5b0d5",
+    "#c49c94",
 )
 
 
@@ -183,25 +190,141 @@ def bifurcation(
     return ax
 
 
-def orbit(x, y, *, ax=None, title=None, color="k", lw=0.5):
-    """An orbit: y against x over the kept revolutions.
+def orbit(
+    x,
+    y,
+    *,
+    ax=None,
+    title=None,
+    color="k",
+    lw=0.5,
+    params=None,
+    samples=None,
+    legend=True,
+):
+    """An orbit: y against x over the kept revolutions, on equal axes.
+
+    x and y share their unit (µm), so the axes are equal-aspect (a circle is
+    drawn as a circle); the limits are the orbit's, widened along one axis to
+    fill the axes.
 
     Args:
         x, y: displacements along the orbit, metres, (n,) each (drawn in µm).
         ax: axes to draw in; None (default) opens a new pyplot figure.
         title, color, lw: title (default None: none), line colour (default
             "k") and line width in points (default 0.5).
+        params: the run's `Params`: draws the stator's surface, the clearance
+            circle r = R0 about the stator centre (0, delta) (the contact law's
+            r; R0 and delta in m, drawn in µm), with the stator beyond it
+            shaded grey. Only the part of the circle inside the orbit's limits
+            shows: with Table 1's delta = R0 = 1 mm it passes through the
+            rest position (0, 0), nearly flat at the scale of an orbit. None
+            (default): not drawn.
+        samples: optional Poincaré samples `(x, y)`, metres, (n_keep,) each
+            (e.g. `Solution.x, Solution.y`), drawn as red dots. None (default)
+            for none.
+        legend: add a legend of the lines and markers drawn (default True;
+            a figure of several orbits passes False and draws one legend for
+            all, from `orbit_legend_handles`).
 
     Returns:
         The matplotlib `Axes` drawn in.
     """
     ax = _axes(ax)
-    ax.plot(1e6 * np.asarray(x), 1e6 * np.asarray(y), "-", color=color, lw=lw)
+    ax.plot(
+        1e6 * np.asarray(x), 1e6 * np.asarray(y), "-", color=color, lw=lw, label="orbit"
+    )
+    if samples is not None:
+        sx, sy = (1e6 * np.asarray(v, dtype=float) for v in samples)
+        ax.plot(sx, sy, ".", color="tab:red", ms=5, label=_SAMPLES_LABEL)
+    # Equal aspect by moving the data limits, not by shrinking the axes box, so
+    # panels of one figure keep their size whatever their orbit's shape.
+    ax.set_aspect("equal", adjustable="datalim")
+    if params is not None:
+        _draw_stator(ax, float(params.R0), float(params.delta))
     ax.set_xlabel(LABELS["x"])
     ax.set_ylabel(LABELS["y"])
+    if legend:
+        ax.legend(
+            *orbit_legend_handles(ax), loc="best", fontsize="small", framealpha=0.8
+        )
     if title:
         ax.set_title(title)
     return ax
+
+
+def _params_note(params, swept: tuple[str, ...] = ()) -> str:
+    """The parameters in words, for a title's "at which parameters": "Table 1",
+    or "Table 1 but NAME = VALUE UNIT, ..." for the fields of `params` (a
+    `Params`) that differ from it, the `swept` ones left out."""
+    from ._params import PARAM_RANGES, Params
+
+    table1 = Params()
+    changed = []
+    for name in Params.NUMERIC:
+        if name in swept:
+            continue
+        value, default = getattr(params, name), getattr(table1, name)
+        if value is None or (default is not None and np.array_equal(value, default)):
+            continue
+        unit = PARAM_RANGES[name][4]
+        changed.append(
+            f"{name} = {float(value):g}" + ("" if unit == "-" else f" {unit}")
+        )
+    if params.kt_length != table1.kt_length:
+        changed.append(f"Kt from the {params.kt_length} length")
+    return "Table 1" + (" but " + ", ".join(changed) if changed else "")
+
+
+#: legend label of the Poincaré samples drawn over an orbit
+_SAMPLES_LABEL = "Poincaré samples, t = mT"
+#: colours of the stator (beyond r = R0) and of its surface, in an orbit plot
+_STATOR_FILL, _STATOR_EDGE = "0.88", "0.35"
+
+
+def _draw_stator(ax, R0: float, delta: float) -> None:
+    """The clearance circle r = R0 about (0, delta) (m; drawn in µm), its inside
+    white over a grey axes background (the stator).
+
+    Added with `add_artist`, not `add_patch`: a circle of 1000 µm must not
+    enter the data limits, which stay the orbit's."""
+    from matplotlib.patches import Circle
+
+    ax.set_facecolor(_STATOR_FILL)
+    ax.add_artist(
+        Circle(
+            (0.0, 1e6 * delta),
+            1e6 * R0,
+            facecolor="white",
+            edgecolor=_STATOR_EDGE,
+            lw=0.9,
+            zorder=0,
+            label=_stator_label(R0, delta),
+        )
+    )
+
+
+def _stator_label(R0: float, delta: float) -> str:
+    """The legend label of the clearance circle, R0 and delta in µm."""
+    return (
+        f"stator, outside the clearance circle of radius $R_0$ = {1e6 * R0:g} µm"
+        f" about (0, $\\delta$ = {1e6 * delta:g} µm)"
+    )
+
+
+def orbit_legend_handles(ax):
+    """(handles, labels) of what `orbit` drew in `ax`, one each: the orbit line,
+    the samples, and a grey box standing for the stator (the clearance
+    circle's own handle would be a white one)."""
+    from matplotlib.patches import Circle, Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    keep = {}
+    for h, lab in zip(handles, labels, strict=True):
+        if isinstance(h, Circle):
+            h = Patch(facecolor=_STATOR_FILL, edgecolor=_STATOR_EDGE, lw=0.9)
+        keep.setdefault(lab, h)
+    return list(keep.values()), list(keep)
 
 
 def _class_groups(classes, good):
@@ -336,6 +459,9 @@ def waterfall(
     )
     ax.figure.colorbar(mesh, ax=ax, label=f"amplitude of ${component}$ (µm)")
     rot = np.asarray(result.rotation_hz, dtype=float)
+    # Labels on the map itself (a Campbell diagram's custom), each on a dark
+    # box so that it reads over bright and dark cells alike.
+    box = {"boxstyle": "round,pad=0.15", "fc": "k", "alpha": 0.55, "lw": 0}
     for k in orders:
         lab = f"{k:g}x" if k >= 1 else f"1/{round(1 / k)}x"
         ax.plot(s, k * rot, "--", color="w", lw=0.6, alpha=0.8)
@@ -349,22 +475,27 @@ def waterfall(
                 fontsize="x-small",
                 ha="right",
                 va="bottom",
+                bbox=box,
             )
     if naturals:
         nat = result.natural_hz
-        for key, ls in (("in_contact", "-"), ("out_of_contact", ":")):
+        names = {
+            "in_contact": ("-", r"$\Omega_2/2\pi$ (in contact)"),
+            "out_of_contact": (":", r"$\sqrt{K_1/M}/2\pi$ (out of contact)"),
+        }
+        for key, (ls, text) in names.items():
             if key in nat:
-                ax.axhline(nat[key], color="tab:red", ls=ls, lw=0.8)
+                ax.axhline(nat[key], color="tab:red", ls=ls, lw=0.9)
+                # at the middle speed: the orders' labels sit at the ends
                 ax.annotate(
-                    (
-                        "$\\Omega_2/2\\pi$"
-                        if key == "in_contact"
-                        else "$\\sqrt{K_1/M}/2\\pi$"
-                    ),
-                    (s[0], nat[key]),
-                    color="tab:red",
+                    text,
+                    (0.5, nat[key]),
+                    xycoords=("axes fraction", "data"),
+                    color="#ff9896",
                     fontsize="x-small",
+                    ha="center",
                     va="bottom",
+                    bbox=box,
                 )
     ax.set_ylim(f[0], f[-1])
     ax.set_xlabel(LABELS["s"])
@@ -382,9 +513,11 @@ def runup(results, *, component="y", axes=None, labels=None, title=None):
             and a coast-down), drawn in turn.
         component: "x" or "y" (default "y"); amplitudes in m, drawn in µm.
         axes: (amplitude axes, phase axes), or one axes (amplitude only), or
-            None (default) for a new 7 x 5.5 in `Figure` with both.
+            None (default) for a new 8.5 x 5.5 in `Figure` with both.
         labels: legend label per result; None (default) gives
-            "run-up"/"coast-down" and the rate in Hz/s.
+            "run-up"/"coast-down" and the rate in Hz/s. Two legends, right of
+            the amplitude axes, give the colour of each result and what the
+            band, the line and the dots stand for.
         title: title of the amplitude axes; None (default) for none.
 
     Returns:
@@ -395,42 +528,41 @@ def runup(results, *, component="y", axes=None, labels=None, title=None):
     if axes is None:
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(7.0, 5.5), layout="constrained")
+        fig = Figure(figsize=(8.5, 5.5), layout="constrained")
         axes = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     if not isinstance(axes, list | tuple | np.ndarray):
         axes = (axes, None)
     ax_a, ax_p = axes[0], axes[1]
     colors = ("tab:blue", "tab:red", "tab:green", "tab:purple")
+    legs = []
     for i, r in enumerate(results):
         col = colors[i % len(colors)]
         kind = "run-up" if r.rate_hz_per_s > 0 else "coast-down"
         lab = labels[i] if labels else f"{kind}, {abs(r.rate_hz_per_s):g} Hz/s"
+        legs.append((col, lab))
         lo = getattr(r, f"{component}_min") * 1e6
         hi = getattr(r, f"{component}_max") * 1e6
         ax_a.fill_between(r.speeds_s, lo, hi, color=col, alpha=0.2, lw=0)
+        # One short dash per revolution, not a joined line: where the response
+        # is not 1-periodic the 1x amplitude alternates from one revolution to
+        # the next, and a line between them would fill the band solid.
         ax_a.plot(
             r.speeds_s,
             getattr(r, f"amp_1x_{component}") * 1e6,
-            "-",
+            "_",
             color=col,
-            lw=1.0,
-            label=f"{lab}: 1x amplitude (band: envelope)",
+            ms=3.0,
+            mew=0.8,
         )
-        ax_a.plot(
-            r.speeds_s,
-            getattr(r, component) * 1e6,
-            ".",
-            color=col,
-            ms=1.5,
-        )
+        ax_a.plot(r.speeds_s, getattr(r, component) * 1e6, ".", color=col, ms=1.5)
         if ax_p is not None:
             ax_p.plot(
                 r.speeds_s, getattr(r, f"phase_1x_{component}"), ".", color=col, ms=1.5
             )
+    _runup_legends(ax_a, legs)
     ax_a.set_ylabel(f"${component}$ (µm)")
-    ax_a.legend(loc="best", fontsize="x-small")
     if ax_p is not None:
-        ax_p.set_ylabel("1x phase (deg)")
+        ax_p.set_ylabel(f"1x phase of ${component}$ (deg)")
         ax_p.set_ylim(-180, 180)
         ax_p.set_xlabel(LABELS["s"])
     else:
@@ -438,6 +570,42 @@ def runup(results, *, component="y", axes=None, labels=None, title=None):
     if title:
         ax_a.set_title(title)
     return ax_a
+
+
+def _runup_legends(ax, legs) -> None:
+    """Two legends right of `ax`: the colour of each ramp (`legs`: (colour,
+    label) pairs) and, below it, what each style stands for (band, line,
+    dots), drawn in grey; outside the axes, where they hide no data."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    outside = {"fontsize": "x-small", "borderaxespad": 0.0, "loc": "upper left"}
+    ramps = ax.legend(
+        [Line2D([], [], color=c, lw=2.0) for c, _ in legs],
+        [lab for _, lab in legs],
+        bbox_to_anchor=(1.02, 1.0),
+        title="ramp",
+        title_fontsize="x-small",
+        **outside,
+    )
+    ax.add_artist(ramps)  # the next legend would replace it
+    grey = "0.35"
+    ax.legend(
+        [
+            Patch(facecolor=grey, alpha=0.2, lw=0),
+            Line2D([], [], color=grey, ls="none", marker="_", ms=6, mew=1.0),
+            Line2D([], [], color=grey, ls="none", marker=".", ms=4),
+        ],
+        [
+            "envelope: min to max\nover each revolution",
+            "1x amplitude of\neach revolution",
+            "sample at the start\nof each revolution",
+        ],
+        bbox_to_anchor=(1.02, 0.55),
+        title="drawn",
+        title_fontsize="x-small",
+        **outside,
+    )
 
 
 # Attractor plots live in their own module; they are part of this namespace.

@@ -257,17 +257,22 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
     """The basin map: each start coloured by the attractor it reaches.
 
     Args:
-        result: a `BasinResult` (starts x0, y0 in m, drawn in µm).
-        ax: the axes to draw in; None (default) makes a new 5.6 x 4.6 in
+        result: a `BasinResult` (starts x0, y0 in m, drawn in µm, on equal
+            axes: both are displacements).
+        ax: the axes to draw in; None (default) makes a new 7.6 x 4.6 in
             `Figure`.
         title: axes title; None (default) gives "basins at s = ...".
         cmap: name of a matplotlib colormap; attractor i gets its colour i
             (modulo its size). Default "tab10".
         points: also mark each periodic attractor's Poincaré points (x, y)
-            that fall inside the grid, as black crosses (default True).
+            that fall inside the grid, as circles filled with its colour
+            (default True).
 
-    The legend gives each attractor's class, basin fraction and stability;
-    failed runs (label -1) are left blank (drawn as NaN).
+    The legend, right of the map, gives each attractor's class, basin
+    fraction and stability, its Poincaré points' marker, the failed starts
+    (label -1, left blank) if any, and the stator's surface r = R0 (the
+    clearance circle about (0, delta), from the result's parameters) where
+    it crosses the grid: starts beyond it begin in contact.
 
     Returns:
         The matplotlib `Axes` drawn in.
@@ -275,14 +280,15 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    ax = _new_axes(ax, size=(5.6, 4.6))
+    ax = _new_axes(ax, size=(7.6, 4.6))
     import matplotlib as mpl
 
     base = mpl.colormaps[cmap]
     n = max(result.n_attractors, 1)
     colours = [base(i % base.N) for i in range(n)]
     lab = np.asarray(result.labels, dtype=float)
-    lab = np.where(lab < 0, np.nan, lab)
+    failed = lab < 0
+    lab = np.where(failed, np.nan, lab)
     x, y = result.x0 * _UM, result.y0 * _UM
     dx = (x[1] - x[0]) / 2 if x.size > 1 else 0.5
     dy = (y[1] - y[0]) / 2 if y.size > 1 else 0.5
@@ -295,7 +301,7 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
         vmin=-0.5,
         vmax=n - 0.5,
         interpolation="nearest",
-        aspect="auto",
+        aspect="equal",  # x0 and y0 share their unit
     )
     handles = []
     for row in result.table():
@@ -304,19 +310,71 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
         handles.append(
             Patch(
                 color=colours[i],
-                label=f"{row['class']}: {100 * row['fraction']:.0f} %{stab}",
+                label=f"{row['class']}: {100 * row['fraction']:.0f} % of starts{stab}",
             )
         )
-        if points and row["period"]:
-            p = np.asarray(row["points_xy_m"]) * _UM
-            ax.plot(p[:, 0], p[:, 1], "x", color="k", ms=5)
+    if np.any(failed):
+        handles.append(
+            Patch(facecolor="white", edgecolor="0.5", label="failed run (blank)")
+        )
+    if points:
+        handles += _draw_basin_points(ax, result, colours)
+    handles += _draw_stator_surface(ax, result.meta.get("params"))
     ax.set_xlim(extent[0], extent[1])  # Poincaré points outside the grid are cut
     ax.set_ylim(extent[2], extent[3])
-    ax.legend(handles=handles, fontsize="small", loc="upper right", framealpha=0.8)
-    ax.set_xlabel(r"$x_0$ (µm)")
-    ax.set_ylabel(r"$y_0$ (µm)")
+    ax.legend(
+        handles=handles,
+        fontsize="small",
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
+    )
+    ax.set_xlabel(r"start $x_0$ (µm)")
+    ax.set_ylabel(r"start $y_0$ (µm)")
     ax.set_title(title if title is not None else f"basins at s = {result.s:g}")
     return ax
+
+
+def _draw_basin_points(ax, result, colours) -> list:
+    """Each periodic attractor's Poincaré points, circles filled with its colour
+    (black edges: they show on their own basin too); their legend handles."""
+    handles = []
+    for row in result.table():
+        if not row["period"]:
+            continue
+        p = np.asarray(row["points_xy_m"]) * _UM
+        (line,) = ax.plot(
+            p[:, 0],
+            p[:, 1],
+            "o",
+            ms=6,
+            mfc=colours[row["label"]],
+            mec="k",
+            mew=1.0,
+            label=f"{row['class']}: Poincaré points",
+        )
+        handles.append(line)
+    return handles
+
+
+def _draw_stator_surface(ax, params) -> list:
+    """The clearance circle r = R0 about the stator centre (0, delta), dashed,
+    from a result's `meta["params"]` (m; drawn in µm); its legend handle (none
+    without parameters). Added with `add_artist`: it stays out of the data
+    limits, so only its part inside the map shows."""
+    if not params or "R0" not in params or "delta" not in params:
+        return []
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    R0, delta = float(params["R0"]) * _UM, float(params["delta"]) * _UM
+    style = {"edgecolor": "k", "lw": 1.0, "ls": "--"}
+    ax.add_artist(Circle((0.0, delta), R0, facecolor="none", zorder=3, **style))
+    label = (
+        f"stator surface $r = R_0$\n(radius {R0:g} µm"
+        f" about (0, $\\delta$ = {delta:g} µm))"
+    )
+    return [Line2D([], [], color="k", lw=1.0, ls="--", label=label)]
 
 
 def _cell_edges(v) -> np.ndarray:
@@ -377,6 +435,8 @@ def draw_class_map(ax, cmap, *, legend: bool = True):
             loc="upper left",
             bbox_to_anchor=(1.01, 1.0),
             borderaxespad=0.0,
+            title="class of each grid point",
+            title_fontsize="small",
         )
     return mesh, leg
 
@@ -420,6 +480,9 @@ def bifset(result, *, ax=None, title=None):
             marker=".",
             ms=4,
             path_effects=halo,
+            # dotted curves (grazing) on top: a solid or dashed one drawn over
+            # a near-coincident dotted one would hide it
+            zorder=2.5 if ls == ":" else 2.0,
             label=f"{kind} (period {int(k)})",
         )
     for kind, p1, p2 in zip(
@@ -442,6 +505,8 @@ def bifset(result, *, ax=None, title=None):
             loc="lower left",
             bbox_to_anchor=(1.01, 0.0) if classes is not None else (0.0, 0.0),
             borderaxespad=0.0,
+            title="bifurcation curves",
+            title_fontsize="small",
         )
     if title:
         ax.set_title(title)

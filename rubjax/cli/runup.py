@@ -48,7 +48,8 @@ def _cmd_runup(args) -> int:
         if not write_or_fallback(r.save, out / name, "runup"):
             return 1
         results.append(r)
-    ax = plot.runup(results, component=args.component, title=f"{model.name} model")
+    title = f"{model.name} model ({plot._params_note(params)})"
+    ax = plot.runup(results, component=args.component, title=title)
     save_figure(ax.figure, out / FILES[1])
     back = " and back" if args.and_back else ""
     n_revs = sum(r.speeds_s.size for r in results)

@@ -41,7 +41,11 @@ def _compute(args, params, model):
 
 def _draw(args, res, params, model):
     """The cascade of the --component spectra."""
-    return plot.waterfall(res, component=args.component, title=f"{model.name} model")
+    title = (
+        f"{model.name} model ({plot._params_note(params)}): spectra of the last"
+        f" {args.n_keep} of {args.n_rev} revolutions from rest"
+    )
+    return plot.waterfall(res, component=args.component, title=title)
 
 
 def _summary(args, res, model) -> tuple[str, int]:
