@@ -8,7 +8,9 @@ spectra and attractor plots (`lyapunov`, `waterfall`, `runup`, `basins`,
 `branches`, `bifset`) make a new `matplotlib.figure.Figure` (never pyplot's global
 state). Grid points whose runs failed (a status other than `Status.OK`) are
 left out of the data and marked along the bottom axis with red crosses, so a
-gap in a diagram is never mistaken for a quiet speed.
+gap in a diagram is never mistaken for a quiet speed. Axes that share a unit
+(x against y in an orbit) are equal-aspect, and every marker and line style
+drawn has a legend entry or a label on the plot.
 """
 
 from __future__ import annotations

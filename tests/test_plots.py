@@ -79,9 +79,39 @@ def _circles(ax) -> list:
 
 
 def _draw(fig):
-    """Draw (applies the aspect, lays out the legends), as saving would."""
-    fig.draw_without_rendering()
+    """Draw on an Agg canvas (applies the aspect, lays out the legends), as
+    saving would, and check that no text or legend is clipped by the figure's
+    edge."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.legend import Legend
+
+    FigureCanvasAgg(fig).draw()
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    parts = [*fig.legends, *fig.texts]
+    for ax in fig.axes:
+        parts += [a for a in ax.get_children() if isinstance(a, Legend)]
+        parts += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        parts += _ticklabels_in_view(ax)
+    for part in parts:
+        if not part.get_visible() or getattr(part, "get_text", lambda: "x")() == "":
+            continue
+        box = part.get_window_extent(renderer)
+        assert (
+            box.x0 >= page.x0 - 1
+            and box.x1 <= page.x1 + 1
+            and box.y0 >= page.y0 - 1
+            and box.y1 <= page.y1 + 1
+        ), f"clipped by the figure's edge: {part}"
     return fig
+
+
+def _ticklabels_in_view(ax) -> list:
+    """The tick labels drawn: those of ticks inside the axis limits."""
+    (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+    xs = [t for t in ax.get_xticklabels() if x0 <= t.get_position()[0] <= x1]
+    ys = [t for t in ax.get_yticklabels() if y0 <= t.get_position()[1] <= y1]
+    return xs + ys
 
 
 def test_orbit_is_equal_aspect_with_the_clearance_circle_in_microns():
@@ -242,3 +272,24 @@ def test_basins_equal_aspect_points_and_stator_in_the_legend():
     assert circle.get_radius() == pytest.approx(1000.0)
     assert circle.center == pytest.approx((0.0, 1000.0))
     assert "(µm)" in ax.get_xlabel() and "(µm)" in ax.get_ylabel()
+
+
+def test_waterfall_every_line_is_labelled_on_the_map():
+    s = np.linspace(0.5, 4.0, 8)
+    f = np.linspace(0.0, 1000.0, 64)
+    rot = 102.6 * s
+    res = SimpleNamespace(
+        speeds_s=s,
+        frequencies_hz=f,
+        rotation_hz=rot,
+        amplitude_y=1e-6 * np.exp(-((f[None] - rot[:, None]) ** 2) / 200.0),
+        natural_hz={"in_contact": 307.8, "out_of_contact": 61.6},
+    )
+    ax = rubjax.plot.waterfall(res, title="lateral model (Table 1)\nspectra")
+    _draw(ax.figure)
+    lines = [line for line in ax.get_lines() if line.get_linestyle() != "None"]
+    labels = [t.get_text() for t in ax.texts]
+    assert len(lines) == 5 + 2  # the orders, and the two natural frequencies
+    assert {"1x", "1/2x", "1/3x", "2x", "3x"} <= set(labels)
+    assert sum("contact" in t for t in labels) == 2
+    assert "(Hz)" in ax.get_ylabel()

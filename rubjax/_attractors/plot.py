@@ -259,7 +259,7 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
     Args:
         result: a `BasinResult` (starts x0, y0 in m, drawn in µm, on equal
             axes: both are displacements).
-        ax: the axes to draw in; None (default) makes a new 7.6 x 4.6 in
+        ax: the axes to draw in; None (default) makes a new 8.2 x 4.6 in
             `Figure`.
         title: axes title; None (default) gives "basins at s = ...".
         cmap: name of a matplotlib colormap; attractor i gets its colour i
@@ -280,7 +280,7 @@ def basins(result, *, ax=None, title=None, cmap="tab10", points=True):
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    ax = _new_axes(ax, size=(7.6, 4.6))
+    ax = _new_axes(ax, size=(8.2, 4.6))
     import matplotlib as mpl
 
     base = mpl.colormaps[cmap]

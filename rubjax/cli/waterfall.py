@@ -42,7 +42,7 @@ def _compute(args, params, model):
 def _draw(args, res, params, model):
     """The cascade of the --component spectra."""
     title = (
-        f"{model.name} model ({plot._params_note(params)}): spectra of the last"
+        f"{model.name} model ({plot._params_note(params)})\nspectra of the last"
         f" {args.n_keep} of {args.n_rev} revolutions from rest"
     )
     return plot.waterfall(res, component=args.component, title=title)
