@@ -178,7 +178,7 @@ def _draw_brute(ax, brute, component: str, f: float, color) -> None:
         s=1.5,
         c=color,
         lw=0,
-        label="simulation",
+        label="simulation: Poincaré samples",
         rasterized=True,
     )
 
@@ -228,6 +228,9 @@ def _draw_bifurcations(ax, result, i: int, f: float) -> None:
             mec=col if sm else "0.45",
             mew=1.5 if sm else 0.8,
             label=str(kind) if sm else f"{kind} (non-smooth)",
+            # the small markers on top: a large one at a nearby point would
+            # hide them
+            zorder=3.0 if sm else 3.5,
         )
 
 
