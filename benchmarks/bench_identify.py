@@ -340,8 +340,8 @@ def calibration(n_seeds: int, free) -> dict:
         res = identify(rec, rj.Params(), free, model="lateral", contact=FIT_CONTACT)
         zs.append(
             [
-                (res.estimates[n] - rig.EXPECTED[n]) / e
-                for n, e in zip(res.free, res.stderr, strict=True)
+                (res.estimates[n] - rig.EXPECTED[n]) / res.stderr[n]
+                for n in res.free
             ]
         )
     zs = np.array(zs)
@@ -385,7 +385,7 @@ def recording_benchmark(out_dir: Path, n_seeds: int = 20) -> dict:
     print("FD baseline on the same residuals ...", file=sys.stderr)
     contact = rj.Smooth(width=5e-8)
     base = recording_baseline(fit, dwells, contact)
-    stderr = dict(zip(fit.free, fit.stderr.tolist(), strict=True))
+    stderr = dict(fit.stderr)
     with tempfile.TemporaryDirectory() as folder:
         path = str(Path(folder) / "rig.npz")
         save_recording(path, rec)
@@ -584,10 +584,10 @@ def main(argv=None):
     result["gradient"] = dict(
         values=vals,
         rel_err=rel_err(vals),
-        stderr=dict(mu=float(res.stderr[0]), beta=float(res.stderr[1])),
+        stderr=dict(mu=res.stderr["mu"], beta=res.stderr["beta"]),
         z=dict(
-            mu=(vals["mu"] - 0.5) / float(res.stderr[0]),
-            beta=(vals["beta"] - 0.04) / float(res.stderr[1]),
+            mu=(vals["mu"] - 0.5) / res.stderr["mu"],
+            beta=(vals["beta"] - 0.04) / res.stderr["beta"],
         ),
         correlation=float(res.correlation[0, 1]),
         sigma=res.sigma,
@@ -633,7 +633,7 @@ def main(argv=None):
                     width=w,
                     values=v,
                     rel_err=rel_err(v),
-                    stderr=r.stderr.tolist(),
+                    stderr=[r.stderr[n] for n in r.free],
                     corr=float(r.correlation[0, 1]),
                     iterations=r.iterations,
                     seconds=r.seconds,
@@ -659,7 +659,7 @@ def main(argv=None):
                     n=d.size,
                     values=v,
                     rel_err=rel_err(v),
-                    rel_stderr=[float(r.stderr[0] / 0.5), float(r.stderr[1] / 0.04)],
+                    rel_stderr=[r.stderr["mu"] / 0.5, r.stderr["beta"] / 0.04],
                     corr=float(r.correlation[0, 1]),
                     iterations=r.iterations,
                     converged=r.converged,

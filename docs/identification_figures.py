@@ -88,7 +88,7 @@ def main() -> None:
     fig = Figure(figsize=(12, 2.8), layout="constrained")
     for i, name in enumerate(fit.free):
         ax = fig.add_subplot(1, len(fit.free), i + 1)
-        draw.profile(ax, fit.profiles[name], fit.values[i], fit.stderr[i])
+        draw.profile(ax, fit.profiles[name], fit.values[i], fit.stderr[name])
     save(fig, "profiles")
 
     fig = Figure(figsize=(7, 3.5), layout="constrained")
@@ -98,11 +98,8 @@ def main() -> None:
     numbers = dict(
         truth=EXPECTED,
         estimates=fit.estimates,
-        stderr=dict(zip(fit.free, fit.stderr.tolist(), strict=True)),
-        z={
-            n: (fit.estimates[n] - EXPECTED[n]) / e
-            for n, e in zip(fit.free, fit.stderr, strict=True)
-        },
+        stderr=fit.stderr,
+        z={n: (fit.estimates[n] - EXPECTED[n]) / fit.stderr[n] for n in fit.free},
         correlation=fit.correlation.round(3).tolist(),
         sigma=fit.sigma,
         iterations=fit.iterations,

@@ -94,8 +94,8 @@ def test_recovery_two_speeds(data2):
     assert abs(res.mu - 0.5) / 0.5 < 0.02
     assert abs(res.beta - 0.04) / 0.04 < 0.02
     # honest uncertainties: truth within 3 standard errors
-    assert abs(res.mu - 0.5) < 3 * res.stderr[0]
-    assert abs(res.beta - 0.04) < 3 * res.stderr[1]
+    assert abs(res.mu - 0.5) < 3 * res.stderr["mu"]
+    assert abs(res.beta - 0.04) < 3 * res.stderr["beta"]
     assert len(res.history) >= res.iterations and res.history[0]["values"]["mu"] == 0.25
 
 

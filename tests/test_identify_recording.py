@@ -26,6 +26,7 @@ from rubjax._identify import (
     save_recording,
     simulate_recording,
 )
+from rubjax._identify.diagnosis import MAX_SIGMA
 from tests.rig_recording import (
     EXPECTED,
     MARK_DEG,
@@ -108,7 +109,7 @@ def test_recovery_from_table1(fit):
     # speeds from the keyphasor: exact pulses, so rounding only
     np.testing.assert_allclose(fit.speeds_hz, SPEEDS_HZ, rtol=1e-10)
     errors = np.array([fit.estimates[n] - EXPECTED[n] for n in fit.free])
-    z = errors / fit.stderr
+    z = errors / np.array([fit.stderr[n] for n in fit.free])
     # each parameter within 3 of its standard errors, and all five jointly
     # within the 99.9 % ellipsoid of their covariance
     assert np.all(np.abs(z) < 3.0), dict(zip(fit.free, z, strict=True))
@@ -138,8 +139,24 @@ def test_fixed_phase(recording):
     )
     assert held.free == ("mu", "beta", "zeta_l", "me") and held.converged
     assert float(held.params.alpha) == alpha
-    for name, value, err in zip(held.free, held.values, held.stderr, strict=True):
-        assert abs(value - EXPECTED[name]) < 3 * err, name
+    for name, value in held.estimates.items():
+        assert abs(value - EXPECTED[name]) < 3 * held.stderr[name], name
+
+
+def test_two_free_parameters_cannot_match_the_rig(recording):
+    # The default free set (mu, beta; alpha with the phase) with zeta_l and me
+    # held at Table 1, off the rig's: the iteration settles on residuals far
+    # above the recording's noise (sigma 68 measured with the default model),
+    # and the fit says so: not converged, with what to free.
+    res = identify(
+        recording, rj.Params(), "mu,beta", model="lateral", contact=FIT_CONTACT
+    )
+    assert not res.converged and res.sigma > MAX_SIGMA, res.sigma
+    assert res.suggested_free == ("mu", "beta", "zeta_l", "me")
+    assert f"the residuals are {res.sigma:.3g} times the recording's noise" in (
+        res.message
+    )
+    assert "try free='mu,beta,zeta_l,me'" in res.message
 
 
 def test_profiles_agree_with_the_covariance(fit):
@@ -183,7 +200,10 @@ def test_design_adds_to_the_fit(fit):
     assert plan.free == fit.free and plan.speeds_hz.size == 2
     assert set(plan.speeds_hz) <= set(candidates)
     # more information can only shrink the variances: (F0 + F)^-1 <= F0^-1
-    assert np.all(plan.stderr <= fit.stderr * (1 + 1e-9))
+    # stderr and estimates: one labelled form, by name
+    assert set(plan.stderr) == set(fit.stderr) == set(fit.estimates)
+    for name, err in plan.stderr.items():
+        assert err <= fit.stderr[name] * (1 + 1e-9), name
     assert plan.log_det == pytest.approx(plan.log_det_of(plan.speeds_hz), rel=1e-12)
     # No single exchange of a chosen speed for another usable one raises the
     # criterion: the exchange algorithm's stopping rule, checked by brute force.

@@ -34,6 +34,6 @@ def test_mu_and_beta_recovered_with_the_switched_law():
     )
     assert fit.converged
     for name, true in (("mu", 0.3), ("beta", 0.06)):
-        z = (fit.estimates[name] - true) / fit.stderr[list(fit.free).index(name)]
+        z = (fit.estimates[name] - true) / fit.stderr[name]
         assert abs(z) < 3.0, (name, fit.estimates[name], z)
-    assert np.all(np.isfinite(fit.stderr))
+    assert np.all(np.isfinite(list(fit.stderr.values())))

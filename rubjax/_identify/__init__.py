@@ -41,7 +41,9 @@ Layout:
   `groups`: a `FitProblem` over groups of periods; `dataset`: data to a
   `FitProblem`;
 * `lm`: the host-driven Levenberg-Marquardt loop; `fit`: `identify` and
-  `IdentifyResult`; `uncertainty`; `profiles`; `design`; `figures`: the
+  `IdentifyResult`; `uncertainty`; `profiles`; `diagnosis`: what an
+  unconverged fit's message says (the residual against the noise, what to
+  free); `design`; `figures`: the
   pictures of notebook 04 and docs/identification.md;
 * `engine`: the one place that imports the shooting engine.
 """

@@ -28,6 +28,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -64,9 +65,10 @@ class Design:
     Attributes:
         speeds_hz: the chosen speeds, Hz, (n_dwells,), increasing.
         free: the parameters designed for.
-        stderr: predicted standard errors with the chosen dwells (and the
-            prior fit's information, if any), (p,), `Params` units.
-        stderr_prior: the prior fit's standard errors, (p,), or None.
+        stderr: predicted standard error by name with the chosen dwells (and
+            the prior fit's information, if any), in each parameter's
+            `Params` unit (as `IdentifyResult.stderr`).
+        stderr_prior: the prior fit's standard error by name, or None.
         log_det: log det of the scaled information of the design.
         candidates_hz: the candidate speeds, Hz, (C,).
         periods: each candidate's period k at the parameters, (C,); 0 where
@@ -87,8 +89,8 @@ class Design:
 
     speeds_hz: Float[np.ndarray, " K"]
     free: tuple[str, ...]
-    stderr: Float[np.ndarray, " p"]
-    stderr_prior: Float[np.ndarray, " p"] | None
+    stderr: dict[str, float]
+    stderr_prior: dict[str, float] | None
     log_det: float
     candidates_hz: Float[np.ndarray, " C"]
     periods: Int[np.ndarray, " C"]
@@ -114,10 +116,7 @@ class Design:
         def by_name(values):
             if values is None:
                 return None
-            return {
-                n: (float(v) if np.isfinite(v) else None)
-                for n, v in zip(self.free, values, strict=True)
-            }
+            return {n: (v if np.isfinite(v) else None) for n, v in values.items()}
 
         return dict(
             speeds_hz=self.speeds_hz.tolist(),
@@ -291,6 +290,15 @@ class _Candidates:
 def _setup(prior, params, free, phase, noise_m, revolutions, options) -> _Setup:
     """The parameters, unknowns and options of a design (from the prior, if any)."""
     if prior is not None:
+        if not prior.converged:
+            # The command line refuses such a prior unless told to go on.
+            warnings.warn(
+                f"designing from a fit that did not converge (sigma "
+                f"{prior.sigma:.3g}): its covariance need not be the data's, "
+                "so the predicted standard errors may mislead",
+                UserWarning,
+                stacklevel=3,
+            )
         params = prior.params if params is None else params
         free = prior.free  # the prior's information is about exactly these
         recorded = prior.protocol.get("scatter_m")
@@ -315,7 +323,10 @@ def _setup(prior, params, free, phase, noise_m, revolutions, options) -> _Setup:
 def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
     """Warm-up, periods, shooting and information at every candidate speed."""
     options = setup.options
-    log(f"design: steady states at {hz.size} candidate speeds ...")
+    log(
+        f"design: warm-up, {options['n_warmup']} revolutions at {hz.size} "
+        "candidate speeds (compiling first) ..."
+    )
     periods, states = _candidate_periods(model, setup.params, hz, options)
     excluded = {
         i: f"not periodic (no period <= {options['max_period']} after "
@@ -329,6 +340,10 @@ def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
             model, setup.params, setup.free, hz, periods, options
         )
         theta = np.array([float(getattr(setup.params, n)) for n in setup.free])
+        log(
+            f"design: Newton shooting and the Jacobians at the "
+            f"{hz.size - len(excluded)} periodic candidates (compiling first) ..."
+        )
         point = problem.evaluate(theta, states[problem.lane_dwells])
         infos, failed = _candidate_information(problem, point, options, setup.scale)
         excluded.update(failed)
@@ -364,7 +379,7 @@ def design(
             fit, its own `free`.
         prior: an `IdentifyResult` whose information the new dwells add to
             (and whose recording sets the default noise and revolutions), or
-            None.
+            None; one that did not converge gives a `UserWarning`.
         phase: without a prior, also count the unbalance angle from the
             keyphasor mark (`alpha`) among the unknowns, as a recording's fit
             does (default True).
@@ -392,8 +407,10 @@ def design(
     setup = _setup(prior, params, free, phase, noise_m, revolutions, options)
 
     def log(message: str) -> None:
+        # each line with the time since the start, as the fit's progress lines
         if verbose:
-            print(message, file=sys.stderr, flush=True)
+            elapsed = time.perf_counter() - t_start
+            print(f"{message} {elapsed:.1f}s", file=sys.stderr, flush=True)
 
     mdl = make_model(model, contact)
     candidates = _candidates(setup, mdl, hz, log)
@@ -431,8 +448,11 @@ def _chosen(setup: _Setup, cands: _Candidates, n_dwells: int, prior, log) -> Des
     return Design(
         speeds_hz=hz[chosen],
         free=setup.free,
-        stderr=np.sqrt(np.abs(np.diag(cov))),
-        stderr_prior=None if prior is None else np.asarray(prior.stderr),
+        stderr={
+            n: float(v)
+            for n, v in zip(setup.free, np.sqrt(np.abs(np.diag(cov))), strict=True)
+        },
+        stderr_prior=None if prior is None else dict(prior.stderr),
         log_det=_log_det(total),
         candidates_hz=hz,
         periods=np.array(periods),

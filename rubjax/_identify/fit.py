@@ -19,6 +19,7 @@ import numpy as np
 
 from .._params import Params
 from .dataset import as_data, contact_note, fit_problem, model_orbits, phase_shift_deg
+from .diagnosis import explain, misfit, stop_kind, suggest_free
 from .engine import ShootingError, detect_period
 from .groups import FitProblem, Point
 from .lm import FitProgress, Settings, iterate
@@ -54,9 +55,11 @@ class IdentifyResult:
         params: the fitted `Params` (all other fields as in `params0`).
         free: names of the fitted parameters.
         values: fitted values, shape (p,), in the order of `free`.
-        stderr: Gauss-Newton standard errors of `values`, shape (p,), same
-            units (inf for a parameter the data do not constrain).
-        covariance: covariance of `values`, shape (p, p).
+        stderr: Gauss-Newton standard error by name, in each parameter's
+            `Params` unit, as `estimates` (inf for a parameter the data do
+            not constrain).
+        covariance: covariance of `values`, shape (p, p), in the order of
+            `free`.
         correlation: correlation matrix of `values`, shape (p, p).
         loss: final 0.5 * sum of squared weighted residuals (dimensionless).
         sigma: sqrt(SSR / (m - p)), with m the number of measured numbers:
@@ -68,8 +71,12 @@ class IdentifyResult:
             the fit stopped early).
         seconds: wall time of the fit (compile included), s.
         converged: the step and loss tolerances were met, every shooting solve
-            converged, and every fitted orbit is stable (|multipliers| < 1).
-        message: why the fit stopped (and any notes).
+            converged, every fitted orbit is stable (|multipliers| < 1) and,
+            for a recording, the residuals are within `diagnosis.MAX_SIGMA`
+            of its noise estimate (sigma <= 3).
+        message: why the fit stopped (and any notes); when not converged, the
+            residual against the noise, the likely cause and what to free
+            (`diagnosis.explain`).
         history: one dict per iteration (iteration, loss, values, lam, accepted,
             shooting_ok, seconds).
         max_multiplier: largest Floquet-multiplier modulus over speeds at the fit.
@@ -83,12 +90,14 @@ class IdentifyResult:
         model_orbits: for a recording, the model's orbit at the fit for each
             dwell, (k P, 2) m, aligned with the dwell's average; else None.
         protocol: how the data were processed and fitted (JSON-ready).
+        suggested_free: when not converged with residuals far above a
+            recording's noise, the parameters to free instead; else ().
     """
 
     params: Params
     free: tuple[str, ...]
     values: np.ndarray
-    stderr: np.ndarray
+    stderr: dict[str, float]
     covariance: np.ndarray
     correlation: np.ndarray
     loss: float
@@ -107,6 +116,7 @@ class IdentifyResult:
     profiles: dict[str, Profile] = dataclasses.field(default_factory=dict)
     model_orbits: tuple[np.ndarray, ...] | None = None
     protocol: dict = dataclasses.field(default_factory=dict)
+    suggested_free: tuple[str, ...] = ()
 
     @property
     def mu(self) -> float:
@@ -120,7 +130,7 @@ class IdentifyResult:
 
     @property
     def estimates(self) -> dict[str, float]:
-        """Fitted value by name, in its `Params` unit."""
+        """Fitted value by name, in its `Params` unit (as `stderr`)."""
         return {n: float(v) for n, v in zip(self.free, self.values, strict=True)}
 
     def to_dict(self) -> dict[str, object]:
@@ -139,7 +149,7 @@ class IdentifyResult:
             mu=self.mu,
             beta=self.beta,
             estimates=self.estimates,
-            stderr=by_name(self.stderr),
+            stderr={n: _json_number(v) for n, v in self.stderr.items()},
             covariance=matrix(self.covariance),
             correlation=matrix(self.correlation),
             free=list(self.free),
@@ -159,6 +169,7 @@ class IdentifyResult:
             max_multiplier=self.max_multiplier,
             params=self.params.to_dict(),
             protocol=self.protocol,
+            suggested_free=list(self.suggested_free),
         )
         if self.profiles:
             out["profiles"] = {n: p.to_dict() for n, p in self.profiles.items()}
@@ -198,15 +209,22 @@ def _period_note(problem: FitProblem, ends: np.ndarray) -> str | None:
     )
 
 
-def _first_point(problem: FitProblem, theta, n_warmup: int, log):
+def _first_point(problem: FitProblem, theta, n_warmup: int, log, stage=None):
     """Warm start and iteration 0's point; a failed shooting is a `ShootingError`.
 
-    Returns the point and any note on the periods at `params0`.
+    `stage`, if given, reports the two long waits (each compiles its program
+    first). Returns the point and any note on the periods at `params0`.
     """
+    stage = stage or (lambda message: None)
+    stage(
+        f"warm-up, {n_warmup} revolutions at {problem.speeds_hz.size} speeds "
+        "(compiling first) ..."
+    )
     y_warm, ends = problem.warm_start(n_warmup)
     note = _period_note(problem, ends)
     if note is not None:
         log("identify: warning: " + note)
+    stage("Newton shooting and the Jacobian at the start (compiling first) ...")
     point = problem.evaluate(theta, y_warm)
     if not np.all(point.ok):
         hz = problem.speeds_hz
@@ -218,12 +236,12 @@ def _first_point(problem: FitProblem, theta, n_warmup: int, log):
     return point, note
 
 
-def _phase_start(problem: FitProblem, theta, n_warmup: int, log):
+def _phase_start(problem: FitProblem, theta, n_warmup: int, log, stage):
     """Start `alpha` where the model's 1x best matches the data's (recordings).
 
     Returns the problem held at the new `alpha`, its theta, first point and note.
     """
-    point, _ = _first_point(problem, theta, n_warmup, lambda message: None)
+    point, _ = _first_point(problem, theta, n_warmup, lambda message: None, stage)
     j = problem.free.index("alpha")
     alpha = float(natural_values(problem.transforms, theta)[j])
     alpha += phase_shift_deg(problem, point)
@@ -247,13 +265,16 @@ def _max_multiplier(point: Point) -> float:
     return float(np.max(moduli)) if moduli.size else 0.0
 
 
-def _final_message(it, max_multiplier: float, notes) -> str:
+def _final_message(it, max_multiplier: float, notes, explained: str | None) -> str:
+    """Why the fit stopped, then (not converged) `explained`, then the notes."""
     message = it.message
     if it.done and max_multiplier >= 1.0:
         message += (
             f"; but a fitted orbit is unstable (|multiplier| {max_multiplier:.3f} >= 1)"
         )
-    return "; ".join([message, *notes])
+    elif it.done and explained is not None:
+        explained = "but " + explained
+    return "; ".join([message, *([explained] if explained else []), *notes])
 
 
 def _wrapped(free, values) -> np.ndarray:
@@ -311,11 +332,22 @@ def _run(data, params0, options: _Options, settings: Settings, progress) -> _Fit
     )
     theta = _initial_theta(problem)
     n_warmup = options.n_warmup
+
+    def stage(message: str) -> None:
+        elapsed = time.perf_counter() - progress.t_start
+        progress.log(f"identify: {message} {elapsed:.1f}s")
+
+    periods = sorted({int(k) for k in problem.lane_periods})
+    progress.log(
+        f"identify: {problem.speeds_hz.size} dwells of period "
+        f"{', '.join(map(str, periods))} revolution(s), {len(free)} free "
+        f"parameters ({', '.join(free)})"
+    )
     if isinstance(data, Measurements) or "alpha" not in free:
-        first, note = _first_point(problem, theta, n_warmup, progress.log)
+        first, note = _first_point(problem, theta, n_warmup, progress.log, stage)
     else:
         problem, theta, first, note = _phase_start(
-            problem, theta, n_warmup, progress.log
+            problem, theta, n_warmup, progress.log, stage
         )
     it = iterate(problem.evaluate, problem.speeds_hz, first, settings, progress)
     point = it.final
@@ -332,16 +364,26 @@ def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyR
     problem, it, analysis = fit.problem, fit.it, fit.uncertainty
     values = _wrapped(problem.free, analysis.values)
     max_multiplier = _max_multiplier(fit.point)
+    recording = not isinstance(data, Measurements)
     orbits = None
-    if not isinstance(data, Measurements):
+    if recording:
         orbits = tuple(model_orbits(problem, fit.point))
+    far = misfit(analysis.sigma, recording)
+    converged = it.done and max_multiplier < 1.0 and not far
+    explained = None
+    if not converged:
+        explained = explain(
+            problem.free, analysis.sigma, recording, stop_kind(it.message)
+        )
     return IdentifyResult(
         params=problem.params0.replace(
             **{n: float(v) for n, v in zip(problem.free, values, strict=True)}
         ),
         free=problem.free,
         values=values,
-        stderr=analysis.stderr,
+        stderr={
+            n: float(v) for n, v in zip(problem.free, analysis.stderr, strict=True)
+        },
         covariance=analysis.covariance,
         correlation=analysis.correlation,
         loss=it.loss,
@@ -349,8 +391,8 @@ def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyR
         iterations=it.iteration,
         evaluations=it.evaluations,
         seconds=time.perf_counter() - t_start,
-        converged=it.done and max_multiplier < 1.0,
-        message=_final_message(it, max_multiplier, fit.notes),
+        converged=converged,
+        message=_final_message(it, max_multiplier, fit.notes, explained),
         history=tuple(progress.history),
         max_multiplier=max_multiplier,
         speeds_hz=np.array(_in_dwell_order(problem, problem.speeds_hz)),
@@ -360,6 +402,7 @@ def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyR
         profiles=profiled,
         model_orbits=orbits,
         protocol=protocol,
+        suggested_free=suggest_free(problem.free) if far else (),
     )
 
 
@@ -464,11 +507,16 @@ def identify(
             profile_points,
             settings,
             progress.log,
+            progress=verbose,
         )
     result = _result(fit, data, progress, _protocol(data, options), profiled, t_start)
+    # The first clause only: the advice of an unconverged fit is in `message`
+    # (the command line prints it once, as its own error line).
+    head = result.message.split("; ")[0]
+    if not result.converged:
+        head += " (not converged: see the message)"
     progress.log(
-        f"identify: {result.message}; {result.evaluations} evaluations, "
-        f"{result.seconds:.1f} s"
+        f"identify: {head}; {result.evaluations} evaluations, {result.seconds:.1f} s"
     )
     return result
 

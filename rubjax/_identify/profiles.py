@@ -110,7 +110,9 @@ def _refit(problem, j, theta_j, start: Point, settings, names, transforms):
     return it.final, it.done
 
 
-def _one_profile(problem, fit: Point, uncertainty, j, n, settings, log) -> Profile:
+def _one_profile(
+    problem, fit: Point, uncertainty, j, n, settings, log, tick
+) -> Profile:
     names, transforms = problem.free, problem.transforms
     cov = _theta_covariance(uncertainty, problem, fit.theta)
     stderr_theta = float(np.sqrt(cov[j, j])) if np.isfinite(cov[j, j]) else np.inf
@@ -129,6 +131,7 @@ def _one_profile(problem, fit: Point, uncertainty, j, n, settings, log) -> Profi
             point, ok = _refit(problem, j, grid[g], start, settings, names, transforms)
             losses[g], done[g] = point.loss, ok
             start = point
+            tick()
     values = np.array([natural_value(transforms[j], t) for t in grid])
     sigma2 = max(uncertainty.sigma**2, np.finfo(float).tiny)
     delta = 2.0 * (losses - fit.loss) / sigma2
@@ -153,6 +156,7 @@ def profiles(
     n_points: int,
     settings: Settings,
     log=lambda message: None,
+    progress: bool = False,
 ) -> dict[str, Profile]:
     """The profile likelihood of every free parameter on `n_points` values.
 
@@ -163,9 +167,28 @@ def profiles(
         n_points: grid values per parameter (>= 2; an odd count includes
             the optimum itself).
         settings: the re-fits' limits and tolerances.
-        log: where one line per profile goes (progress).
+        log: where one line per profile goes, after them all.
+        progress: show the re-fits done, the time and the time left on
+            stderr (the sweeps' `Progress` line).
     """
-    return {
-        name: _one_profile(problem, fit, uncertainty, j, n_points, settings, log)
+    from .._sweep import Progress
+
+    total = n_points * len(problem.free)
+    shown = Progress(total, label="identify: profiles", enabled=progress, unit="fits")
+    shown.total_work = total
+    count = [0]
+
+    def tick() -> None:
+        count[0] += 1
+        shown.update(count[0], count[0], final=count[0] == total)
+
+    lines: list[str] = []  # held back: the progress line is rewritten in place
+    out = {
+        name: _one_profile(
+            problem, fit, uncertainty, j, n_points, settings, lines.append, tick
+        )
         for j, name in enumerate(problem.free)
     }
+    for line in lines:
+        log(line)
+    return out

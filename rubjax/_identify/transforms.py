@@ -125,6 +125,31 @@ def dnatural_dtheta(transforms: Sequence[str], theta) -> np.ndarray:
     return np.array(out)
 
 
+#: characters typed for a look-alike, both ways: a one (or I) for an l, a zero
+#: for an o, and an o for the zero of R0
+_LOOK_ALIKES = (
+    str.maketrans({"1": "l", "I": "l", "|": "l", "0": "o"}),
+    str.maketrans({"o": "0", "O": "0"}),
+)
+
+
+def _unknown_free(name: str) -> ValueError:
+    """The error for an unknown free parameter, suggesting the name meant.
+
+    A name that becomes a fittable one when its look-alike characters are
+    read as the letters they resemble (`zeta_1` for `zeta_l`) is suggested as
+    that; difflib's closest match would pick `zeta_t`, one letter away.
+    """
+    for table in _LOOK_ALIKES:
+        meant = name.translate(table)
+        if meant != name and meant in FITTABLE:
+            return ValueError(
+                f"unknown parameter {name!r}; did you mean {meant!r}? "
+                f"(valid: {', '.join(FITTABLE)})"
+            )
+    return unknown_name_error("parameter", name, list(FITTABLE))
+
+
 def validate_free(free: Sequence[str]) -> tuple[str, ...]:
     """The names of the fitted parameters, checked: known, distinct, at least one."""
     if isinstance(free, str):
@@ -134,7 +159,7 @@ def validate_free(free: Sequence[str]) -> tuple[str, ...]:
         raise ValueError("'free' must name at least one parameter")
     for name in free:
         if name not in FITTABLE:
-            raise unknown_name_error("parameter", name, list(FITTABLE))
+            raise _unknown_free(name)
     if len(set(free)) != len(free):
         raise ValueError(f"'free' has duplicates: {free}")
     return free

@@ -19,9 +19,14 @@ from ._physics_options import add_model_options, add_param_options, contact_from
 __all__ = [
     "add_fit_options",
     "add_output_options",
+    "cli_message",
     "fit_settings",
     "free_from_args",
+    "is_recording",
     "load_data_file",
+    "not_converged_line",
+    "unit_label",
+    "unit_of",
     "user_terms",
 ]
 
@@ -130,6 +135,58 @@ def fit_settings(args) -> dict:
         n_warmup=args.n_warmup,
         verbose=not args.quiet,
     )
+
+
+def unit_of(name: str) -> str:
+    """The unit of parameter `name` ("kg m", "deg"; "" for a dimensionless one)."""
+    from .._params import PARAM_RANGES
+
+    unit = PARAM_RANGES[name][4]
+    return "" if unit == "-" else unit
+
+
+def unit_label(name: str) -> str:
+    """The unit a person reads beside a value of parameter `name` ("kg m",
+    "deg (from the keyphasor mark)" for alpha, "(dimensionless)")."""
+    from .._params import PARAM_RANGES
+
+    unit = PARAM_RANGES[name][4]
+    if name == "alpha":
+        return "deg (from the keyphasor mark)"
+    return "(dimensionless)" if unit == "-" else unit
+
+
+def is_recording(res) -> bool:
+    """Whether a fit's data were a recording (sigma against its noise)."""
+    return res.protocol.get("data") == "recording"
+
+
+def _explained(res, cli: bool) -> str:
+    from .._identify.diagnosis import explain, stop_kind
+
+    return explain(
+        res.free, res.sigma, is_recording(res), stop_kind(res.message), cli=cli
+    )
+
+
+def cli_message(res) -> str:
+    """`res.message` with its advice in the command line's terms (`--free`)."""
+    if res.converged:
+        return res.message
+    return res.message.replace(_explained(res, False), _explained(res, True))
+
+
+def not_converged_line(res) -> str:
+    """The one stderr line of a fit that did not converge: how it stopped,
+    the residual against the noise, the likely cause and what to try."""
+    from .._identify.diagnosis import stop_kind
+
+    how = res.message.split(";")[0].removeprefix("stopped: ")
+    if stop_kind(res.message) == "converged":
+        how = "the iteration met its tolerances"
+        if res.max_multiplier >= 1.0:
+            how += f" on an unstable orbit (|multiplier| {res.max_multiplier:.3f} >= 1)"
+    return f"rubjax: identify: not converged ({how}): {_explained(res, True)}"
 
 
 def user_terms(err: ValueError) -> str:

@@ -51,13 +51,47 @@ def parse_candidates(text: str) -> np.ndarray:
 
 
 def _summary(result) -> str:
+    """The chosen speeds, each parameter's predicted standard error with its
+    unit (and the fit's, with --data), and the candidates left out."""
+    from ._identify_options import unit_of
+
     lines = ["measure next: " + ", ".join(f"{v:.6g}" for v in result.speeds_hz) + " Hz"]
     before = result.stderr_prior
-    for j, name in enumerate(result.free):
-        now = "" if before is None else f" (now {before[j]:.2g})"
-        lines.append(f"  {name}: predicted stderr {result.stderr[j]:.2g}{now}")
+    width = max(len(n) for n in result.free)
+    for name in result.free:
+        unit = unit_of(name)
+        after = f" {unit}" if unit else ""
+        now = "" if before is None else f" (now {before[name]:.2g}{after})"
+        tail = "" if unit else ", dimensionless"
+        lines.append(
+            f"  {name:<{width}} predicted stderr {result.stderr[name]:.2g}{after}"
+            f"{now}{tail}"
+        )
+    lines.append(
+        f"  assuming {result.noise_m:.3g} m probe noise per resampled point, "
+        f"{result.revolutions} revolutions per dwell"
+    )
     lines += [f"  left out {line}" for line in result.excluded]
     return "\n".join(lines)
+
+
+def _refuse_unconverged(prior, path: str) -> None:
+    """A `CLIError` (exit 2, one line) for a fit to --data that did not converge."""
+    from .._identify.diagnosis import misfit
+    from ._identify_options import is_recording
+
+    if misfit(prior.sigma, is_recording(prior)):
+        names = ",".join(prior.suggested_free)
+        why = f"residuals {prior.sigma:.3g} times the recording's noise estimate; " + (
+            f"try --free {names}" if names else "check --model and --contact"
+        )
+    else:
+        why = prior.message.split(";")[0].removeprefix("stopped: ")
+    raise CLIError(
+        f"the fit to --data {path} did not converge ({why}), so its covariance "
+        "is not a basis for a design: fix the fit (rubjax identify --data with "
+        "the same options says more), or pass --allow-unconverged"
+    )
 
 
 def _cmd_design(args) -> int:
@@ -81,6 +115,8 @@ def _cmd_design(args) -> int:
         except ShootingError as err:
             print(f"rubjax: error: {err}", file=sys.stderr)
             return 1
+        if not prior.converged and not args.allow_unconverged:
+            _refuse_unconverged(prior, args.data)
     settings.pop("max_iter")  # the design itself does not iterate
     result = _identify.design(
         hz,
@@ -131,6 +167,12 @@ def register(sub) -> None:
         type=int,
         default=None,
         help="revolutions per new dwell (default: the recording's, else 30)",
+    )
+    p.add_argument(
+        "--allow-unconverged",
+        action="store_true",
+        help="design from the fit to --data even if it did not converge "
+        "(refused otherwise, exit 2)",
     )
     add_fit_options(p)
     add_output_options(p)

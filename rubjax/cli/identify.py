@@ -120,19 +120,32 @@ def _load(args, settings):
 
 
 def _summary(res) -> str:
-    """The human-readable result: one line per parameter, then the fit."""
+    """The human-readable result: one line per parameter with its unit, then
+    how the fit ended, its residuals and the dwells."""
+    from ._identify_options import cli_message, is_recording, unit_label
+
+    width = max(len(n) for n in res.free)
     lines = []
-    for name, value, err, ok in zip(
-        res.free, res.values, res.stderr, res.identifiable, strict=True
-    ):
+    for name, value, ok in zip(res.free, res.values, res.identifiable, strict=True):
         note = "" if ok else "  (not identifiable)"
-        lines.append(f"{name} = {value:.6g} +- {err:.2g}{note}")
-    speeds = [round(float(v), 4) for v in res.speeds_hz]
-    lines.append(
-        f"{res.iterations} iterations, loss {res.loss:.4e}, sigma {res.sigma:.3g}, "
-        f"{res.seconds:.1f} s; speeds {speeds} Hz, periods {list(res.period)}; "
-        f"{res.message}"
-    )
+        err = f"{res.stderr[name]:.2g}"
+        lines.append(
+            f"{name:<{width}} = {value:<12.6g} +- {err:<8} {unit_label(name)}{note}"
+        )
+    if is_recording(res):
+        scale = "RMS of the residuals / the recording's noise estimate"
+    else:
+        scale = "RMS of the residuals / each measurement's RMS"
+    lines += [
+        f"{cli_message(res)} ({res.iterations} iterations, {res.seconds:.1f} s)",
+        f"residuals: sigma {res.sigma:.3g} ({scale}), loss {res.loss:.4e} "
+        "(half their sum of squares, dimensionless)",
+        "dwells: "
+        + ", ".join(f"{float(v):.4g}" for v in res.speeds_hz)
+        + " Hz; periods "
+        + ", ".join(str(k) for k in res.period)
+        + " revolutions",
+    ]
     return "\n".join(lines)
 
 
@@ -162,7 +175,12 @@ def _cmd_identify(args) -> int:
             seed=args.seed,
         )
     print(json.dumps(out) if args.json else _summary(res))
-    return 0 if res.converged else 1
+    if not res.converged:
+        from ._identify_options import not_converged_line
+
+        print(not_converged_line(res), file=sys.stderr)
+        return 1
+    return 0
 
 
 #: the options of synthetic data (the truth, the speeds, the noise, the file)
