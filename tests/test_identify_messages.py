@@ -356,3 +356,58 @@ def test_design_summary_without_a_fit_has_units():
     assert _summary(prior).splitlines()[1] == (
         "  me     predicted stderr 6e-09 kg m (now 1e-08 kg m)"
     )
+
+
+# ---------------------------------------------------------------------------
+# progress
+
+
+def test_waiting_line_shows_the_time_while_a_call_runs():
+    import io
+    import time
+
+    from rubjax._identify.waiting import waiting
+
+    buf = io.StringIO()
+    t0 = time.perf_counter()
+    with waiting("design: warm-up ...", True, t0, every=0.05, stream=buf):
+        time.sleep(0.3)
+    text = buf.getvalue()
+    shown = text.split("\r")[1:]
+    # rewritten in place at least twice, each time the message and the seconds
+    assert len(shown) >= 3 and text.endswith("s\n") and text.count("\n") == 1
+    assert all(
+        line.startswith("design: warm-up ... ") and line.rstrip("\n").endswith("s")
+        for line in shown
+    )
+    quiet = io.StringIO()
+    with waiting("design: warm-up ...", False, t0, every=0.05, stream=quiet):
+        time.sleep(0.1)
+    assert quiet.getvalue() == ""
+
+
+def test_profiles_show_the_sweeps_progress_line(monkeypatch, capsys):
+    import types
+
+    from rubjax._identify import profiles as profiles_module
+
+    def fake_profile(problem, fit, uncertainty, j, n, settings, log, tick):
+        for _ in range(n):
+            tick()
+        log(f"profile {problem.free[j]}: done")
+        return j
+
+    monkeypatch.setattr(profiles_module, "_one_profile", fake_profile)
+    problem = types.SimpleNamespace(free=("mu", "beta"))
+    logged = []
+    out = profiles_module.profiles(
+        problem, None, None, 3, None, logged.append, progress=True
+    )
+    assert out == {"mu": 0, "beta": 1}
+    err = capsys.readouterr().err
+    # the last state of the line, and the profiles' own lines after it
+    assert err.split("\r")[-1].startswith("identify: profiles: 6/6 fits, ")
+    assert err.endswith("ETA    0.0 s\n")
+    assert logged == ["profile mu: done", "profile beta: done"]
+    profiles_module.profiles(problem, None, None, 3, None, logged.append)
+    assert capsys.readouterr().err == ""

@@ -43,7 +43,8 @@ Layout:
 * `lm`: the host-driven Levenberg-Marquardt loop; `fit`: `identify` and
   `IdentifyResult`; `uncertainty`; `profiles`; `diagnosis`: what an
   unconverged fit's message says (the residual against the noise, what to
-  free); `design`; `figures`: the
+  free); `waiting`: the progress line of one long call; `design`;
+  `figures`: the
   pictures of notebook 04 and docs/identification.md;
 * `engine`: the one place that imports the shooting engine.
 """

@@ -47,6 +47,7 @@ from .residuals import (
 )
 from .signal import MAX_PERIOD, POINTS_PER_REV
 from .transforms import transform_for, validate_free
+from .waiting import waiting
 
 __all__ = ["Design", "design"]
 
@@ -320,14 +321,17 @@ def _setup(prior, params, free, phase, noise_m, revolutions, options) -> _Setup:
     return _Setup(params, free, _scale(free, params), options)
 
 
-def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
-    """Warm-up, periods, shooting and information at every candidate speed."""
+def _candidates(setup: _Setup, model, hz, wait) -> _Candidates:
+    """Warm-up, periods, shooting and information at every candidate speed.
+
+    `wait(message)` is a context that shows each long wait while it lasts.
+    """
     options = setup.options
-    log(
+    with wait(
         f"design: warm-up, {options['n_warmup']} revolutions at {hz.size} "
         "candidate speeds (compiling first) ..."
-    )
-    periods, states = _candidate_periods(model, setup.params, hz, options)
+    ):
+        periods, states = _candidate_periods(model, setup.params, hz, options)
     excluded = {
         i: f"not periodic (no period <= {options['max_period']} after "
         f"{options['n_warmup']} revolutions)"
@@ -340,11 +344,11 @@ def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
             model, setup.params, setup.free, hz, periods, options
         )
         theta = np.array([float(getattr(setup.params, n)) for n in setup.free])
-        log(
+        with wait(
             f"design: Newton shooting and the Jacobians at the "
             f"{hz.size - len(excluded)} periodic candidates (compiling first) ..."
-        )
-        point = problem.evaluate(theta, states[problem.lane_dwells])
+        ):
+            point = problem.evaluate(theta, states[problem.lane_dwells])
         infos, failed = _candidate_information(problem, point, options, setup.scale)
         excluded.update(failed)
     return _Candidates(hz, periods, infos, excluded)
@@ -412,8 +416,11 @@ def design(
             elapsed = time.perf_counter() - t_start
             print(f"{message} {elapsed:.1f}s", file=sys.stderr, flush=True)
 
+    def wait(message: str):
+        return waiting(message, verbose, t_start)
+
     mdl = make_model(model, contact)
-    candidates = _candidates(setup, mdl, hz, log)
+    candidates = _candidates(setup, mdl, hz, wait)
     design_ = _chosen(setup, candidates, n_dwells, prior, log)
     protocol = dict(mdl.to_dict(), **options)
     return dataclasses.replace(

@@ -11,6 +11,7 @@ likelihoods, on request.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +34,7 @@ from .transforms import (
     validate_free,
 )
 from .uncertainty import Uncertainty, uncertainty
+from .waiting import waiting
 
 __all__ = ["IdentifyResult", "identify"]
 
@@ -212,20 +214,21 @@ def _period_note(problem: FitProblem, ends: np.ndarray) -> str | None:
 def _first_point(problem: FitProblem, theta, n_warmup: int, log, stage=None):
     """Warm start and iteration 0's point; a failed shooting is a `ShootingError`.
 
-    `stage`, if given, reports the two long waits (each compiles its program
-    first). Returns the point and any note on the periods at `params0`.
+    `stage(message)`, if given, is a context that shows each of the two long
+    waits while it lasts (each compiles its program first). Returns the point
+    and any note on the periods at `params0`.
     """
-    stage = stage or (lambda message: None)
-    stage(
+    stage = stage or (lambda message: contextlib.nullcontext())
+    with stage(
         f"warm-up, {n_warmup} revolutions at {problem.speeds_hz.size} speeds "
         "(compiling first) ..."
-    )
-    y_warm, ends = problem.warm_start(n_warmup)
+    ):
+        y_warm, ends = problem.warm_start(n_warmup)
     note = _period_note(problem, ends)
     if note is not None:
         log("identify: warning: " + note)
-    stage("Newton shooting and the Jacobian at the start (compiling first) ...")
-    point = problem.evaluate(theta, y_warm)
+    with stage("Newton shooting and the Jacobian at the start (compiling first) ..."):
+        point = problem.evaluate(theta, y_warm)
     if not np.all(point.ok):
         hz = problem.speeds_hz
         raise ShootingError(
@@ -333,9 +336,8 @@ def _run(data, params0, options: _Options, settings: Settings, progress) -> _Fit
     theta = _initial_theta(problem)
     n_warmup = options.n_warmup
 
-    def stage(message: str) -> None:
-        elapsed = time.perf_counter() - progress.t_start
-        progress.log(f"identify: {message} {elapsed:.1f}s")
+    def stage(message: str):
+        return waiting(f"identify: {message}", progress.verbose, progress.t_start)
 
     periods = sorted({int(k) for k in problem.lane_periods})
     progress.log(
