@@ -339,10 +339,7 @@ def calibration(n_seeds: int, free) -> dict:
         )
         res = identify(rec, rj.Params(), free, model="lateral", contact=FIT_CONTACT)
         zs.append(
-            [
-                (res.estimates[n] - rig.EXPECTED[n]) / res.stderr[n]
-                for n in res.free
-            ]
+            [(res.estimates[n] - rig.EXPECTED[n]) / res.stderr[n] for n in res.free]
         )
     zs = np.array(zs)
     return dict(
