@@ -140,9 +140,6 @@ class IdentifyResult:
         periods, the fit's diagnostics and the parameters (no inf or NaN:
         an unbounded standard error is null)."""
 
-        def by_name(values):
-            return {n: _json_number(v) for n, v in zip(self.free, values, strict=True)}
-
         def matrix(m):
             return [[_json_number(v) for v in row] for row in np.asarray(m)]
 

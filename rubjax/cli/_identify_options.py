@@ -148,12 +148,9 @@ def unit_of(name: str) -> str:
 def unit_label(name: str) -> str:
     """The unit a person reads beside a value of parameter `name` ("kg m",
     "deg (from the keyphasor mark)" for alpha, "(dimensionless)")."""
-    from .._params import PARAM_RANGES
-
-    unit = PARAM_RANGES[name][4]
     if name == "alpha":
         return "deg (from the keyphasor mark)"
-    return "(dimensionless)" if unit == "-" else unit
+    return unit_of(name) or "(dimensionless)"
 
 
 def is_recording(res) -> bool:

@@ -141,7 +141,7 @@ def _summary(res) -> str:
         f"residuals: sigma {res.sigma:.3g} ({scale}), loss {res.loss:.4e} "
         "(half their sum of squares, dimensionless)",
         "dwells: "
-        + ", ".join(f"{float(v):.4g}" for v in res.speeds_hz)
+        + ", ".join(f"{float(v):.6g}" for v in res.speeds_hz)
         + " Hz; periods "
         + ", ".join(str(k) for k in res.period)
         + " revolutions",
