@@ -28,6 +28,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -46,6 +47,7 @@ from .residuals import (
 )
 from .signal import MAX_PERIOD, POINTS_PER_REV
 from .transforms import transform_for, validate_free
+from .waiting import waiting
 
 __all__ = ["Design", "design"]
 
@@ -64,9 +66,10 @@ class Design:
     Attributes:
         speeds_hz: the chosen speeds, Hz, (n_dwells,), increasing.
         free: the parameters designed for.
-        stderr: predicted standard errors with the chosen dwells (and the
-            prior fit's information, if any), (p,), `Params` units.
-        stderr_prior: the prior fit's standard errors, (p,), or None.
+        stderr: predicted standard error by name with the chosen dwells (and
+            the prior fit's information, if any), in each parameter's
+            `Params` unit (as `IdentifyResult.stderr`).
+        stderr_prior: the prior fit's standard error by name, or None.
         log_det: log det of the scaled information of the design.
         candidates_hz: the candidate speeds, Hz, (C,).
         periods: each candidate's period k at the parameters, (C,); 0 where
@@ -87,8 +90,8 @@ class Design:
 
     speeds_hz: Float[np.ndarray, " K"]
     free: tuple[str, ...]
-    stderr: Float[np.ndarray, " p"]
-    stderr_prior: Float[np.ndarray, " p"] | None
+    stderr: dict[str, float]
+    stderr_prior: dict[str, float] | None
     log_det: float
     candidates_hz: Float[np.ndarray, " C"]
     periods: Int[np.ndarray, " C"]
@@ -114,10 +117,7 @@ class Design:
         def by_name(values):
             if values is None:
                 return None
-            return {
-                n: (float(v) if np.isfinite(v) else None)
-                for n, v in zip(self.free, values, strict=True)
-            }
+            return {n: (v if np.isfinite(v) else None) for n, v in values.items()}
 
         return dict(
             speeds_hz=self.speeds_hz.tolist(),
@@ -291,6 +291,15 @@ class _Candidates:
 def _setup(prior, params, free, phase, noise_m, revolutions, options) -> _Setup:
     """The parameters, unknowns and options of a design (from the prior, if any)."""
     if prior is not None:
+        if not prior.converged:
+            # The command line refuses such a prior unless told to go on.
+            warnings.warn(
+                f"designing from a fit that did not converge (sigma "
+                f"{prior.sigma:.3g}): its covariance need not be the data's, "
+                "so the predicted standard errors may mislead",
+                UserWarning,
+                stacklevel=3,
+            )
         params = prior.params if params is None else params
         free = prior.free  # the prior's information is about exactly these
         recorded = prior.protocol.get("scatter_m")
@@ -312,11 +321,17 @@ def _setup(prior, params, free, phase, noise_m, revolutions, options) -> _Setup:
     return _Setup(params, free, _scale(free, params), options)
 
 
-def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
-    """Warm-up, periods, shooting and information at every candidate speed."""
+def _candidates(setup: _Setup, model, hz, wait) -> _Candidates:
+    """Warm-up, periods, shooting and information at every candidate speed.
+
+    `wait(message)` is a context that shows each long wait while it lasts.
+    """
     options = setup.options
-    log(f"design: steady states at {hz.size} candidate speeds ...")
-    periods, states = _candidate_periods(model, setup.params, hz, options)
+    with wait(
+        f"design: warm-up, {options['n_warmup']} revolutions at {hz.size} "
+        "candidate speeds (compiling first) ..."
+    ):
+        periods, states = _candidate_periods(model, setup.params, hz, options)
     excluded = {
         i: f"not periodic (no period <= {options['max_period']} after "
         f"{options['n_warmup']} revolutions)"
@@ -329,7 +344,11 @@ def _candidates(setup: _Setup, model, hz, log) -> _Candidates:
             model, setup.params, setup.free, hz, periods, options
         )
         theta = np.array([float(getattr(setup.params, n)) for n in setup.free])
-        point = problem.evaluate(theta, states[problem.lane_dwells])
+        with wait(
+            f"design: Newton shooting and the Jacobians at the "
+            f"{hz.size - len(excluded)} periodic candidates (compiling first) ..."
+        ):
+            point = problem.evaluate(theta, states[problem.lane_dwells])
         infos, failed = _candidate_information(problem, point, options, setup.scale)
         excluded.update(failed)
     return _Candidates(hz, periods, infos, excluded)
@@ -364,7 +383,7 @@ def design(
             fit, its own `free`.
         prior: an `IdentifyResult` whose information the new dwells add to
             (and whose recording sets the default noise and revolutions), or
-            None.
+            None; one that did not converge gives a `UserWarning`.
         phase: without a prior, also count the unbalance angle from the
             keyphasor mark (`alpha`) among the unknowns, as a recording's fit
             does (default True).
@@ -392,11 +411,16 @@ def design(
     setup = _setup(prior, params, free, phase, noise_m, revolutions, options)
 
     def log(message: str) -> None:
+        # each line with the time since the start, as the fit's progress lines
         if verbose:
-            print(message, file=sys.stderr, flush=True)
+            elapsed = time.perf_counter() - t_start
+            print(f"{message} {elapsed:.1f}s", file=sys.stderr, flush=True)
+
+    def wait(message: str):
+        return waiting(message, verbose, t_start)
 
     mdl = make_model(model, contact)
-    candidates = _candidates(setup, mdl, hz, log)
+    candidates = _candidates(setup, mdl, hz, wait)
     design_ = _chosen(setup, candidates, n_dwells, prior, log)
     protocol = dict(mdl.to_dict(), **options)
     return dataclasses.replace(
@@ -431,8 +455,11 @@ def _chosen(setup: _Setup, cands: _Candidates, n_dwells: int, prior, log) -> Des
     return Design(
         speeds_hz=hz[chosen],
         free=setup.free,
-        stderr=np.sqrt(np.abs(np.diag(cov))),
-        stderr_prior=None if prior is None else np.asarray(prior.stderr),
+        stderr={
+            n: float(v)
+            for n, v in zip(setup.free, np.sqrt(np.abs(np.diag(cov))), strict=True)
+        },
+        stderr_prior=None if prior is None else dict(prior.stderr),
         log_det=_log_det(total),
         candidates_hz=hz,
         periods=np.array(periods),
