@@ -9,9 +9,9 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import sys
 from collections.abc import Iterable
 
-import jax
 import numpy as np
 
 __all__ = [
@@ -40,6 +40,13 @@ MAX_STEPS_PER_RUN = 2**31 - 1
 #: 2.5e-3 (s = 50). s is capped at 20 (five times the paper's top speed) unless
 #: the step count per revolution is given explicitly.
 S_MAX = 20.0
+
+
+def _is_tracer(value) -> bool:
+    """Whether `value` is a JAX tracer. Without JAX imported nothing is one:
+    this module is imported by the command line's checks before JAX is."""
+    jax = sys.modules.get("jax")
+    return jax is not None and isinstance(value, jax.core.Tracer)
 
 
 def unknown_name_error(kind: str, name: str, valid: Iterable[str]) -> ValueError:
@@ -111,7 +118,7 @@ def check_real(
     Every message names the argument, the allowed interval and the value
     received, in plain numbers (never an array repr).
     """
-    if isinstance(value, jax.core.Tracer):
+    if _is_tracer(value):
         return value
     label = f"{name!r}" if what is None else what
     if isinstance(value, bool | str):

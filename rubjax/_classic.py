@@ -62,6 +62,7 @@ from ._methods import (
     run_method,
     run_point_on_lanes,
 )
+from ._names import STATE_FORMS
 from ._params import Coefficients, Params
 from ._shapes import Scalar, ScalarInt, where_lanes
 from ._status import Status
@@ -81,8 +82,6 @@ __all__ = [
     "hermite_quartic",
     "ntrp45",
 ]
-
-STATE_FORMS = ("twist", "phi")
 
 _TAB = TABLEAUX["ode45"]
 #: the pair in ode45.m's layout (derived from the tableau; for cross-checks):

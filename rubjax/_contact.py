@@ -26,6 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import check_choice, check_real
+from ._names import CONTACT_NAMES, SMOOTH_WIDTH
 
 __all__ = [
     "CONTACTS",
@@ -35,9 +36,6 @@ __all__ = [
     "Switched",
     "make_contact",
 ]
-
-#: default width of the smooth law, m (small against the µm responses of Table 1)
-SMOOTH_WIDTH = 5e-9
 
 
 class AbstractContact(eqx.Module):
@@ -177,8 +175,12 @@ class Smooth(AbstractContact):
 #: The contact laws by name: what `contact="..."` (`make_contact`,
 #: `make_model`, `simulate`, `sweep`, ...) and the CLI's `--contact` accept.
 #: Maps the name ("switched", "smooth") to the final `AbstractContact`
-#: subclass (the class, not an instance); add a new law here.
-CONTACTS: dict[str, type[AbstractContact]] = {"switched": Switched, "smooth": Smooth}
+#: subclass (the class, not an instance); add a new law here, and its name to
+#: `_names.CONTACT_NAMES` (the names the command line offers before JAX is
+#: imported).
+CONTACTS: dict[str, type[AbstractContact]] = dict(
+    zip(CONTACT_NAMES, (Switched, Smooth), strict=True)
+)
 
 
 def make_contact(contact="switched", width: float | None = None) -> AbstractContact:

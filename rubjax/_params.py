@@ -20,65 +20,15 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import check_real, unknown_name_error
+from ._checks import unknown_name_error
 
-__all__ = ["PARAM_RANGES", "Coefficients", "Params"]
+# the parameters' ranges are plain Python, for the command line's checks before
+# JAX is imported; re-exported here, where they belong
+from ._names import KT_LENGTHS, PARAM_RANGES, check_param_value
+
+__all__ = ["KT_LENGTHS", "PARAM_RANGES", "Coefficients", "Params", "check_param_value"]
 
 _PI = math.pi
-
-
-def _positive(unit: str, meaning: str):
-    """The range (0, inf) of a parameter, in `PARAM_RANGES`' layout."""
-    return (0.0, False, math.inf, False, unit, meaning)
-
-
-def _non_negative(unit: str, meaning: str):
-    """The range [0, inf) of a parameter, in `PARAM_RANGES`' layout."""
-    return (0.0, True, math.inf, False, unit, meaning)
-
-
-# name: (lower bound, lower inclusive, upper bound, upper inclusive, unit, meaning)
-# The bounds are physical: what the model needs to make sense, not what is typical.
-PARAM_RANGES: dict[str, tuple[float, bool, float, bool, str, str]] = {
-    "E": _positive("Pa", "Young's modulus of the shaft"),
-    "G": _positive("Pa", "shear modulus of the shaft"),
-    "L": _positive("m", "shaft length (simply supported)"),
-    "R0": _positive("m", "radial clearance in the stator"),
-    "d": _positive("m", "shaft diameter"),
-    "a": _positive("m", "disk radius (friction lever arm)"),
-    "h": _positive("m", "disk thickness"),
-    "me": _non_negative("kg m", "unbalance magnitude m*e"),
-    "alpha": (-math.inf, False, math.inf, False, "deg", "unbalance phase angle"),
-    "beta": (0.0, False, 1.0, True, "-", "stiffness ratio K1/K2"),
-    "delta": _non_negative("m", "vertical offset of the rotor at rest"),
-    "rho": _positive("kg/m^3", "disk density"),
-    "mu": _non_negative("-", "Coulomb friction coefficient"),
-    "zeta_t": _non_negative("-", "torsional damping ratio"),
-    "zeta_l": _non_negative("-", "lateral damping ratio (on K2)"),
-    "rts": _positive("-", "relative torsional stiffness"),
-    "Kt_ref": _positive("N m/rad", "torsional stiffness at RTS=1"),
-}
-
-KT_LENGTHS = ("shaft", "half")
-
-
-def check_param_value(name: str, value) -> None:
-    """Raise `ValueError` if a concrete value lies outside the range of `name`.
-
-    Tracers (values inside `jit`/`vmap`/`grad`) are skipped: their values are not
-    known here and are checked, where it matters, inside the computation.
-    """
-    lo, lo_inc, hi, hi_inc, unit, meaning = PARAM_RANGES[name]
-    check_real(
-        name,
-        value,
-        lo=lo,
-        hi=hi,
-        lo_inclusive=lo_inc,
-        hi_inclusive=hi_inc,
-        what=f"parameter {name!r} ({meaning})",
-        unit=unit,
-    )
 
 
 def _as_float(value):

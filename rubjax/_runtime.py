@@ -15,16 +15,19 @@ import contextlib
 import ctypes
 import gc
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = [
+    "compilation_cache_configured",
     "default_cache_dir",
     "release_programs",
     "release_programs_after_use",
     "trim_heap",
     "use_all_cores",
     "use_compilation_cache",
+    "use_float64",
 ]
 
 #: compilations shorter than this are not written to the cache. Zero: reading a
@@ -53,6 +56,23 @@ def default_cache_dir() -> str:
     return os.environ.get("RUBJAX_CACHE_DIR", str(Path.home() / ".cache/rubjax/xla"))
 
 
+def _set(option: str, value) -> None:
+    """Set the JAX option `option`: with `jax.config.update` once JAX is
+    imported, else in the environment variable JAX reads it from when it is
+    (so that setting it imports no JAX: the command line checks its arguments
+    before JAX is imported)."""
+    jax = sys.modules.get("jax")
+    if jax is not None and hasattr(jax, "config"):
+        jax.config.update(option, value)
+    else:
+        os.environ[option.upper()] = str(value)
+
+
+def use_float64() -> None:
+    """Turn on JAX's 64-bit mode (`jax_enable_x64`), now or when JAX is imported."""
+    _set("jax_enable_x64", True)
+
+
 def use_compilation_cache(folder: str | None = None) -> str:
     """Keep compiled XLA programs on disk, so a repeated run skips compilation.
 
@@ -66,16 +86,23 @@ def use_compilation_cache(folder: str | None = None) -> str:
     the program and the JAX/XLA versions. What is not: Python tracing and
     lowering, which every new process repeats, except for the programs kept
     traced in `<folder>/programs/` (`rubjax._program_cache`: the fit's).
+    Before JAX is imported this imports none: the settings are left in the
+    environment variables JAX reads at import.
     """
-    import jax
-
     folder = default_cache_dir() if folder is None else folder
     if folder:
-        jax.config.update("jax_compilation_cache_dir", folder)
-        jax.config.update(
-            "jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_S
-        )
+        _set("jax_compilation_cache_dir", folder)
+        _set("jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_S)
     return folder
+
+
+def compilation_cache_configured() -> bool:
+    """Whether a persistent compilation cache folder is set (in JAX, or for
+    JAX in its environment variable), without importing JAX."""
+    jax = sys.modules.get("jax")
+    if jax is not None and hasattr(jax, "config"):
+        return bool(jax.config.jax_compilation_cache_dir)
+    return bool(os.environ.get("JAX_COMPILATION_CACHE_DIR"))
 
 
 #: whether `release_programs` drops programs: off in the library, where a

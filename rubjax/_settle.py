@@ -37,13 +37,13 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._checks import check_int, check_real
+from ._names import SETTLE_MAX_TOL  # the loosest: beyond it the fill could differ
+
+# from the integrated samples by more than the counting rule's 1e-3
 from ._shapes import LaneInt, LaneState
 
 __all__ = ["SETTLE_MAX_TOL", "Settle", "make_settle"]
 
-#: the loosest tolerance accepted: beyond it the fill could differ from the
-#: integrated samples by more than the counting rule's 1e-3
-SETTLE_MAX_TOL = 1e-4
 
 #: a lane's revolutions between two tests (every revolution is stored): the
 #: test costs about as much as a fixed step, and a cycle found up to 3

@@ -24,8 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._checks import check_int, check_real
+from ._checks import check_int
 from ._methods import AbstractMethod, FixedStep
+from ._names import check_speed
 from ._params import Params
 from ._step_policy import is_traced, resolve_steps
 from ._vector_field import make_model, model_params, point_coefficients
@@ -159,7 +160,7 @@ def simulate(
     `jit`, `vmap` and `grad` all pass through `simulate` with fixed steps;
     checks on concrete inputs happen here, before tracing.
     """
-    check_real("s", s, lo=0.0)
+    check_speed(s)
     if not is_traced(s) and np.ndim(s) != 0:
         raise ValueError(
             f"'s' must be a scalar (one operating point), got shape {np.shape(s)}; "

@@ -40,11 +40,11 @@ from ._checks import (
     check_choice,
     check_grid,
     check_int,
-    check_real,
     unknown_name_error,
 )
 from ._lanes import chain_start
 from ._methods import AbstractMethod, AdaptiveStep, run_method
+from ._names import SWEEPABLE, check_speed  # SWEEPABLE: what `over` may name
 from ._params import Params
 from ._record import Record, record_fields
 from ._recorder.base import AbstractRecorder
@@ -61,8 +61,6 @@ __all__ = [
     "sweepable",
 ]
 
-#: what `over` may name: the speed ratio and every numeric field of `Params`
-SWEEPABLE = ("s", *Params.NUMERIC)
 
 #: a chunk's work when `chunk_size` is not given: fixed-step point-steps, about
 #: 30 s of run time at the fixed engine's ~150-200 ns per point-step (less
@@ -191,10 +189,10 @@ def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
     flat = {n: m.ravel() for n, m in zip(names, mesh, strict=True)}
     shape = tuple(len(a) for a in axes)
     n_points = int(np.prod(shape))
-    if "s" not in flat and np.ndim(check_real("s", s, lo=0.0)) != 0:
+    if "s" not in flat and np.ndim(check_speed(s)) != 0:
         raise ValueError(f"'s' must be a scalar when not swept, got {s!r}")
     s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
-    check_real("s", s_flat, lo=0.0)
+    check_speed(s_flat)
     # dataclasses.replace runs the constructor: swept values are range-checked.
     point_params = dataclasses.replace(params, **flat) if flat else params
     n_steps = np.broadcast_to(

@@ -61,6 +61,7 @@ from jaxtyping import Array, Bool, Float, Int, PyTree
 
 from ._checks import check_choice
 from ._contact import AbstractContact, AbstractKinkedContact, Switched, make_contact
+from ._names import EQUATIONS, MODEL_NAMES
 from ._params import Coefficients, Params
 from ._sincos import sincos
 from ._status import Status, first_of
@@ -80,7 +81,6 @@ __all__ = [
     "point_coefficients",
 ]
 
-EQUATIONS = ("printed", "consistent")
 
 #: slip speed (m/s) over which the consistent variant's friction sign turns over;
 #: the disk surface moves at a*Omega ~ 10-600 m/s, so this only matters if the
@@ -458,11 +458,11 @@ class Torsional(AbstractRotorModel):
 #: The rotor models by name: what `model="..."` (`make_model`, `simulate`,
 #: `sweep`, ...) and the CLI's `--model` accept. Maps the name ("lateral",
 #: "torsional") to the final `AbstractRotorModel` subclass (the class, not an
-#: instance).
-MODELS: dict[str, type[AbstractRotorModel]] = {
-    "lateral": Lateral,
-    "torsional": Torsional,
-}
+#: instance). The names are `_names.MODEL_NAMES` (the command line's, before
+#: JAX is imported).
+MODELS: dict[str, type[AbstractRotorModel]] = dict(
+    zip(MODEL_NAMES, (Lateral, Torsional), strict=True)
+)
 
 
 def make_model(

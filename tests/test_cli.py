@@ -677,3 +677,177 @@ def test_warnings_are_one_line_without_source(cli, monkeypatch):
     code, _, err = cli(["figure3", "--reduced", "--quiet", "--out", "d"])
     assert code == 0
     assert err == ["rubjax: warning: the step did not converge at 3 points"]
+
+
+# ---------------------------------------------------------------------------
+# a bad argument is answered before JAX is imported
+
+OUT = ["--out", "a.npz"]
+
+#: what a bad command line must not import (JAX's start-up is most of a
+#: second even on a quiet machine, and many seconds under load)
+HEAVY = ("jax", "equinox", "diffrax", "scipy", "matplotlib")
+
+_MAIN_THEN_MODULES = f"""\
+import json, sys
+import rubjax.cli
+try:
+    code = rubjax.cli.main(sys.argv[1:])
+except SystemExit as exit_:
+    code = exit_.code
+heavy = [m for m in {HEAVY!r} if m in sys.modules]
+print(json.dumps(dict(code=code, heavy=heavy)))
+"""
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["simulate", "--s", "-1", "--out", "a.npz"], "argument --s: 's' must lie in"),
+        (["simulate", "--s", "nan", "--out", "a.npz"], "'s' must be finite"),
+        (["simulate", "--s", "1"], "the following arguments are required: --out"),
+        ([*SWEEP, "--mu", "2", "--out", "a.npz"], "unrecognized arguments: --mu 2"),
+        (["simulate", "--s", "1", "--n-kep", "2", "--out", "a.npz"], "'--n-keep'"),
+        (["simulat", "--s", "1"], "invalid choice: 'simulat'"),
+        (
+            ["basins", "--s", "2.5", "--grid", "0", "--out", "bs"],
+            "argument --grid: must be at least 1, got 0",
+        ),
+        (["simulate", "--s", "1", "--set", "mu=-1", "--out", "a.npz"], "'mu'"),
+        (["simulate", "--s", "1", "--rts", "0", "--out", "a.npz"], "--rts 0"),
+        (
+            ["simulate", "--s", "1", "--method", "fixed", "--rtol", "1e-6", *OUT],
+            "--rtol applies only",
+        ),
+        (["branches", "--model", "torsion", "--out", "b"], "invalid choice"),
+    ],
+)
+def test_a_bad_argument_is_answered_without_jax(tmp_path, argv, match):
+    """One line, exit status 2, and neither JAX nor the other heavy imports."""
+    import json
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _MAIN_THEN_MODULES, *argv],
+        cwd=tmp_path,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    out = json.loads(proc.stdout)
+    _one_error_line(out["code"], proc.stderr.strip().splitlines(), match)
+    assert out["heavy"] == [], out["heavy"]
+    assert not any(tmp_path.iterdir())
+
+
+def test_import_rubjax_imports_no_jax_yet_turns_on_float64(tmp_path):
+    """`import rubjax` imports no JAX; float64 and the compilation cache are
+    on whether JAX is imported after rubjax, before it, or by a submodule."""
+    code = (
+        "import sys\n"
+        "{before}\n"
+        "import rubjax\n"
+        "assert ('jax' in sys.modules) == {jax_first}, 'import rubjax imported jax'\n"
+        "{after}\n"
+        "import jax, jax.numpy as jnp\n"
+        "assert jnp.zeros(1).dtype == jnp.float64\n"
+        "assert jax.config.jax_compilation_cache_dir == sys.argv[1]\n"
+    )
+    cache = str(tmp_path / "cache")
+    env = {**_env(), "RUBJAX_CACHE_DIR": cache}
+    for k in ("JAX_ENABLE_X64", "JAX_COMPILATION_CACHE_DIR"):
+        env.pop(k, None)
+    for before, after in (
+        ("", ""),
+        ("import jax", ""),
+        ("", "import rubjax._sweep"),
+        ("", "import rubjax.cli; rubjax.cli.build_parser()"),
+    ):
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                code.format(before=before, after=after, jax_first=bool(before)),
+                cache,
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert done.returncode == 0, (before, after, done.stderr[-2000:])
+
+
+def test_every_public_name_resolves():
+    assert set(rubjax.__all__) <= set(dir(rubjax))
+    for name in rubjax.__all__:
+        assert getattr(rubjax, name) is not None, name
+    assert rubjax.Params is rubjax._params.Params
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        rubjax.nonsense  # noqa: B018
+
+
+def test_defaults_read_from_the_source_are_the_imported_librarys():
+    """Every default the parser read from the library's source (functions'
+    and dataclasses') equals the imported library's."""
+    import dataclasses
+    import importlib
+    import inspect
+
+    from rubjax.cli._library_source import READ
+
+    build_parser()
+    assert {"rubjax._solve:simulate", "rubjax._params:Params"} <= READ
+    for spec in sorted(READ):
+        module, _, name = spec.partition(":")
+        obj = getattr(importlib.import_module(module), name)
+        if inspect.isclass(obj):
+            from rubjax.cli._arguments import field_defaults
+
+            real = {
+                f.name: f.default
+                for f in dataclasses.fields(obj)
+                if f.default is not dataclasses.MISSING
+            }
+            read = field_defaults(spec)
+        else:
+            from rubjax.cli._arguments import api_defaults
+
+            real = {
+                k: p.default
+                for k, p in inspect.signature(obj).parameters.items()
+                if p.default is not p.empty
+            }
+            read = api_defaults(spec)
+        assert set(read) <= set(real), spec
+        for k, v in read.items():
+            assert type(v) is type(real[k]) and v == real[k], (spec, k, v, real[k])
+        # what could not be read is not a literal (a call such as RK4())
+        for k in set(real) - set(read):
+            assert not isinstance(real[k], int | float | str | tuple | type(None)), (
+                spec,
+                k,
+            )
+
+
+def test_the_plain_python_names_are_the_librarys():
+    """`_names` (what the parser offers before JAX) matches the library."""
+    import dataclasses
+
+    from rubjax import _names
+    from rubjax._contact import CONTACTS
+    from rubjax._vector_field import MODELS
+
+    assert all(cls.name == name for name, cls in MODELS.items())
+    assert all(cls.name == name for name, cls in CONTACTS.items())
+    with_width = {
+        name
+        for name, cls in CONTACTS.items()
+        if "width" in {f.name for f in dataclasses.fields(cls)}
+    }
+    assert with_width == set(_names.WIDTH_LAWS)
+    assert float(rubjax.Smooth().width) == _names.SMOOTH_WIDTH
+    from rubjax._identify import FIT_CONTACT
+
+    assert float(FIT_CONTACT.width) == _names.FIT_WIDTH
+    assert rubjax.Params.NUMERIC == tuple(_names.PARAM_RANGES)

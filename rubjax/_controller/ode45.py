@@ -63,6 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._names import FLAVORS
 from .._shapes import LaneFloat, LaneInt, LaneState, where_lanes
 from .._status import Status
 from .._stepper.pair import EmbeddedPair, PairState, _combo
@@ -80,8 +81,6 @@ __all__ = [
     "octave_initial_step",
     "octave_try",
 ]
-
-FLAVORS = ("matlab", "octave")
 
 #: 4th-order weights over the 7 stages (Octave's c_prime)
 _B4 = (5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40)

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._contact import Smooth
+from .._names import FIT_WIDTH
 from .._params import Params
 from .._program_cache import cached_jit, register_output
 from .._vector_field import AbstractModel, make_model
@@ -45,7 +46,7 @@ __all__ = [
 #: the default contact law for fitting: wide enough that the k-revolution map is
 #: smooth at the step size used (docs/identification.md has the measurements),
 #: small against the micrometre penetrations of Table 1.
-FIT_CONTACT = Smooth(width=5e-8)
+FIT_CONTACT = Smooth(width=FIT_WIDTH)
 
 #: revolutions after the warm-up whose ends are kept to read the period from
 N_TAIL = 16

@@ -5,19 +5,24 @@ Every option used by more than one subcommand is declared once, by one
 one; the subcommand modules only call them. An option that a library
 function also takes has that function's default (read from its signature by
 `api_defaults`, never repeated), so a command line and the call it makes
-mean the same.
+mean the same. They are read from the library's source, not from the
+imported library: building the parser imports no JAX.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import inspect
+import functools
+import importlib
+import weakref
 from collections.abc import Callable, Mapping
 
+from .._names import check_speed
 from ._errors import CLIError
+from ._library_source import class_field_defaults, function_defaults
 
 __all__ = [
+    "add_check",
     "add_command",
     "add_component_option",
     "add_max_period_option",
@@ -31,6 +36,7 @@ __all__ = [
     "api_kwargs",
     "check_at_least",
     "field_defaults",
+    "library",
     "shown",
 ]
 
@@ -39,27 +45,58 @@ __all__ = [
 # the library's defaults, and subcommands
 
 
-def api_defaults(fn: Callable) -> dict[str, object]:
-    """The defaults of the parameters of the library function `fn`, by name.
+def api_defaults(spec: str) -> dict[str, object]:
+    """The defaults of the parameters of the library function `spec`, by name.
 
-    A command module reads them once, when it is imported; its handler looks
-    the function up again when it runs (so that it can be replaced, as tests
-    do, without changing the options).
+    `spec` is "module:name" (`"rubjax._solve:simulate"`). The defaults are
+    read from the module's source, without importing it (and JAX with it):
+    the parser is built, and a bad option answered, before JAX is imported
+    (`_library_source`). A command module reads them once, when it is
+    imported; its handler imports the function when it runs (so that it can
+    be replaced, as tests do, without changing the options).
     """
-    return {
-        name: p.default
-        for name, p in inspect.signature(fn).parameters.items()
-        if p.default is not inspect.Parameter.empty
-    }
+    return function_defaults(spec)
 
 
-def field_defaults(cls: type) -> dict[str, object]:
-    """The defaults of the fields of a dataclass (an equinox Module), by name."""
-    return {
-        f.name: f.default
-        for f in dataclasses.fields(cls)
-        if f.default is not dataclasses.MISSING
-    }
+def field_defaults(spec: str) -> dict[str, object]:
+    """The defaults of the fields of a dataclass (an equinox Module), by name;
+    `spec` is "module:name" (`"rubjax._params:Params"`), read as `api_defaults`
+    reads a function's."""
+    return class_field_defaults(spec)
+
+
+class _Deferred:
+    """A library module (or one of its names), imported on first use."""
+
+    def __init__(self, module: str, name: str | None) -> None:
+        self._module, self._name = module, name
+
+    def _target(self):
+        module = importlib.import_module(self._module)
+        return module if self._name is None else getattr(module, self._name)
+
+    def __getattr__(self, attr: str):
+        return getattr(self._target(), attr)
+
+    def __call__(self, *args, **kwargs):
+        return self._target()(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        where = self._module + ("" if self._name is None else f":{self._name}")
+        return f"<deferred {where}>"
+
+
+def library(spec: str):
+    """The library module `spec` ("rubjax._solve"), or a name in it
+    ("rubjax._status:Status"), imported when first used, not now.
+
+    A command module holds its library modules this way, so that building
+    the parser and checking the arguments import no JAX; its handler's
+    `_solve.simulate(...)` then imports the module and looks the function up
+    on every call (so that tests can replace it).
+    """
+    module, _, name = spec.partition(":")
+    return _Deferred(module, name or None)
 
 
 def api_kwargs(args: argparse.Namespace, *names: str) -> dict[str, object]:
@@ -83,9 +120,12 @@ def add_option(
 
     The dest is the flag's name (`--n-freq`: `n_freq`) unless `dest=` is
     given; it is the library's keyword, so `api_kwargs` passes the value on.
-    The type is the default's unless `type=` is given.
+    The type is the default's unless `type=` is given. `minimum=N` refuses
+    a number below N when the command line is parsed.
     """
     dest = kw.pop("dest", flag[2:].replace("-", "_"))
+    if "minimum" in kw:
+        kw["action"] = functools.partial(_AtLeast, minimum=kw.pop("minimum"))
     default = defaults[dest]
     if default is not None:
         kw.setdefault("type", type(default))
@@ -101,10 +141,51 @@ def add_option(
 def add_command(
     sub, name: str, handler: Callable, help: str, description: str, **kw
 ) -> argparse.ArgumentParser:
-    """Add the subcommand `name`, run by `handler(args) -> exit status`."""
+    """Add the subcommand `name`, run by `handler(args) -> exit status`.
+
+    The checks its options add (`add_check`) run first, before the handler
+    imports the library (and JAX with it).
+    """
     p = sub.add_parser(name, help=help, description=description, **kw)
-    p.set_defaults(func=handler)
+    checks = _CHECKS.setdefault(p, [])
+
+    @functools.wraps(handler)
+    def checked(args):
+        for check in checks:
+            check(args)
+        return handler(args)
+
+    p.set_defaults(func=checked)
     return p
+
+
+#: parser -> the checks of `add_check`, in the order added
+_CHECKS: weakref.WeakKeyDictionary[argparse.ArgumentParser, list[Callable]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def add_check(p: argparse.ArgumentParser, check: Callable) -> None:
+    """Run `check(args)` (raising `CLIError` for a bad argument) before the
+    handler of the subcommand `p` (of `add_command`): a check that needs no
+    JAX answers before the handler imports it."""
+    if p in _CHECKS:
+        _CHECKS[p].append(check)
+
+
+class _AtLeast(argparse.Action):
+    """An integer option refused when parsed if below `minimum`."""
+
+    def __init__(self, *args, minimum: int, **kw):
+        super().__init__(*args, **kw)
+        self.minimum = minimum
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        if value < self.minimum:
+            raise argparse.ArgumentError(
+                self, f"must be at least {self.minimum}, got {value}"
+            )
+        setattr(namespace, self.dest, value)
 
 
 # ---------------------------------------------------------------------------
@@ -157,10 +238,23 @@ def add_speed_option(
     p.add_argument(
         "--s",
         type=float,
+        action=_CheckedSpeed,
         required=s is None,
         default=None if keep_none else s,
         help="speed ratio s" if s is None else f"speed ratio {when} (default {s:g})",
     )
+
+
+class _CheckedSpeed(argparse.Action):
+    """--s, refused when parsed if out of range (the library's check, run
+    before JAX is imported)."""
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        try:
+            check_speed(value)
+        except ValueError as err:
+            raise argparse.ArgumentError(self, str(err)) from None
+        setattr(namespace, self.dest, value)
 
 
 def add_range_options(

@@ -12,8 +12,6 @@ import sys
 
 import numpy as np
 
-from .._status import Status
-
 __all__ = ["CLIError", "report_status", "status_label"]
 
 
@@ -23,6 +21,8 @@ class CLIError(Exception):
 
 def status_label(code: int) -> str:
     """The label of a status code ("ok", "diverged", ...; "status N" if unknown)."""
+    from .._status import Status  # imports JAX: only once a command has run
+
     try:
         return Status(int(code)).label
     except ValueError:
@@ -31,6 +31,8 @@ def status_label(code: int) -> str:
 
 def report_status(status, label: str, keep_going: bool) -> int:
     """Print one line for failed grid points; the exit status they imply."""
+    from .._status import Status
+
     status = np.asarray(status)
     bad = status != Status.OK
     if not bad.any():

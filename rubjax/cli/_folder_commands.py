@@ -7,12 +7,15 @@ import argparse
 import functools
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from .._io import save_figure
-from .._params import Params
 from ._arguments import add_command, add_out_option, add_quiet_option
 from ._files import check_out_dir, write_or_fallback
 from ._physics_options import physics_from_args
+
+if TYPE_CHECKING:
+    from .._params import Params
 
 __all__ = ["folder_command", "folder_files", "run_into_folder"]
 

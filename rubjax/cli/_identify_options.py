@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._identify import FIT_CONTACT
+from .._names import FIT_WIDTH
 from ._arguments import api_defaults
 from ._errors import CLIError
 from ._files import check_data_file
@@ -35,9 +35,7 @@ def _identify_defaults() -> dict[str, object]:
     # From the module that defines it: the parser is built anew for every
     # command, and a replaced `rubjax._identify.identify` (as tests replace
     # it) must not change the options' defaults.
-    from .._identify.fit import identify
-
-    return api_defaults(identify)
+    return api_defaults("rubjax._identify.fit:identify")
 
 
 #: `rubjax.identify`'s defaults (model, contact law, free parameters, ...)
@@ -87,7 +85,7 @@ def add_fit_options(p, *, data_required: bool = False) -> None:
         p,
         IDENTIFY_DEFAULTS,
         equations=False,
-        width_default=f"default for a fit {float(FIT_CONTACT.width):g} m, "
+        width_default=f"default for a fit {FIT_WIDTH:g} m, "
         "wider than elsewhere so that gradients are smooth",
     )
     p.add_argument("--max-iter", type=int, default=40)
@@ -120,6 +118,8 @@ def free_from_args(args) -> tuple[str, ...]:
 
 def fit_settings(args) -> dict:
     """The keyword arguments of `identify` that come from the fit options."""
+    from .._identify import FIT_CONTACT
+
     return dict(
         phase=not args.fixed_phase,
         points_per_rev=args.points_per_rev,

@@ -7,11 +7,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from .._classic import STATE_FORMS, Classic
-from .._controller.ode45 import FLAVORS
-from .._methods import FixedStep
-from .._settle import SETTLE_MAX_TOL
-from ._arguments import api_kwargs, field_defaults
+from .._names import FLAVORS, SETTLE_MAX_TOL, STATE_FORMS
+from ._arguments import add_check, api_kwargs, field_defaults
 from ._errors import CLIError
 
 __all__ = ["METHODS", "add_method_options", "method_from_args"]
@@ -36,11 +33,13 @@ _ONLY_WITH = {
     "flavor": ("classic", ""),
 }
 
-_FIXED, _CLASSIC = field_defaults(FixedStep), field_defaults(Classic)
+_FIXED = field_defaults("rubjax._methods:FixedStep")
+_CLASSIC = field_defaults("rubjax._classic:Classic")
 
 
 def add_method_options(p: argparse.ArgumentParser) -> None:
     """--method and its settings (each refused with a method it does not fit)."""
+    add_check(p, _check_method_options)
     g = p.add_argument_group("integration method")
     g.add_argument(
         "--method",

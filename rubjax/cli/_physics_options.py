@@ -4,14 +4,25 @@ and its parameters (--rts, --kt-length, --set), and the objects they make."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-from .._contact import CONTACTS, SMOOTH_WIDTH
-from .._params import KT_LENGTHS, PARAM_RANGES, Params, check_param_value
-from .._vector_field import EQUATIONS, MODELS
-from ._arguments import add_run_options, field_defaults
+from .._checks import unknown_name_error
+from .._names import (
+    CONTACT_NAMES,
+    EQUATIONS,
+    KT_LENGTHS,
+    MODEL_NAMES,
+    PARAM_RANGES,
+    SMOOTH_WIDTH,
+    WIDTH_LAWS,
+    check_param_value,
+)
+from ._arguments import add_check, add_run_options, field_defaults
 from ._errors import CLIError
+
+if TYPE_CHECKING:
+    from .._params import Params
 
 __all__ = [
     "ATTRACTOR_CONTACT",
@@ -30,21 +41,19 @@ __all__ = [
 # physical parameters: --rts, --kt-length, --set
 
 #: the defaults of `Params` (Table 1)
-_PARAMS = field_defaults(Params)
+_PARAMS = field_defaults("rubjax._params:Params")
 
 
 def parse_set(items: list[str] | None) -> dict[str, float]:
     """Parse `--set NAME=VALUE` items into floats (names and ranges checked)."""
-    from .._checks import unknown_name_error
-
     out: dict[str, float] = {}
     for item in items or ():
         if "=" not in item:
             raise CLIError(f"--set expects NAME=VALUE, got {item!r}")
         name, _, text = item.partition("=")
         name = name.strip()
-        if name not in Params.NUMERIC:
-            raise CLIError(str(unknown_name_error("parameter", name, Params.NUMERIC)))
+        if name not in PARAM_RANGES:
+            raise CLIError(str(unknown_name_error("parameter", name, PARAM_RANGES)))
         try:
             value = float(text)
         except ValueError:
@@ -64,6 +73,14 @@ def _check_param(option: str, name: str, value: float) -> None:
 
 def params_from_args(args: argparse.Namespace) -> Params:
     """A `Params` from the `--rts`, `--kt-length` and `--set` options."""
+    values = _param_values(args)
+    from .._params import Params  # imports JAX: after the checks
+
+    return Params(kt_length=getattr(args, "kt_length", _PARAMS["kt_length"]), **values)
+
+
+def _param_values(args: argparse.Namespace) -> dict[str, float]:
+    """The values of `--rts` and `--set`, checked (their names and ranges)."""
     values = parse_set(getattr(args, "set", None))
     rts = getattr(args, "rts", None)
     if rts is not None:
@@ -73,7 +90,7 @@ def params_from_args(args: argparse.Namespace) -> Params:
             )
         _check_param(f"--rts {rts:g}", "rts", rts)
         values["rts"] = rts
-    return Params(kt_length=getattr(args, "kt_length", _PARAMS["kt_length"]), **values)
+    return values
 
 
 def add_param_options(
@@ -85,6 +102,7 @@ def add_param_options(
         rts: offer --rts (not where rts is swept anyway).
         rts_help: added to the help of --rts.
     """
+    add_check(p, _param_values)
     names = " ".join(PARAM_RANGES)
     if rts:
         p.add_argument(
@@ -121,11 +139,7 @@ ATTRACTOR_CONTACT = (
 
 
 def _laws_with_width() -> tuple[str, ...]:
-    return tuple(
-        name
-        for name, cls in CONTACTS.items()
-        if "width" in {f.name for f in dataclasses.fields(cls)}
-    )
+    return WIDTH_LAWS
 
 
 def add_model_options(
@@ -154,13 +168,13 @@ def add_model_options(
     model = model or defaults["model"]
     contact = contact or defaults["contact"]
     p.add_argument(
-        "--model", default=model, choices=tuple(MODELS), help=f"default {model}"
+        "--model", default=model, choices=MODEL_NAMES, help=f"default {model}"
     )
     why = f": {contact_help}" if contact_help else ""
     p.add_argument(
         "--contact",
         default=contact,
-        choices=tuple(CONTACTS),
+        choices=CONTACT_NAMES,
         help=f"default {contact}{why}",
     )
     laws = " or ".join(_laws_with_width())

@@ -6,11 +6,12 @@ import json
 
 import numpy as np
 
-from .. import _solve
-from .._chaos import classify as _classify
 from . import _arguments as arguments
 from ._errors import CLIError, status_label
 from ._physics_options import ATTRACTOR_CONTACT, add_physics_options, physics_from_args
+
+_solve = arguments.library("rubjax._solve")
+_classify = arguments.library("rubjax._chaos.classify")
 
 __all__ = ["DEFAULTS", "analyse", "register"]
 
@@ -18,8 +19,10 @@ __all__ = ["DEFAULTS", "analyse", "register"]
 #: search `rubjax.classify`'s (the orbit is then solved for that model, with
 #: `periodic_orbit`)
 DEFAULTS = {
-    **arguments.api_defaults(_solve.simulate),
-    "max_period": arguments.api_defaults(_classify.classify)["max_period"],
+    **arguments.api_defaults("rubjax._solve:simulate"),
+    "max_period": arguments.api_defaults("rubjax._chaos.classify:classify")[
+        "max_period"
+    ],
 }
 
 

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from .._attractors import basins as _basins
 from . import _arguments as arguments
 from ._folder_commands import folder_command, folder_files
 from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
+_basins = arguments.library("rubjax._attractors.basins")
+
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.basins`
-DEFAULTS = arguments.api_defaults(_basins.basins)
+DEFAULTS = arguments.api_defaults("rubjax._attractors.basins:basins")
 
 FILES = folder_files("basins")
 
@@ -72,7 +73,7 @@ def _options(p) -> None:
         arguments.add_option(
             p, f"--{axis}", DEFAULTS, f"MIN,MAX of {axis}, m", type=_range
         )
-    arguments.add_option(p, "--grid", DEFAULTS, "N starts per axis")
+    arguments.add_option(p, "--grid", DEFAULTS, "N starts per axis", minimum=1)
     arguments.add_option(
         p,
         "--tol",

@@ -5,17 +5,18 @@ from __future__ import annotations
 
 import argparse
 
-from .._attractors import bifset as _bifset
-from .._params import PARAM_RANGES
+from .._names import PARAM_RANGES
 from . import _arguments as arguments
 from ._errors import CLIError
 from ._folder_commands import folder_command, folder_files
 from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
+_bifset = arguments.library("rubjax._attractors.bifset")
+
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.bifset`
-DEFAULTS = arguments.api_defaults(_bifset.bifset)
+DEFAULTS = arguments.api_defaults("rubjax._attractors.bifset:bifset")
 
 FILES = folder_files("bifset")
 

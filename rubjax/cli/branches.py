@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._attractors import continuation as _continuation
-from .._params import PARAM_RANGES
+from .._names import PARAM_RANGES
 from . import _arguments as arguments
 from ._errors import CLIError
 from ._folder_commands import folder_command, folder_files
 from ._physics_options import ATTRACTOR_CONTACT, add_physics_options
 
+_continuation = arguments.library("rubjax._attractors.continuation")
+
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.continuation`
-DEFAULTS = arguments.api_defaults(_continuation.continuation)
+DEFAULTS = arguments.api_defaults("rubjax._attractors.continuation:continuation")
 
 FILES = folder_files("branches")
 

@@ -6,7 +6,6 @@ import sys
 import time
 from pathlib import Path
 
-from .. import _sweep
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
 from ._files import check_out_dir
@@ -25,7 +24,7 @@ __all__ = ["DEFAULTS", "FILES", "default_checkpoint", "register"]
 #: and `figure4` share (read from `sweep`: importing `rubjax.figures` loads
 #: matplotlib, which every command would then pay for; tests/test_cli.py checks
 #: that the figures' own defaults agree)
-DEFAULTS = arguments.api_defaults(_sweep.sweep)
+DEFAULTS = arguments.api_defaults("rubjax._sweep:sweep")
 
 #: the files each figure writes into --out
 FILES = {

@@ -4,21 +4,22 @@ from __future__ import annotations
 
 import time
 
-from .. import plot
-from .._chaos import runup as _runup
 from .._io import save_figure
-from .._status import Status
 from . import _arguments as arguments
 from ._errors import CLIError, status_label
 from ._files import check_out_dir, write_or_fallback
 from ._physics_options import add_physics_options, physics_from_args
 
+plot = arguments.library("rubjax.plot")
+_runup = arguments.library("rubjax._chaos.runup")
+Status = arguments.library("rubjax._status:Status")
+
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.runup` and (--component) of
 #: `rubjax.plot.runup`
-DEFAULTS = arguments.api_defaults(_runup.runup)
-PLOT = arguments.api_defaults(plot.runup)
+DEFAULTS = arguments.api_defaults("rubjax._chaos.runup:runup")
+PLOT = arguments.api_defaults("rubjax.plot:runup")
 
 #: the files written into --out (coastdown.npz with --and-back)
 FILES = ("runup.npz", "runup.png", "coastdown.npz")

@@ -7,18 +7,19 @@ import time
 
 import numpy as np
 
-from .. import _solve
-from .._status import Status
 from . import _arguments as arguments
 from ._errors import CLIError, status_label
 from ._files import check_out, write_or_fallback
 from ._method_options import add_method_options, method_from_args
 from ._physics_options import add_physics_options, physics_from_args
 
+_solve = arguments.library("rubjax._solve")
+Status = arguments.library("rubjax._status:Status")
+
 __all__ = ["register"]
 
 #: the options' defaults: those of `rubjax.simulate`
-DEFAULTS = arguments.api_defaults(_solve.simulate)
+DEFAULTS = arguments.api_defaults("rubjax._solve:simulate")
 
 
 def _distinct(values: np.ndarray, amplitude: float, rel: float = 1e-3) -> int:

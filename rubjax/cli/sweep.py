@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _solve, _sweep
-from .._sweep import SWEEPABLE
+from .._names import SWEEPABLE
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
 from ._files import check_out, write_or_fallback
@@ -16,12 +15,14 @@ from ._long_run_options import add_long_run_options, long_run_kwargs, resolve_ch
 from ._method_options import add_method_options, method_from_args
 from ._physics_options import add_physics_options, physics_from_args
 
+_sweep = arguments.library("rubjax._sweep")
+
 __all__ = ["default_checkpoint", "register"]
 
 #: the options' defaults: those of `rubjax.sweep`, and (--s, which `sweep`
 #: requires when s is not swept) of `rubjax.simulate`
-DEFAULTS = arguments.api_defaults(_sweep.sweep)
-SPEED = arguments.api_defaults(_solve.simulate)
+DEFAULTS = arguments.api_defaults("rubjax._sweep:sweep")
+SPEED = arguments.api_defaults("rubjax._solve:simulate")
 
 #: the suffixes of --out (.nc: NetCDF, with xarray)
 SUFFIXES = (".npz", ".nc")

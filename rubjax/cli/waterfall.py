@@ -4,19 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import plot
-from .._chaos import spectra as _spectra
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
 from ._folder_commands import folder_command, folder_files
 from ._physics_options import add_physics_options
 
+plot = arguments.library("rubjax.plot")
+_spectra = arguments.library("rubjax._chaos.spectra")
+
 __all__ = ["DEFAULTS", "FILES", "register"]
 
 #: the options' defaults: those of `rubjax.waterfall` and (--component) of
 #: `rubjax.plot.waterfall`
-DEFAULTS = arguments.api_defaults(_spectra.waterfall)
-PLOT = arguments.api_defaults(plot.waterfall)
+DEFAULTS = arguments.api_defaults("rubjax._chaos.spectra:waterfall")
+PLOT = arguments.api_defaults("rubjax.plot:waterfall")
 
 #: the files written into --out
 FILES = folder_files("waterfall")
