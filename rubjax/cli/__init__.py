@@ -3,7 +3,9 @@
 * what the subcommands share, one module a concern: `_errors` (`CLIError`, a
   user error: one line on stderr, exit status 2; the line for failed grid
   points), `_arguments` (declaring options with the default of the library
-  function they set, and the arguments several subcommands take),
+  function they set, read from its source by `_library_source` without
+  importing it; checks run before a handler; the arguments several
+  subcommands take),
   `_physics_options` (the model and its parameters), `_method_options` (the
   integration method), `_long_run_options` (checkpoints, a Dask cluster),
   `_files` (input and output locations checked before any computing; writers
@@ -21,7 +23,9 @@
 * `_main`: `main`, which builds the parser from those modules and dispatches.
   Errors in arguments (and any `ValueError`/`TypeError`/`OSError` from the
   library's checks and writers) print one line and exit with status 2, never
-  a traceback.
+  a traceback. Building the parser and the checks that need no JAX import
+  none (the names and ranges come from `rubjax._names`): a bad argument is
+  answered before JAX starts.
 """
 
 from ._errors import CLIError

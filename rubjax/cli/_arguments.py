@@ -3,10 +3,12 @@
 Every option used by more than one subcommand is declared once, by one
 `add_*_option(s)` function here or in the `_*_options` modules beside this
 one; the subcommand modules only call them. An option that a library
-function also takes has that function's default (read from its signature by
-`api_defaults`, never repeated), so a command line and the call it makes
-mean the same. They are read from the library's source, not from the
-imported library: building the parser imports no JAX.
+function also takes has that function's default (read from its definition
+by `api_defaults`, never repeated), so a command line and the call it makes
+mean the same. The defaults are read from the library's source, and the
+library modules a handler calls are held by `library` and imported when it
+runs: building the parser and checking the arguments (`add_check`) import no
+JAX, so a bad argument is answered at once.
 """
 
 from __future__ import annotations
