@@ -229,7 +229,7 @@ def test_every_plugin_has_a_case():
     assert pairs == set(steppers.pair.TABLEAUX)
     lane_methods = {
         m
-        for m in vars(rj).values()
+        for m in (getattr(rj, name) for name in rj.__all__)  # imported on first use
         if isinstance(m, type)
         and issubclass(m, AbstractMethod)
         and not inspect.isabstract(m)
