@@ -779,6 +779,23 @@ def test_import_rubjax_imports_no_jax_yet_turns_on_float64(tmp_path):
 
 
 def test_every_public_name_resolves():
+    """Each name of `__all__` is in the table of names imported on first use
+    and among the imports editors see (`if TYPE_CHECKING:`), and resolves."""
+    tree = ast.parse(Path(rubjax.__file__).read_text())
+    (block,) = [
+        n
+        for n in tree.body
+        if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test)
+    ]
+    seen = {
+        a.asname or a.name
+        for node in ast.walk(block)
+        if isinstance(node, ast.ImportFrom)
+        for a in node.names
+    }
+    assert (
+        set(rubjax.__all__) == set(rubjax._WHERE) - {"examples"} == seen - {"examples"}
+    )
     assert set(rubjax.__all__) <= set(dir(rubjax))
     for name in rubjax.__all__:
         assert getattr(rubjax, name) is not None, name
