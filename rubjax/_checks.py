@@ -23,6 +23,7 @@ __all__ = [
     "check_int",
     "check_real",
     "check_step_budget",
+    "check_sweep_grid",
     "describe_range",
     "unknown_name_error",
 ]
@@ -162,6 +163,23 @@ def check_grid(name: str, values) -> np.ndarray:
             f"grid {name!r} contains duplicate values, e.g. {uniq[counts > 1][0]:g}"
         )
     return arr
+
+
+def check_sweep_grid(over: dict, valid: tuple[str, ...]):
+    """The names and grids of a sweep's `over` (one or two of `valid`, each a
+    grid of `check_grid`), checked; else raise."""
+    if not isinstance(over, dict) or not 1 <= len(over) <= 2:
+        raise ValueError(
+            "'over' must be a dict of one or two parameters to sweep, e.g. "
+            "{'s': np.linspace(0.5, 4, 100)}"
+        )
+    names, values = [], []
+    for name, vals in over.items():
+        if name not in valid:
+            raise unknown_name_error("sweep parameter", name, valid)
+        names.append(name)
+        values.append(check_grid(name, vals))
+    return tuple(names), tuple(values)
 
 
 def check_step_budget(s, n_steps, n_rev: int, *, explicit: bool = False) -> None:

@@ -25,8 +25,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import check_choice, check_real
-from ._names import CONTACT_NAMES, SMOOTH_WIDTH
+from ._checks import check_choice
+from ._names import CONTACT_NAMES, SMOOTH_WIDTH, check_width
 
 __all__ = [
     "CONTACTS",
@@ -161,7 +161,7 @@ class Smooth(AbstractContact):
     width: Float[Array, ""] = eqx.field(default=SMOOTH_WIDTH, converter=_as_array)
 
     def __check_init__(self):
-        check_real("width", self.width, lo=0.0)
+        check_width(self.width)
 
     def normal_force(self, depth, depth_rate, K1, K2):
         del depth_rate

@@ -12,7 +12,8 @@ module, so each is written once:
   width), `FIT_WIDTH` (`_identify.FIT_CONTACT`'s);
 * `SWEEPABLE` (`_sweep.sweep`'s parameters), `STATE_FORMS` (`_classic`),
   `FLAVORS` (`_controller/ode45.py`), `SETTLE_MAX_TOL` (`_settle`);
-* `check_speed`: the range of the speed ratio s.
+* `check_speed`, `check_width`: the ranges of the speed ratio s and of a
+  contact law's width.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ __all__ = [
     "WIDTH_LAWS",
     "check_param_value",
     "check_speed",
+    "check_width",
 ]
 
 
@@ -123,6 +125,12 @@ CONTACT_NAMES = ("switched", "smooth")
 
 #: the contact laws that take a width
 WIDTH_LAWS = ("smooth",)
+
+
+def check_width(width):
+    """Return a contact law's width (m) if finite and positive, else raise."""
+    return check_real("width", width, lo=0.0)
+
 
 #: default width of the smooth law, m (small against the µm responses of Table 1)
 SMOOTH_WIDTH = 5e-9

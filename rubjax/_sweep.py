@@ -36,12 +36,7 @@ import numpy as np
 
 from . import _io
 from ._checkpoint import ChunkStore
-from ._checks import (
-    check_choice,
-    check_grid,
-    check_int,
-    unknown_name_error,
-)
+from ._checks import check_choice, check_int, check_sweep_grid
 from ._lanes import chain_start
 from ._methods import AbstractMethod, AdaptiveStep, run_method
 from ._names import SWEEPABLE, check_speed  # SWEEPABLE: what `over` may name
@@ -124,21 +119,6 @@ def sweepable(model) -> tuple[str, ...]:
     return ("s", *numeric)
 
 
-def _grid(over: dict, valid: tuple[str, ...]):
-    if not isinstance(over, dict) or not 1 <= len(over) <= 2:
-        raise ValueError(
-            "'over' must be a dict of one or two parameters to sweep, e.g. "
-            "{'s': np.linspace(0.5, 4, 100)}"
-        )
-    names, values = [], []
-    for name, vals in over.items():
-        if name not in valid:
-            raise unknown_name_error("sweep parameter", name, valid)
-        names.append(name)
-        values.append(check_grid(name, vals))
-    return tuple(names), tuple(values)
-
-
 @dataclasses.dataclass(frozen=True)
 class _Plan:
     """A sweep's grid, flattened in C order (the first axis is the slowest).
@@ -179,7 +159,7 @@ def _chains(mode: str, direction: str, shape) -> list[list[int]] | None:
 
 
 def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
-    names, axes = _grid(over, sweepable(mdl))
+    names, axes = check_sweep_grid(over, sweepable(mdl))
     if "s" in names:
         if s is not None:
             raise ValueError("'s' is swept: do not also pass s=...")

@@ -720,6 +720,13 @@ print(json.dumps(dict(code=code, heavy=heavy)))
             "--rtol applies only",
         ),
         (["branches", "--model", "torsion", "--out", "b"], "invalid choice"),
+        (["simulate", "--s", "1", "--width", "1e-9", *OUT], "--width applies only"),
+        (
+            ["simulate", "--s", "1", "--contact", "smooth", "--width", "-1", *OUT],
+            "'width' must lie in (0, inf)",
+        ),
+        (["sweep", "--param", "mue", "--values", "1,2", *OUT], "did you mean 'mu'"),
+        ([*SWEEP[:-1], "1,1", *OUT], "grid 's' contains duplicate values"),
     ],
 )
 def test_a_bad_argument_is_answered_without_jax(tmp_path, argv, match):

@@ -17,6 +17,7 @@ from .._names import (
     SMOOTH_WIDTH,
     WIDTH_LAWS,
     check_param_value,
+    check_width,
 )
 from ._arguments import add_check, add_run_options, field_defaults
 from ._errors import CLIError
@@ -164,6 +165,7 @@ def add_model_options(
             (default: the library default of the chosen law).
         contact_help: why the default law is the default, for its help.
     """
+    add_check(p, _check_width)
     defaults = defaults or {}
     model = model or defaults["model"]
     contact = contact or defaults["contact"]
@@ -206,13 +208,19 @@ def contact_from_args(args: argparse.Namespace, default=None):
     """
     from .._contact import make_contact
 
+    _check_width(args)
+    if args.width is None and default is not None and default.name == args.contact:
+        return default
+    return make_contact(args.contact, args.width)
+
+
+def _check_width(args: argparse.Namespace) -> None:
+    """Refuse --width with a law that has none, or out of its range."""
     laws = _laws_with_width()
     if args.width is not None:
         if args.contact not in laws:
             raise CLIError(f"--width applies only with --contact {' or '.join(laws)}")
-    elif default is not None and default.name == args.contact:
-        return default
-    return make_contact(args.contact, args.width)
+        check_width(args.width)
 
 
 def model_from_args(args: argparse.Namespace, contact_default=None):

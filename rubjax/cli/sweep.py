@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._checks import check_sweep_grid
 from .._names import SWEEPABLE
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
@@ -66,6 +67,11 @@ def _check_swept(args) -> float | None:
     return SPEED["s"] if args.s is None else args.s
 
 
+def _check_grid(args) -> None:
+    """--param and its values, by the sweep's own check (before JAX)."""
+    check_sweep_grid({args.param: _values(args)}, SWEEPABLE)
+
+
 def _cmd_sweep(args) -> int:
     check_out(args.out, SUFFIXES)
     s = _check_swept(args)
@@ -110,6 +116,7 @@ def register(sub) -> None:
     p.add_argument(
         "--param", required=True, help=f"parameter to sweep: {', '.join(SWEEPABLE)}"
     )
+    arguments.add_check(p, _check_grid)
     p.add_argument("--values", metavar="V1,V2,...", help="comma-separated values")
     arguments.add_range_options(
         p,
