@@ -4,8 +4,9 @@ messages.
 
 Almost everything runs `rubjax.cli.main` in-process; the library's compute
 functions are replaced by stubs wherever a test is about what happens before
-or after computing. Two subprocesses check `python -m rubjax.cli` and
-`python -m rubjax` (each costs JAX's start-up, ~4 s).
+or after computing. Subprocesses check `python -m rubjax.cli` and
+`python -m rubjax`, and that a bad argument is answered without importing
+JAX (each a fraction of a second, as none imports JAX).
 """
 
 from __future__ import annotations
