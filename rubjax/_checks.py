@@ -9,9 +9,9 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import sys
 from collections.abc import Iterable
 
-import jax
 import numpy as np
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "check_int",
     "check_real",
     "check_step_budget",
+    "check_sweep_grid",
     "describe_range",
     "unknown_name_error",
 ]
@@ -40,6 +41,13 @@ MAX_STEPS_PER_RUN = 2**31 - 1
 #: 2.5e-3 (s = 50). s is capped at 20 (five times the paper's top speed) unless
 #: the step count per revolution is given explicitly.
 S_MAX = 20.0
+
+
+def _is_tracer(value) -> bool:
+    """Whether `value` is a JAX tracer. Without JAX imported nothing is one:
+    this module is imported by the command line's checks before JAX is."""
+    jax = sys.modules.get("jax")
+    return jax is not None and isinstance(value, jax.core.Tracer)
 
 
 def unknown_name_error(kind: str, name: str, valid: Iterable[str]) -> ValueError:
@@ -111,7 +119,7 @@ def check_real(
     Every message names the argument, the allowed interval and the value
     received, in plain numbers (never an array repr).
     """
-    if isinstance(value, jax.core.Tracer):
+    if _is_tracer(value):
         return value
     label = f"{name!r}" if what is None else what
     if isinstance(value, bool | str):
@@ -155,6 +163,23 @@ def check_grid(name: str, values) -> np.ndarray:
             f"grid {name!r} contains duplicate values, e.g. {uniq[counts > 1][0]:g}"
         )
     return arr
+
+
+def check_sweep_grid(over: dict, valid: tuple[str, ...]):
+    """The names and grids of a sweep's `over` (one or two of `valid`, each a
+    grid of `check_grid`), checked; else raise."""
+    if not isinstance(over, dict) or not 1 <= len(over) <= 2:
+        raise ValueError(
+            "'over' must be a dict of one or two parameters to sweep, e.g. "
+            "{'s': np.linspace(0.5, 4, 100)}"
+        )
+    names, values = [], []
+    for name, vals in over.items():
+        if name not in valid:
+            raise unknown_name_error("sweep parameter", name, valid)
+        names.append(name)
+        values.append(check_grid(name, vals))
+    return tuple(names), tuple(values)
 
 
 def check_step_budget(s, n_steps, n_rev: int, *, explicit: bool = False) -> None:

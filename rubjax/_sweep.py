@@ -36,15 +36,10 @@ import numpy as np
 
 from . import _io
 from ._checkpoint import ChunkStore
-from ._checks import (
-    check_choice,
-    check_grid,
-    check_int,
-    check_real,
-    unknown_name_error,
-)
+from ._checks import check_choice, check_int, check_sweep_grid
 from ._lanes import chain_start
 from ._methods import AbstractMethod, AdaptiveStep, run_method
+from ._names import SWEEPABLE, check_speed  # SWEEPABLE: what `over` may name
 from ._params import Params
 from ._record import Record, record_fields
 from ._recorder.base import AbstractRecorder
@@ -61,8 +56,6 @@ __all__ = [
     "sweepable",
 ]
 
-#: what `over` may name: the speed ratio and every numeric field of `Params`
-SWEEPABLE = ("s", *Params.NUMERIC)
 
 #: a chunk's work when `chunk_size` is not given: fixed-step point-steps, about
 #: 30 s of run time at the fixed engine's ~150-200 ns per point-step (less
@@ -126,21 +119,6 @@ def sweepable(model) -> tuple[str, ...]:
     return ("s", *numeric)
 
 
-def _grid(over: dict, valid: tuple[str, ...]):
-    if not isinstance(over, dict) or not 1 <= len(over) <= 2:
-        raise ValueError(
-            "'over' must be a dict of one or two parameters to sweep, e.g. "
-            "{'s': np.linspace(0.5, 4, 100)}"
-        )
-    names, values = [], []
-    for name, vals in over.items():
-        if name not in valid:
-            raise unknown_name_error("sweep parameter", name, valid)
-        names.append(name)
-        values.append(check_grid(name, vals))
-    return tuple(names), tuple(values)
-
-
 @dataclasses.dataclass(frozen=True)
 class _Plan:
     """A sweep's grid, flattened in C order (the first axis is the slowest).
@@ -181,7 +159,7 @@ def _chains(mode: str, direction: str, shape) -> list[list[int]] | None:
 
 
 def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
-    names, axes = _grid(over, sweepable(mdl))
+    names, axes = check_sweep_grid(over, sweepable(mdl))
     if "s" in names:
         if s is not None:
             raise ValueError("'s' is swept: do not also pass s=...")
@@ -191,10 +169,10 @@ def _plan(mdl, params, over, s, method, mode, direction, n_rev) -> _Plan:
     flat = {n: m.ravel() for n, m in zip(names, mesh, strict=True)}
     shape = tuple(len(a) for a in axes)
     n_points = int(np.prod(shape))
-    if "s" not in flat and np.ndim(check_real("s", s, lo=0.0)) != 0:
+    if "s" not in flat and np.ndim(check_speed(s)) != 0:
         raise ValueError(f"'s' must be a scalar when not swept, got {s!r}")
     s_flat = flat.pop("s") if "s" in flat else np.full(n_points, float(s))
-    check_real("s", s_flat, lo=0.0)
+    check_speed(s_flat)
     # dataclasses.replace runs the constructor: swept values are range-checked.
     point_params = dataclasses.replace(params, **flat) if flat else params
     n_steps = np.broadcast_to(

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _solve, _sweep
-from .._sweep import SWEEPABLE
+from .._checks import check_sweep_grid
+from .._names import SWEEPABLE
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
 from ._files import check_out, write_or_fallback
@@ -16,12 +16,14 @@ from ._long_run_options import add_long_run_options, long_run_kwargs, resolve_ch
 from ._method_options import add_method_options, method_from_args
 from ._physics_options import add_physics_options, physics_from_args
 
+_sweep = arguments.library("rubjax._sweep")
+
 __all__ = ["default_checkpoint", "register"]
 
 #: the options' defaults: those of `rubjax.sweep`, and (--s, which `sweep`
 #: requires when s is not swept) of `rubjax.simulate`
-DEFAULTS = arguments.api_defaults(_sweep.sweep)
-SPEED = arguments.api_defaults(_solve.simulate)
+DEFAULTS = arguments.api_defaults("rubjax._sweep:sweep")
+SPEED = arguments.api_defaults("rubjax._solve:simulate")
 
 #: the suffixes of --out (.nc: NetCDF, with xarray)
 SUFFIXES = (".npz", ".nc")
@@ -63,6 +65,11 @@ def _check_swept(args) -> float | None:
             f"{args.param} is the swept parameter here; drop --set {args.param}"
         )
     return SPEED["s"] if args.s is None else args.s
+
+
+def _check_grid(args) -> None:
+    """--param and its values, by the sweep's own check (before JAX)."""
+    check_sweep_grid({args.param: _values(args)}, SWEEPABLE)
 
 
 def _cmd_sweep(args) -> int:
@@ -109,6 +116,7 @@ def register(sub) -> None:
     p.add_argument(
         "--param", required=True, help=f"parameter to sweep: {', '.join(SWEEPABLE)}"
     )
+    arguments.add_check(p, _check_grid)
     p.add_argument("--values", metavar="V1,V2,...", help="comma-separated values")
     arguments.add_range_options(
         p,
