@@ -67,6 +67,9 @@ class ChunkStore:
         chunk_size: points per chunk, or a string describing chunks cut by
             expected work; a resumed sweep must use the chunking its chunks
             were cut with, since chunk k holds different points otherwise.
+        what: what the folder holds, in its messages (default "sweep"; a
+            two-parameter continuation keeps its pieces under the same
+            manifest, `rubjax._attractors.bifset_checkpoint`).
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class ChunkStore:
         *,
         resume: bool,
         chunk_size: int | str | None = None,
+        what: str = "sweep",
     ):
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
@@ -96,13 +100,13 @@ class ChunkStore:
                 )
             if not resume:
                 raise ValueError(
-                    f"checkpoint folder {str(self.folder)!r} already holds a sweep; "
+                    f"checkpoint folder {str(self.folder)!r} already holds a {what}; "
                     "pass resume=True (--resume) to continue it, or choose another "
                     "folder"
                 )
             if old.get("fingerprint") != self.fingerprint:
                 raise ValueError(
-                    f"checkpoint folder {str(self.folder)!r} holds a different sweep "
+                    f"checkpoint folder {str(self.folder)!r} holds a different {what} "
                     "(other parameters, grid or protocol); refusing to mix them"
                 )
             if old.get("chunk_size", chunk_size) != chunk_size:

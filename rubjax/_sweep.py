@@ -74,11 +74,20 @@ DEFAULT_CHUNK = None
 
 
 class Progress:
-    """Prints `points done, elapsed, ETA` to stderr at most every `every` s."""
+    """Prints `points done, elapsed, ETA` to stderr at most every `every` s.
+
+    The one progress printer of the long runs (sweeps, figures, branches,
+    bifset, basins): `update` rewrites one line in place (`\\r`), ended by its
+    final report; `note` prints a whole line that says what phase starts, so
+    that work with no count of its own (a compilation, a post-processing)
+    is named while it runs. `total_points` None counts without a total (a
+    branch, whose length is not known until it ends); `detail` adds where
+    the work has got to (a parameter value) after the ETA.
+    """
 
     def __init__(
         self,
-        total_points: int,
+        total_points: int | None,
         label: str = "sweep",
         every: float = 1.0,
         stream=None,
@@ -93,11 +102,14 @@ class Progress:
         self.enabled = enabled
         self.start = time.perf_counter()
         self._last = -math.inf
+        self._open = False  # a line rewritten in place, not yet ended
         self.base_points = 0  # points finished in earlier chunks
         self.base_work = 0.0
         self.total_work = 1.0
 
-    def update(self, points: int, work_done: float, final: bool = False) -> None:
+    def update(
+        self, points: int, work_done: float, final: bool = False, detail: str = ""
+    ) -> None:
         now = time.perf_counter()
         if not self.enabled or (not final and now - self._last < self.every):
             return
@@ -106,13 +118,25 @@ class Progress:
         frac = min(1.0, work_done / max(self.total_work, 1.0))
         eta = elapsed * (1 - frac) / frac if frac > 0 else math.inf
         eta_s = f"{eta:6.1f} s" if math.isfinite(eta) else "   ?  "
+        count = f"{points}" if self.total is None else f"{points}/{self.total}"
         print(
-            f"\r{self.label}: {points}/{self.total} {self.unit}, "
-            f"{elapsed:6.1f} s elapsed, ETA {eta_s}",
+            f"\r{self.label}: {count} {self.unit}, "
+            f"{elapsed:6.1f} s elapsed, ETA {eta_s}"
+            + (f", {detail}" if detail else ""),
             end="\n" if final else "",
             file=self.stream,
             flush=True,
         )
+        self._open = not final
+
+    def note(self, text: str) -> None:
+        """One whole line, `label: text` (a phase that starts), after ending
+        a line that `update` left open."""
+        if not self.enabled:
+            return
+        lead = "\n" if self._open else ""
+        print(f"{lead}{self.label}: {text}", file=self.stream, flush=True)
+        self._open = False
 
 
 def sweepable(model) -> tuple[str, ...]:

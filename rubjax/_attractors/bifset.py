@@ -51,12 +51,20 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._results import check_shapes, load_result, save_result
 from .._runtime import release_programs
+from .._sweep import Progress
 from .._vector_field import make_model, model_params
 from .arclength import _first_point, _Problem
+from .bifset_checkpoint import BifsetStore, Curve
 from .bifurcations import _Bif, _critical, _ns_test
 from .continuation import _settings, _trace, continuation
 from .grazing import contact_profile
-from .shooting import ShootingError, check_param_name, map_and_jacobian, with_param
+from .shooting import (
+    PeriodicOrbit,
+    ShootingError,
+    check_param_name,
+    map_and_jacobian,
+    with_param,
+)
 
 __all__ = ["CODIM2_TYPES", "CURVE_TYPES", "BifSet", "bifset"]
 
@@ -247,7 +255,7 @@ class _Slicer:
     p1_range: tuple[float, float]
     problem: Callable  # (k, p2) -> _Problem
     window_min: float
-    progress: bool = False
+    n_state: int
     max_window_points: int = 40
 
     def locate(self, kind, k, p2, guess, p1_from, p1_to, near):
@@ -295,13 +303,15 @@ def _window(curve: list[_CurvePoint], p2: float, w_min: float):
 MAX_HALVINGS = 7
 
 
-def _follow(slicer: _Slicer, seed: _CurvePoint, p2_values, k, side):
+def _follow(slicer: _Slicer, seed: _CurvePoint, p2_values, k, side, report):
     """Slices of one curve from `seed` through the slices `p2_values` (moving
     away from it), each window starting on `side` (+1: above the predicted
     p1) of the curve. A slice where the bifurcation is not found is retried
     at half the step in p2 (`MAX_HALVINGS` times below the slices' spacing),
     and the step grows back by 1.5 after each success, the slices being
     points of the curve as well. (points, end, flags), flags [(type, p1, p2)].
+    `report(point, n)` is told of each point found, with the number of
+    `p2_values` reached so far.
     """
     kind = seed.bif.kind
     curve = [seed]
@@ -330,9 +340,7 @@ def _follow(slicer: _Slicer, seed: _CurvePoint, p2_values, k, side):
         if p2 == to:
             targets.pop()
         step = min(1.5 * step, full)
-        if slicer.progress:
-            p1n, p2n = slicer.names
-            _say(f"  {kind}: {p2n} = {new.p2:.6g}, {p1n} = {new.p1:.8g}")
+        report(new, len(p2_values) - len(targets))
         flags += _flags(kind, prev, new)
         curve.append(new)
     return curve[1:], "range", flags
@@ -410,9 +418,10 @@ def _check_names_and_ranges(params, names, ranges):
         if not lo < hi:
             raise ValueError(f"the range of {name!r} must have start < stop")
         if name != "s":
-            from .._params import PARAM_RANGES, check_param_value
+            from .._params import PARAM_RANGES, Params, check_param_value
 
-            if name in PARAM_RANGES:
+            # the rotor's ranges (another model's "a" is not a disk radius)
+            if name in PARAM_RANGES and isinstance(params, Params):
                 check_param_value(name, lo)
                 check_param_value(name, hi)
         elif lo < 0:
@@ -438,6 +447,8 @@ def bifset(
     orbit=None,
     class_map: dict | None = None,
     progress: bool = True,
+    checkpoint=None,
+    resume: bool = False,
 ) -> BifSet:
     """Curves of bifurcations in two parameters over a brute-force class map.
 
@@ -462,7 +473,17 @@ def bifset(
         steps_per_rev, n_warmup, orbit: as in `continuation`.
         class_map: options of the brute-force map (`nx`, `ny`, `n_rev`,
             `n_keep`), or {"skip": True} for none; default a 41 x 13 grid.
-        progress: one line per curve and per point on stderr.
+        progress: what runs, on stderr (default True): the seed branch as
+            `continuation` shows it, then for each curve k of n its label and
+            the slices reached (the last point found, the time left), then
+            the class map's sweep and its Lyapunov exponents.
+        checkpoint: optional folder; each finished piece (the seed branch,
+            each curve, the class map's chunks) is saved there
+            (`rubjax._attractors.bifset_checkpoint`), and with `resume=True`
+            the finished pieces are loaded instead of recomputed: the result
+            is the same, bit for bit, as an uninterrupted run's.
+        resume: continue the run in `checkpoint` (default False); a folder
+            that holds a run with other inputs is refused.
 
     Returns:
         A `BifSet`.
@@ -473,37 +494,74 @@ def bifset(
     names = tuple(names)
     _check_names_and_ranges(params, names, ranges)
     n_slices = check_int("n_slices", n_slices, minimum=3)
+    if resume and checkpoint is None:
+        raise ValueError("'resume=True' needs a checkpoint folder: pass checkpoint=...")
     p1n, p2n = names
     (lo1, hi1), (lo2, hi2) = (tuple(map(float, ranges[n])) for n in names)
     p2_0 = _seed_p2(params, s, p2n, lo2, hi2, at)
-    base, s_base = with_param(params, s, p2n, jnp.asarray(p2_0))
-    seed = continuation(
-        base,
-        p1n,
-        lo1,
-        hi1,
-        period=period,
-        s=float(s_base) if p1n != "s" else 1.0,
-        model=mdl,
-        orbit=orbit,
-        n_warmup=n_warmup,
-        steps_per_rev=steps_per_rev,
-        max_switches=max_switches,
-    )
-    seeds = _seeds(seed, kinds, source, lo1, hi1)
-    slicer = _make_slicer(mdl, params, s, names, (lo1, hi1), seed, progress)
+    settings = {
+        "names": list(names),
+        "ranges": {n: list(map(float, ranges[n])) for n in names},
+        "seed_p2": p2_0,
+        "period": int(period),
+        "s": float(s),
+        "source": None if source is None else [str(source[0]), float(source[1])],
+        "kinds": [str(k) for k in kinds],
+        "n_slices": int(n_slices),
+        "max_switches": int(max_switches),
+        "steps_per_rev": steps_per_rev,
+        "n_warmup": int(n_warmup),
+        "class_map": class_map,
+    }
+    store = _store(checkpoint, params, mdl, settings, orbit, resume)
+    shown = Progress(None, "bifset", enabled=progress)
+    seed = None if store is None else store.seed()
+    if seed is None:
+        shown.note(
+            f"the seed branch: period {period} in {p1n} from {lo1:g} to {hi1:g}, "
+            f"at {p2n} = {p2_0:g}"
+        )
+        base, s_base = with_param(params, s, p2n, jnp.asarray(p2_0))
+        seed = continuation(
+            base,
+            p1n,
+            lo1,
+            hi1,
+            period=period,
+            s=float(s_base) if p1n != "s" else 1.0,
+            model=mdl,
+            orbit=orbit,
+            n_warmup=n_warmup,
+            steps_per_rev=steps_per_rev,
+            max_switches=max_switches,
+            progress=Progress(None, "bifset seed", enabled=progress),
+        )
+        seeds = _seeds(seed, kinds, source, lo1, hi1)
+        if store is not None:
+            store.save_seed(seed, len(seeds))
+    else:
+        seeds = _seeds(seed, kinds, source, lo1, hi1)
+        shown.note(f"the seed branch: from the checkpoint {store.folder}")
+    slicer = _make_slicer(mdl, params, s, names, (lo1, hi1), seed)
     grid2 = np.linspace(lo2, hi2, n_slices)
     curves = []
     for i, (kind, k, p1) in enumerate(seeds):
-        if progress:
-            _say(
-                f"curve {i + 1}/{len(seeds)}: {kind} (period {k}) from {p1n} = {p1:.6g}"
-            )
-        curves.append(_both_ways(slicer, seed, kind, k, p1, p2_0, grid2))
+        head = f"curve {i + 1}/{len(seeds)}: {kind} (period {k}) from {p1n} = {p1:.6g}"
+        curve = None if store is None else store.curve(i)
+        if curve is None:
+            shown.note(head)
+            label = f"bifset curve {i + 1}/{len(seeds)}"
+            prog = Progress(None, label, enabled=progress, unit="slices")
+            curve = _both_ways(slicer, seed, kind, k, p1, p2_0, grid2, prog)
+            if store is not None:
+                store.save_curve(i, curve)
+        else:
+            shown.note(f"{head}: from the checkpoint")
+        curves.append(curve)
     # The curves' programs (a few hundred MB on XLA:CPU) are not run again:
     # the class map's is loaded without them.
     release_programs(map_and_jacobian, contact_profile)
-    cmap = _class_map(params, s, mdl, names, ranges, class_map, progress)
+    cmap = _class_map(params, s, mdl, names, ranges, class_map, progress, store)
     protocol = {
         "kind": "two-parameter continuation by slices",
         "names": list(names),
@@ -517,10 +575,20 @@ def bifset(
     return _assemble(mdl, params, names, curves, cmap, protocol)
 
 
-def _say(text: str) -> None:
-    import sys
-
-    print(f"rubjax bifset: {text}", file=sys.stderr, flush=True)
+def _store(checkpoint, params, mdl, settings, orbit, resume) -> BifsetStore | None:
+    """The checkpoint of finished pieces (None without a folder); its
+    fingerprint covers every input that determines the numbers."""
+    if checkpoint is None:
+        return None
+    if orbit is None:
+        inputs = {}
+    elif isinstance(orbit, PeriodicOrbit):
+        inputs = {"orbit_period": orbit.period, "orbit": np.asarray(orbit.state)}
+    else:
+        state = getattr(orbit, "state", orbit)  # a Solution, or a state
+        inputs = {"orbit": np.asarray(state, dtype=float)}
+    meta = _io.metadata(params, model=mdl, method=FixedStep(), protocol=settings)
+    return BifsetStore(checkpoint, meta, inputs, resume=resume)
 
 
 def _seed_p2(params, s, name, lo, hi, at) -> float:
@@ -557,7 +625,7 @@ def _seeds(seed, kinds, source, lo1, hi1):
     return bifs
 
 
-def _make_slicer(mdl, params, s, names, p1_range, seed, progress) -> _Slicer:
+def _make_slicer(mdl, params, s, names, p1_range, seed) -> _Slicer:
     p1n, p2n = names
     n_steps = int(seed.meta["protocol"]["steps_per_rev"])
     p_scale = abs(p1_range[1] - p1_range[0])
@@ -572,7 +640,7 @@ def _make_slicer(mdl, params, s, names, p1_range, seed, progress) -> _Slicer:
             mdl, base, s_fixed, p1n, p_scale, scale, n_steps, k, 1e-10, 1e-10
         )
 
-    return _Slicer(names, p1_range, problem, 2e-3 * p_scale, bool(progress))
+    return _Slicer(names, p1_range, problem, 2e-3 * p_scale, mdl.n_state)
 
 
 def _start_of(seed, kind, k, p1, w_min):
@@ -585,34 +653,66 @@ def _start_of(seed, kind, k, p1, w_min):
     return float(seed.values[j]), seed.state[j]
 
 
-def _both_ways(slicer: _Slicer, seed, kind, k, p1, p2_0, grid2) -> dict:
+def _both_ways(
+    slicer: _Slicer, seed, kind, k, p1, p2_0, grid2, prog: Progress
+) -> Curve:
     """The curve through (p1, p2_0): located again at p2_0 from the seed
-    branch's neighbouring point, then followed down and up the p2 range."""
+    branch's neighbouring point, then followed down and up the p2 range.
+
+    `prog` counts the slices reached, of the p2 values on the way (p2_0 and
+    those of `grid2` below and above it), with the last point found.
+    """
+    eps = 1e-12 * max(1.0, abs(p2_0))
+    up = [float(v) for v in grid2 if v > p2_0 + eps]
+    down = [float(v) for v in grid2[::-1] if v < p2_0 - eps]
+    prog.total = 1 + len(down) + len(up)
+    prog.total_work = float(prog.total)
+    p1n, p2n = slicer.names
+    reached = [0]  # the slices reached so far
+
+    def reporter(base):
+        def report(cp: _CurvePoint, n: int) -> None:
+            reached[0] = base + n
+            at = f"{p2n} = {cp.p2:.6g}, {p1n} = {cp.p1:.8g}"
+            prog.update(base + n, base + n, detail=at)
+
+        return report
+
     v0, state0 = _start_of(seed, kind, k, p1, slicer.window_min)
     side = 1.0 if v0 >= p1 else -1.0
     same, _, _ = slicer.locate(kind, k, p2_0, state0, v0, 2 * p1 - v0, p1)
     if not same:
-        return {
-            "kind": kind,
-            "k": k,
-            "points": [],
-            "end": ("lost", "lost"),
-            "flags": [],
-        }
+        prog.update(0, prog.total_work, final=True, detail=f"not found at {p2n}")
+        return _curve(kind, k, [], ("lost", "lost"), [], slicer.n_state)
     b = same[0]
     first = _CurvePoint(b.prob.value(b.pt.X), float(p2_0), b, len(same))
-    eps = 1e-12 * max(1.0, abs(p2_0))
-    up = [float(v) for v in grid2 if v > p2_0 + eps]
-    down = [float(v) for v in grid2[::-1] if v < p2_0 - eps]
-    pts_d, end_d, flags_d = _follow(slicer, first, down, k, side)
-    pts_u, end_u, flags_u = _follow(slicer, first, up, k, side)
-    return {
-        "kind": kind,
-        "k": k,
-        "points": [*pts_d[::-1], first, *pts_u],
-        "end": (end_d, end_u),
-        "flags": flags_d + flags_u,
-    }
+    reporter(0)(first, 1)
+    pts_d, end_d, flags_d = _follow(slicer, first, down, k, side, reporter(1))
+    report_up = reporter(1 + len(down))
+    pts_u, end_u, flags_u = _follow(slicer, first, up, k, side, report_up)
+    pts = [*pts_d[::-1], first, *pts_u]
+    ends = f"{len(pts)} points, ends: {end_d} / {end_u}"
+    prog.update(reached[0], prog.total_work, final=True, detail=ends)
+    return _curve(kind, k, pts, (end_d, end_u), flags_d + flags_u, slicer.n_state)
+
+
+def _curve(kind, k, pts: list[_CurvePoint], end, flags, ns: int) -> Curve:
+    """The finished curve as it is kept (and checkpointed): plain arrays."""
+    return Curve(
+        kind=kind,
+        k=int(k),
+        end=tuple(end),
+        flags=tuple(flags),
+        p1=np.array([cp.p1 for cp in pts], dtype=float),
+        p2=np.array([cp.p2 for cp in pts], dtype=float),
+        state=np.array([prob_state(cp) for cp in pts]).reshape(-1, ns),
+        multiplier=np.array(
+            [_critical(cp.bif.kind, cp.bif.pt.mult) for cp in pts], dtype=complex
+        ),
+        crossings=np.array([_sides(cp.bif) for cp in pts], dtype=np.int64).reshape(
+            -1, 2
+        ),
+    )
 
 
 def _sides(b: _Bif) -> tuple[int, int]:
@@ -623,7 +723,7 @@ def _sides(b: _Bif) -> tuple[int, int]:
     return lo.crossings, hi.crossings
 
 
-def _class_map(params, s, mdl, names, ranges, options, progress):
+def _class_map(params, s, mdl, names, ranges, options, progress, store):
     options = dict(options or {})
     if options.pop("skip", False):
         return None
@@ -636,37 +736,47 @@ def _class_map(params, s, mdl, names, ranges, options, progress):
     }
     if "s" not in names:
         options.setdefault("s", float(s))
-    if progress:
-        _say(f"class map {nx} x {ny}")
-    return class_map(params, over, model=mdl, progress=progress, **options)
+    if store is not None:
+        # the sweep's own checkpoint: resumed if it was begun (the bifset's
+        # fingerprint has been checked already)
+        options.update(checkpoint=store.class_map_folder, resume=True)
+    Progress(None, "bifset", enabled=progress).note(
+        f"class map {nx} x {ny}: {nx * ny} points from rest, then their "
+        "Lyapunov exponents"
+    )
+    shown = Progress(nx * ny, "bifset class map", enabled=progress)
+    return class_map(params, over, model=mdl, progress=shown, **options)
 
 
-def _assemble(mdl, params, names, curves, cmap, protocol) -> BifSet:
-    rows = [(i, cp) for i, c in enumerate(curves) for cp in c["points"]]
+def _assemble(mdl, params, names, curves: list[Curve], cmap, protocol) -> BifSet:
     ns = mdl.n_state
-    codim2 = [(t, i, p1, p2) for i, c in enumerate(curves) for t, p1, p2 in c["flags"]]
+    codim2 = [(t, i, p1, p2) for i, c in enumerate(curves) for t, p1, p2 in c.flags]
     for i, c in enumerate(curves):
-        for end, pts in zip(c["end"], (c["points"][:1], c["points"][-1:]), strict=True):
-            if end in CODIM2_TYPES and pts:
-                codim2.append((end, i, pts[0].p1, pts[0].p2))
+        for end, j in zip(c.end, (0, -1), strict=True):
+            if end in CODIM2_TYPES and c.p1.size:
+                codim2.append((end, i, float(c.p1[j]), float(c.p2[j])))
     meta = _io.metadata(params, model=mdl, method=FixedStep(), protocol=protocol)
     if cmap is not None:
         meta["class_map"] = cmap.meta
+
+    def stacked(key, dtype, width=()):  # the curves' points, one after another
+        parts = [np.asarray(getattr(c, key), dtype).reshape(-1, *width) for c in curves]
+        return np.concatenate([*parts, np.zeros((0, *width), dtype)])
+
     return BifSet(
         names=tuple(names),
-        curve_type=np.array([c["kind"] for c in curves], dtype="U16"),
-        curve_period=np.array([c["k"] for c in curves], dtype=np.int64),
-        curve_end=np.array([c["end"] for c in curves], dtype="U16").reshape(-1, 2),
-        point_curve=np.array([i for i, _ in rows], dtype=np.int64),
-        point_p1=np.array([cp.p1 for _, cp in rows], dtype=float),
-        point_p2=np.array([cp.p2 for _, cp in rows], dtype=float),
-        point_state=np.array([prob_state(cp) for _, cp in rows]).reshape(-1, ns),
-        point_multiplier=np.array(
-            [_critical(cp.bif.kind, cp.bif.pt.mult) for _, cp in rows], dtype=complex
+        curve_type=np.array([c.kind for c in curves], dtype="U16"),
+        curve_period=np.array([c.k for c in curves], dtype=np.int64),
+        curve_end=np.array([c.end for c in curves], dtype="U16").reshape(-1, 2),
+        point_curve=np.array(
+            [i for i, c in enumerate(curves) for _ in range(c.p1.size)],
+            dtype=np.int64,
         ),
-        point_crossings=np.array(
-            [_sides(cp.bif) for _, cp in rows], dtype=np.int64
-        ).reshape(-1, 2),
+        point_p1=stacked("p1", float),
+        point_p2=stacked("p2", float),
+        point_state=stacked("state", float, (ns,)),
+        point_multiplier=stacked("multiplier", complex),
+        point_crossings=stacked("crossings", np.int64, (2,)),
         codim2_type=np.array([x[0] for x in codim2], dtype="U16"),
         codim2_curve=np.array([x[1] for x in codim2], dtype=np.int64),
         codim2_p1=np.array([x[2] for x in codim2], dtype=float),

@@ -47,7 +47,7 @@ from .._chaos.classify import (
 )
 from .._checks import check_grid, check_int, unknown_name_error
 from .._status import Status
-from .._sweep import sweep, sweepable
+from .._sweep import Progress, sweep, sweepable
 from .._vector_field import make_model, model_params, point_coefficients
 
 __all__ = [
@@ -309,6 +309,16 @@ def _periods(mdl, params, names, grids, s) -> np.ndarray:
     return np.broadcast_to(np.asarray(mdl.period(c), dtype=float), s_flat.shape)
 
 
+class _ThenExponents(Progress):
+    """The sweep's progress, and a line as it ends: the Lyapunov exponents
+    run after the sweep, and show no progress of their own."""
+
+    def update(self, points, work_done, final=False, detail=""):
+        super().update(points, work_done, final, detail)
+        if final:
+            self.note(f"the Lyapunov exponents of the {self.total} points")
+
+
 def class_map(
     params=None,
     over: dict | None = None,
@@ -319,8 +329,10 @@ def class_map(
     n_rev: int = 300,
     n_keep: int = 100,
     max_period: int = 12,
-    progress: bool = True,
+    progress: bool | Progress = True,
     method=None,
+    checkpoint=None,
+    resume: bool = False,
 ) -> ClassMap:
     """Classify every point of a two-parameter grid (one sweep, each from rest).
 
@@ -337,9 +349,13 @@ def class_map(
         n_rev, n_keep: revolutions integrated and kept (default 300 and 100).
         max_period: longest period looked for, at most `MAX_PERIOD`; needs
             `n_keep > 2 max_period` (default 12).
-        progress: print the sweep's progress to stderr (default True).
+        progress: print the sweep's progress to stderr, then a line when
+            the Lyapunov exponents start (default True); a `Progress` gives
+            the lines' label.
         method: the sweep's method (default `AdaptiveStep()`); the exponents
             always come from the fixed-step RK4 tangent map.
+        checkpoint, resume: the sweep's checkpoint folder, and whether to
+            continue the sweep in it (as in `rubjax.sweep`).
 
     Returns:
         A `ClassMap`: (ny, nx) codes, periods and exponents.
@@ -355,6 +371,13 @@ def class_map(
         raise ValueError("'over' is required, e.g. over={'s': [...], 'mu': [...]}")
     names, grids = _checked_over(over, sweepable(mdl))
     n_rev, n_keep, max_period = _checked_protocol(names, s, n_rev, n_keep, max_period)
+    given = progress if isinstance(progress, Progress) else None
+    shown = _ThenExponents(
+        len(grids[0]) * len(grids[1]),
+        label=f"{mdl.name} map" if given is None else given.label,
+        stream=None if given is None else given.stream,
+        enabled=bool(progress) if given is None else given.enabled,
+    )
     res = sweep(
         params,
         over=dict(zip(names, grids, strict=True)),
@@ -363,8 +386,10 @@ def class_map(
         n_rev=n_rev,
         n_keep=n_keep,
         method=method,
-        progress=progress,
+        progress=shown,
         lyapunov=True,
+        checkpoint=checkpoint,
+        resume=resume,
     )
     return _classified(res, _periods(mdl, params, names, grids, s), max_period)
 

@@ -67,6 +67,7 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep
 from .._runtime import release_programs
 from .._step_policy import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from .._sweep import Progress
 from .._vector_field import make_model, model_params
 from .arclength import _first_point, _Point, _Problem
 from .bifurcations import (
@@ -81,6 +82,7 @@ from .convergence import refined_monodromy
 from .lane_newton import shoot_lanes
 from .shooting import (
     UNIT_TOL,
+    PeriodicOrbit,
     check_param_name,
     periodic_orbit,
     stability_code,
@@ -105,8 +107,11 @@ class _Settings:
     max_points: int
 
 
-def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif):
+def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif, on_point=None):
     """Continue from `first` until the parameter leaves [lo, hi] (or limits).
+
+    `on_bif(bif)` gets each located bifurcation, `on_point(n, value)` (if
+    given) the number of points so far and the parameter reached, after each.
 
     Returns the points inside the range and why the branch ended: "left the
     range", "max_points", "state beyond MAX_NORM" or "corrector failed (step
@@ -137,6 +142,8 @@ def _trace(prob: _Problem, first: _Point, cfg: _Settings, on_bif):
         _detect(prob, cfg, prev, new, ds, tests_prev, tests_new, on_bif)
         pts.append(new)
         prev, tests_prev = new, tests_new
+        if on_point is not None:
+            on_point(len(pts), p_new)
         if not cfg.lo <= p_new <= cfg.hi:
             reason = "left the range"
             break
@@ -186,6 +193,7 @@ def continuation(
     switch_step: float = 0.05,
     tol: float = 1e-10,
     locate_tol: float = 1e-10,
+    progress: bool | Progress = False,
 ) -> BranchResult:
     """Pseudo-arclength continuation of a period-k branch, with its bifurcations.
 
@@ -229,6 +237,12 @@ def continuation(
         tol: Newton's step tolerance (scaled unknowns); default 1e-10.
         locate_tol: how closely a bifurcation is located, relative to
             |stop - start| (default 1e-10).
+        progress: print what runs to stderr (default False): the starting
+            orbit, then per branch the points so far, the parameter reached
+            and an estimate of the time left (from the share of the range
+            covered), and each bifurcation as it is located. A `Progress`
+            passed here gives the lines' label ("continuation" otherwise)
+            and where they go.
 
     Returns:
         A `BranchResult` (save it with `.save("branches.npz")`).
@@ -242,6 +256,15 @@ def continuation(
         mdl, params, s0, param, start, stop, steps_per_rev, steps_per_period
     )
     prm0, sv0 = with_param(params, s0, param, jnp.asarray(float(start)))
+    shown = _Shown.of(progress, param)
+    shown.note(
+        f"the period-{period} orbit at {param} = {float(start):.6g}"
+        + (
+            ""
+            if isinstance(orbit, PeriodicOrbit)
+            else " (a run from rest, then Newton)"
+        )
+    )
     po = _start_orbit(mdl, prm0, float(sv0), orbit, period, n_warmup, n_steps)
     c0 = mdl.coefficients(prm0, jnp.asarray(float(sv0)))
     scale = jnp.asarray(mdl.scales(c0), dtype=float)
@@ -253,10 +276,11 @@ def continuation(
         )
     )
     prob = problem(period)
+    shown.note(f"the branch's first point (compiling the period-{period} map)")
     first = _first_point(prob, po.state, start, stop)
     cfg = _settings(start, stop, ds, ds_min, ds_max, max_points)
     run = _continue_branches(
-        problem, prob, first, cfg, switch, max_switches, switch_step
+        problem, prob, first, cfg, switch, max_switches, switch_step, shown
     )
     protocol = {
         "kind": "pseudo-arclength continuation",
@@ -314,8 +338,40 @@ class _Run:
     n_switched: int = 0
 
 
+@dataclasses.dataclass(frozen=True)
+class _Shown:
+    """Where a continuation's progress goes: the lines' label, the stream,
+    whether they are printed at all, and the parameter's name."""
+
+    label: str
+    stream: object
+    enabled: bool
+    param: str
+
+    @classmethod
+    def of(cls, progress: bool | Progress, param: str) -> _Shown:
+        if isinstance(progress, Progress):
+            return cls(progress.label, progress.stream, progress.enabled, param)
+        return cls("continuation", None, bool(progress), param)
+
+    def note(self, text: str) -> None:
+        Progress(None, self.label, stream=self.stream, enabled=self.enabled).note(text)
+
+    def branch(self, bid: int, k: int) -> Progress:
+        """The printer of branch `bid` (period k): points, not out of a total."""
+        label = f"{self.label} branch {bid} (period {k})"
+        return Progress(None, label, stream=self.stream, enabled=self.enabled)
+
+
 def _continue_branches(
-    problem, prob: _Problem, first: _Point, cfg: _Settings, switch, max_switches, step
+    problem,
+    prob: _Problem,
+    first: _Point,
+    cfg: _Settings,
+    switch,
+    max_switches,
+    step,
+    shown: _Shown,
 ) -> _Run:
     """Trace the branch of `prob` from `first`, then every branch switched onto.
 
@@ -328,7 +384,7 @@ def _continue_branches(
     queue = [(prob, first, 0)]
     while queue:
         prob, head, bid = queue.pop(0)
-        for pt in _record_branch(run, prob, head, bid, cfg):
+        for pt in _record_branch(run, prob, head, bid, cfg, shown):
             if not switch or run.n_switched >= max_switches:
                 break
             prob2 = problem(2 * prob.k)
@@ -339,12 +395,35 @@ def _continue_branches(
     return run
 
 
-def _record_branch(run: _Run, prob: _Problem, first: _Point, bid: int, cfg):
-    """Trace one branch into `run`; returns its period-doubling points, in order."""
+def _record_branch(
+    run: _Run, prob: _Problem, first: _Point, bid: int, cfg, shown: _Shown
+):
+    """Trace one branch into `run`; returns its period-doubling points, in order.
+
+    Its progress: the points so far and the parameter reached (the time
+    left estimated from the share of the range, from the branch's first
+    value to the end it heads for), and a line per bifurcation located.
+    """
     found: list[_Bif] = []
-    pts, reason = _trace(prob, first, cfg, found.append)
+    prog = shown.branch(bid, prob.k)
+    v0 = prob.value(first.X)
+    toward = cfg.hi if first.t[-1] > 0 else cfg.lo
+    span = max(abs(toward - v0), 1e-300)
+
+    def on_point(n, value):
+        prog.update(n, abs(value - v0) / span, detail=f"{shown.param} = {value:.6g}")
+
+    def on_bif(bif):
+        found.append(bif)
+        if bif.kind != "jump":
+            at = f"{shown.param} = {prob.value(bif.pt.X):.8g}"
+            prog.note(f"{bif.kind} at {at}")
+
+    pts, reason = _trace(prob, first, cfg, on_bif, on_point)
     run.branches.append((bid, prob, pts))
     last = prob.value(pts[-1].X) if pts else None
+    reached = "" if last is None else f"{shown.param} = {last:.6g}, "
+    prog.update(len(pts), 1.0, final=True, detail=f"{reached}{reason}")
     run.ends.append(
         {"branch": bid, "period": prob.k, "end": reason, "last_value": last}
     )
@@ -355,8 +434,6 @@ def _record_branch(run: _Run, prob: _Problem, first: _Point, bid: int, cfg):
 
 
 def _start_orbit(mdl, params, s, orbit, period, n_warmup, n_steps):
-    from .shooting import PeriodicOrbit
-
     if isinstance(orbit, PeriodicOrbit):
         if orbit.period != period:
             raise ValueError(

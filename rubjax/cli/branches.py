@@ -60,6 +60,7 @@ def _compute(args, params, model):
         **arguments.api_kwargs(args, "param", "start", "stop", "period", "s"),
         **arguments.api_kwargs(args, "n_warmup", "steps_per_rev", "ds_max"),
         **arguments.api_kwargs(args, "max_points", "switch"),
+        progress=not args.quiet,
     )
 
 
@@ -137,6 +138,7 @@ def _options(p) -> None:
         metavar="N",
         help="brute-force run-up points under the branches (0: none; default 21)",
     )
+    arguments.add_quiet_option(p)
 
 
 #: adds the `branches` subcommand
