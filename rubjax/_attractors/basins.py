@@ -419,13 +419,14 @@ def basins(
     shown = Progress(U.shape[0], label="basins", enabled=progress, unit="starts")
     shown.total_work = U.shape[0]
     runs = _run_starts(mdl, c, U, n_steps, n_rev, n_keep, max_period, shown)
+    shown.note(f"identifying the attractors of the {U.shape[0]} starts")
     labels, table = _classify(runs, n_keep, tol, reference)
     final = runs.pop("final")
     del runs, U  # the table holds the points it needs
     trim_heap()  # the shooting programs load on the heap the runs left free
     fractions = np.array([np.mean(labels == i) for i in range(len(table))], float)
     periods, points, modulus, stable = _attractors(
-        mdl, params, s, table, n_steps, floquet
+        mdl, params, s, table, n_steps, floquet, shown
     )
     protocol = {
         "kind": "basins",
@@ -491,9 +492,14 @@ def _starts(n_state: int, x0, y0, grid: int):
     return xs, ys, U
 
 
-def _attractors(mdl, params, s, table, n_steps: int, floquet: bool):
+def _attractors(mdl, params, s, table, n_steps: int, floquet: bool, shown: Progress):
     """The table's columns: periods (L,), points (L, k_max, n_state), the
-    largest multiplier modulus (L,) and the stability code (L,) of each row."""
+    largest multiplier modulus (L,) and the stability code (L,) of each row.
+
+    Each periodic row's multipliers come from Newton shooting, one compiled
+    program per period: `shown`'s stream gets a line counting the rows done,
+    with the period being shot (its first row includes the compilation).
+    """
     L = len(table)
     k_max = max([k for k, _ in table] + [1])
     points = np.full((L, k_max, mdl.n_state), np.nan)
@@ -511,13 +517,26 @@ def _attractors(mdl, params, s, table, n_steps: int, floquet: bool):
     # next one's is loaded (`release_programs`): one is held at a time. The
     # last stays, for a next call at the same period.
     ks = sorted({int(k) for k in periods if k})
+    n_periodic = int(np.count_nonzero(periods))
+    prog = Progress(
+        n_periodic,
+        label="basins: Floquet multipliers",
+        stream=shown.stream,
+        enabled=shown.enabled and n_periodic > 0,
+        unit="attractors",
+    )
+    prog.total_work = float(n_periodic)
+    done = 0
     for j, k in enumerate(ks):
         if j:
             release_programs(shoot_lanes)
         for i in np.flatnonzero(periods == k):
+            prog.update(done, done, detail=f"Newton shooting a period-{k} orbit")
             modulus[i], stable[i] = _stability(
                 mdl, params, sv, table[i][1][-1], n_steps, k
             )
+            done += 1
+    prog.update(done, done, final=True)
     return periods, points, modulus, stable
 
 

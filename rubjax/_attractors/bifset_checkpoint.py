@@ -190,17 +190,17 @@ def _loaded(read, path: Path):
 
 def describe(folder) -> str:
     """What a bifset checkpoint folder holds, in words, for the line printed
-    when a run is interrupted: "the seed branch and 2 of 5 curves are kept
-    in FOLDER", or that nothing was finished yet."""
+    when a run is interrupted: "the seed branch and 2 of 5 curve(s) are
+    kept in FOLDER", or that nothing is kept yet."""
     folder = Path(folder)
     if not (folder / MANIFEST).is_file():
-        return f"nothing was finished yet (checkpoint {folder})"
+        return f"nothing is kept in {folder} yet"
     n_curves = None
     with contextlib.suppress(ValueError, OSError, KeyError):
         _, meta = load_result(folder / SEED, (), kind="branches")
         n_curves = int(meta["n_curves"])
     if n_curves is None:
-        return f"nothing was finished yet (the seed branch was running; in {folder})"
+        return f"the seed branch was running: nothing is kept in {folder} yet"
     done = len(list(folder.glob("curve_*.npz")))
     chunks = len(list((folder / CLASS_MAP).glob("chunk_*.npz")))
     parts = ["the seed branch", f"{done} of {n_curves} curve(s)"]

@@ -4,14 +4,17 @@ figure written into the --out folder, NAME.npz and NAME.png."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from .._io import save_figure
 from .._params import Params
 from ._arguments import add_command, add_out_option, add_quiet_option
 from ._files import check_out_dir, write_or_fallback
+from ._long_run_options import add_checkpoint_options, resolve_checkpoint
 from ._physics_options import physics_from_args
 
 __all__ = ["folder_command", "folder_files", "run_into_folder"]
@@ -29,6 +32,7 @@ def folder_command(
     description: str,
     *,
     quiet: bool = False,
+    kept: Callable[[Path], str] | None = None,
 ) -> Callable[[object], None]:
     """The `register(subparsers)` of a command that `run_into_folder` runs.
 
@@ -40,15 +44,25 @@ def folder_command(
         help, description: the subcommand's help line and its description.
         quiet: the command prints progress lines: --quiet is added here too
             (after the command's options; `compute` reads `args.quiet`).
+        kept: the command checkpoints its finished pieces (--checkpoint,
+            default OUT/.partial/NAME/, and --resume are added; `compute`
+            reads `args.checkpoint` and `args.resume`): `kept(folder)` says
+            what the folder holds, for the line an interrupt prints.
     """
     compute, draw, summary, options = steps
 
     def register(sub) -> None:
-        handler = functools.partial(run_into_folder, name, compute, draw, summary)
+        handler = functools.partial(
+            run_into_folder, name, compute, draw, summary, kept=kept
+        )
         p = add_command(sub, name, handler, help, description)
         options(p)
         if quiet:
             add_quiet_option(p)
+        if kept is not None:
+            add_checkpoint_options(
+                p, f"OUT/.partial/{name}/", what="pieces", keep_going=False
+            )
         add_out_option(p)
 
     register.__doc__ = f"Add the `{name}` subcommand."
@@ -61,6 +75,8 @@ def run_into_folder(
     draw: Callable[[argparse.Namespace, object, Params, object], object],
     summary: Callable[[argparse.Namespace, object, object], tuple[str, int]],
     args: argparse.Namespace,
+    *,
+    kept: Callable[[Path], str] | None = None,
 ) -> int:
     """What basins, branches and waterfall do: one result into the --out folder.
 
@@ -73,6 +89,12 @@ def run_into_folder(
     none of the data. `summary(args, result, model)` gives the text printed
     (its last line is followed by the time and the files) and the exit status.
 
+    With `kept` (a checkpointed command), the checkpoint folder is checked
+    first too (`resolve_checkpoint`: default `folder/.partial/NAME/`), kept
+    on an interrupt or a failed write (an interrupt's line then says what it
+    holds, in the words of `kept(folder)`, as `args.kept`), and removed once
+    the result is written, if it is the default one.
+
     Returns that exit status, or 1 when the result went to a fallback file
     instead (see `write_or_fallback`; the figure is then not drawn).
     """
@@ -80,11 +102,24 @@ def run_into_folder(
     folder = check_out_dir(args.out, files)
     npz, png = (folder / f for f in files)
     params, model = physics_from_args(args)
+    ck = None
+    if kept is not None:
+        ck = resolve_checkpoint(args, folder / ".partial" / name)
     t0 = time.perf_counter()
-    result = compute(args, params, model)
+    try:
+        with contextlib.nullcontext() if ck is None else ck.guard():
+            result = compute(args, params, model)
+    except KeyboardInterrupt:
+        if ck is not None:
+            args.kept = kept(ck.folder)
+        raise
     elapsed = time.perf_counter() - t0
-    if not write_or_fallback(result.save, npz, name):
+    if not write_or_fallback(
+        result.save, npz, name, kept=None if ck is None else ck.folder
+    ):
         return 1
+    if ck is not None:
+        ck.remove()
     save_figure(draw(args, result, params, model).figure, png)
     text, status = summary(args, result, model)
     print(f"{text}, {elapsed:.1f} s -> {npz}, {png}")

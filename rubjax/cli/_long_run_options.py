@@ -49,24 +49,35 @@ def scheduler_from_args(args: argparse.Namespace) -> str | None:
     return args.scheduler
 
 
-def add_checkpoint_options(p: argparse.ArgumentParser, default: str) -> None:
-    """--checkpoint, --resume, --keep-going: long runs that survive a kill."""
+def add_checkpoint_options(
+    p: argparse.ArgumentParser,
+    default: str,
+    *,
+    what: str = "chunks",
+    keep_going: bool = True,
+) -> None:
+    """--checkpoint, --resume (and --keep-going): long runs that survive a kill.
+
+    `what` names the finished work kept (a sweep's "chunks"); `keep_going`
+    adds --keep-going, for a command whose grid points can fail.
+    """
     p.add_argument(
         "--checkpoint",
         default=None,
         metavar="DIR",
-        help=f"folder for finished chunks (default {default}, removed on success)",
+        help=f"folder for finished {what} (default {default}, removed on success)",
     )
     p.add_argument(
         "--resume",
         action="store_true",
-        help="continue from the chunks in the checkpoint folder",
+        help=f"continue from the {what} in the checkpoint folder",
     )
-    p.add_argument(
-        "--keep-going",
-        action="store_true",
-        help="exit 0 even if some grid points failed",
-    )
+    if keep_going:
+        p.add_argument(
+            "--keep-going",
+            action="store_true",
+            help="exit 0 even if some grid points failed",
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +100,10 @@ class Checkpoint:
         )
 
     def has_chunks(self) -> bool:
-        return self.folder.is_dir() and any(self.folder.rglob("chunk_*.npz"))
+        """Whether the folder holds finished work: a sweep's chunk, or any
+        other finished file (a bifset's seed branch or curve); temporary
+        files do not end in `.npz`."""
+        return self.folder.is_dir() and any(self.folder.rglob("*.npz"))
 
     def remove(self) -> None:
         """Delete a default folder (and an emptied parent `.partial/`)."""

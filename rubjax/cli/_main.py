@@ -179,7 +179,9 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     except KeyboardInterrupt:
         ck = getattr(args, "checkpoint", None)
-        kept = f"; finished chunks are in {ck} (rerun with --resume)" if ck else ""
+        # a command may say what it kept in its own words (`args.kept`)
+        what = getattr(args, "kept", None) or f"finished chunks are in {ck}"
+        kept = f"; {what} (rerun with --resume)" if ck else ""
         # leading newline: a progress line on stderr ends without one
         print(f"\nrubjax: interrupted{kept}", file=sys.stderr)
         return 130

@@ -129,6 +129,8 @@ def _compute(args, params, model):
         s=s,
         class_map=cmap,
         progress=not args.quiet,
+        checkpoint=args.checkpoint,
+        resume=args.resume,
         **options,
     )
 
@@ -238,6 +240,13 @@ def _options(p) -> None:
     arguments.add_quiet_option(p)
 
 
+def _kept(folder) -> str:
+    """What a checkpoint folder holds (the seed branch, k of n curves ...)."""
+    from .._attractors.bifset_checkpoint import describe
+
+    return describe(folder)
+
+
 #: adds the `bifset` subcommand
 register = folder_command(
     "bifset",
@@ -248,5 +257,8 @@ register = folder_command(
     "through the range of the second parameter (codimension-two points "
     "flagged), and draw the curves over a brute-force map of the two "
     "parameters coloured by class (period k, quasi-periodic, chaotic; from "
-    "one lane-engine sweep with Lyapunov exponents).",
+    "one lane-engine sweep with Lyapunov exponents). Finished pieces (the "
+    "seed branch, each curve, the map's chunks) are checkpointed, so a killed "
+    "run continues with --resume.",
+    kept=_kept,
 )

@@ -29,10 +29,16 @@ def _brute_force(params, model, args, n_steps):
 
     from .._attractors.shooting import with_param
     from .._solve import simulate
+    from .._sweep import Progress
 
     values = np.linspace(args.start, args.stop, args.brute)
+    shown = Progress(
+        len(values), "branches: brute-force run-up", enabled=not args.quiet
+    )
+    shown.total_work = float(len(values))
     u, ys = None, []
-    for v in values:
+    for i, v in enumerate(values):
+        shown.update(i, i, detail=f"{args.param} = {v:.6g}")
         prm, sv = with_param(params, args.s, args.param, jnp.asarray(float(v)))
         sol = simulate(
             prm,
@@ -46,6 +52,7 @@ def _brute_force(params, model, args, n_steps):
         state = np.asarray(sol.state)
         u = state[-1] if np.all(np.isfinite(state[-1])) else None
         ys.append(np.asarray(sol.y))
+    shown.update(len(values), len(values), final=True)
     return values, np.array(ys)
 
 
