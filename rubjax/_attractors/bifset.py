@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 from collections.abc import Callable
 
@@ -509,9 +510,10 @@ def bifset(
         "kinds": [str(k) for k in kinds],
         "n_slices": int(n_slices),
         "max_switches": int(max_switches),
-        "steps_per_rev": steps_per_rev,
+        "steps_per_rev": None if steps_per_rev is None else int(steps_per_rev),
         "n_warmup": int(n_warmup),
-        "class_map": class_map,
+        # a method among the map's options is named by its repr
+        "class_map": json.loads(json.dumps(class_map, default=repr, sort_keys=True)),
     }
     store = _store(checkpoint, params, mdl, settings, orbit, resume)
     shown = Progress(None, "bifset", enabled=progress)
