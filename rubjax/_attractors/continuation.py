@@ -257,14 +257,8 @@ def continuation(
     )
     prm0, sv0 = with_param(params, s0, param, jnp.asarray(float(start)))
     shown = _Shown.of(progress, param)
-    shown.note(
-        f"the period-{period} orbit at {param} = {float(start):.6g}"
-        + (
-            ""
-            if isinstance(orbit, PeriodicOrbit)
-            else " (a run from rest, then Newton)"
-        )
-    )
+    how = "a run from rest, then Newton" if orbit is None else "Newton from the guess"
+    shown.note(f"the period-{period} orbit at {param} = {float(start):.6g} ({how})")
     po = _start_orbit(mdl, prm0, float(sv0), orbit, period, n_warmup, n_steps)
     c0 = mdl.coefficients(prm0, jnp.asarray(float(sv0)))
     scale = jnp.asarray(mdl.scales(c0), dtype=float)

@@ -4,17 +4,14 @@ figure written into the --out folder, NAME.npz and NAME.png."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 from .._io import save_figure
 from .._params import Params
 from ._arguments import add_command, add_out_option, add_quiet_option
 from ._files import check_out_dir, write_or_fallback
-from ._long_run_options import add_checkpoint_options, resolve_checkpoint
 from ._physics_options import physics_from_args
 
 __all__ = ["folder_command", "folder_files", "run_into_folder"]
@@ -32,7 +29,7 @@ def folder_command(
     description: str,
     *,
     quiet: bool = False,
-    kept: Callable[[Path], str] | None = None,
+    kept: Callable[[object], str] | None = None,
 ) -> Callable[[object], None]:
     """The `register(subparsers)` of a command that `run_into_folder` runs.
 
@@ -60,6 +57,8 @@ def folder_command(
         if quiet:
             add_quiet_option(p)
         if kept is not None:
+            from ._long_run_options import add_checkpoint_options
+
             add_checkpoint_options(
                 p, f"OUT/.partial/{name}/", what="pieces", keep_going=False
             )
@@ -76,7 +75,7 @@ def run_into_folder(
     summary: Callable[[argparse.Namespace, object, object], tuple[str, int]],
     args: argparse.Namespace,
     *,
-    kept: Callable[[Path], str] | None = None,
+    kept: Callable[[object], str] | None = None,
 ) -> int:
     """What basins, branches and waterfall do: one result into the --out folder.
 
@@ -104,11 +103,16 @@ def run_into_folder(
     params, model = physics_from_args(args)
     ck = None
     if kept is not None:
+        from ._long_run_options import resolve_checkpoint
+
         ck = resolve_checkpoint(args, folder / ".partial" / name)
     t0 = time.perf_counter()
     try:
-        with contextlib.nullcontext() if ck is None else ck.guard():
+        if ck is None:
             result = compute(args, params, model)
+        else:
+            with ck.guard():  # kept on an interrupt, or with finished pieces
+                result = compute(args, params, model)
     except KeyboardInterrupt:
         if ck is not None:
             args.kept = kept(ck.folder)
