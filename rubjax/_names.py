@@ -19,12 +19,14 @@ module, so each is written once:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
-from ._checks import check_real
+from ._checks import check_real, unknown_name_error
 
 __all__ = [
     "CONTACT_NAMES",
     "EQUATIONS",
+    "FITTABLE",
     "FIT_WIDTH",
     "FLAVORS",
     "KT_LENGTHS",
@@ -38,6 +40,7 @@ __all__ = [
     "check_param_value",
     "check_speed",
     "check_width",
+    "validate_free",
 ]
 
 
@@ -76,6 +79,50 @@ PARAM_RANGES: dict[str, tuple[float, bool, float, bool, str, str]] = {
     "rts": _positive("-", "relative torsional stiffness"),
     "Kt_ref": _positive("N m/rad", "torsional stiffness at RTS=1"),
 }
+
+#: parameters that can be fitted: every numeric field but the torsional
+#: stiffness's reference value (a unit choice for rts, not a physical input)
+FITTABLE = tuple(n for n in PARAM_RANGES if n != "Kt_ref")
+
+#: characters typed for a look-alike, both ways: a one (or I) for an l, a zero
+#: for an o, and an o for the zero of R0
+_LOOK_ALIKES = (
+    str.maketrans({"1": "l", "I": "l", "|": "l", "0": "o"}),
+    str.maketrans({"o": "0", "O": "0"}),
+)
+
+
+def _unknown_free(name: str) -> ValueError:
+    """The error for an unknown free parameter, suggesting the name meant.
+
+    A name that becomes a fittable one when its look-alike characters are
+    read as the letters they resemble (`zeta_1` for `zeta_l`) is suggested as
+    that; difflib's closest match would pick `zeta_t`, one letter away.
+    """
+    for table in _LOOK_ALIKES:
+        meant = name.translate(table)
+        if meant != name and meant in FITTABLE:
+            return ValueError(
+                f"unknown parameter {name!r}; did you mean {meant!r}? "
+                f"(valid: {', '.join(FITTABLE)})"
+            )
+    return unknown_name_error("parameter", name, list(FITTABLE))
+
+
+def validate_free(free: Sequence[str]) -> tuple[str, ...]:
+    """The names of the fitted parameters, checked: known, distinct, at least one."""
+    if isinstance(free, str):
+        free = tuple(n.strip() for n in free.split(",") if n.strip())
+    free = tuple(free)
+    if not free:
+        raise ValueError("'free' must name at least one parameter")
+    for name in free:
+        if name not in FITTABLE:
+            raise _unknown_free(name)
+    if len(set(free)) != len(free):
+        raise ValueError(f"'free' has duplicates: {free}")
+    return free
+
 
 #: which torsional length derives `Params.Kt_ref` ("shaft": L, "half": L/2)
 KT_LENGTHS = ("shaft", "half")

@@ -728,6 +728,12 @@ print(json.dumps(dict(code=code, heavy=heavy)))
         ),
         (["sweep", "--param", "mue", "--values", "1,2", *OUT], "did you mean 'mu'"),
         ([*SWEEP[:-1], "1,1", *OUT], "grid 's' contains duplicate values"),
+        (["identify", "--data", "rig.npz"], "--data: no such file"),
+        (["identify", "--synthetic", "--free", "zeta_1"], "did you mean 'zeta_l'"),
+        (
+            ["design", "--candidates", "50:90:5", "--dwells", "3", "--free", "muu"],
+            "'mu'",
+        ),
     ],
 )
 def test_a_bad_argument_is_answered_without_jax(tmp_path, argv, match):

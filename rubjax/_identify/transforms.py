@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._checks import unknown_name_error
-from .._params import PARAM_RANGES, Params
+from .._names import FITTABLE, validate_free
+from .._params import PARAM_RANGES
 
 __all__ = [
     "FITTABLE",
@@ -36,10 +36,6 @@ __all__ = [
     "transform_for",
     "validate_free",
 ]
-
-#: parameters that can be fitted: every numeric field but the torsional
-#: stiffness's reference value (a unit choice for rts, not a physical input)
-FITTABLE = tuple(n for n in Params.NUMERIC if n != "Kt_ref")
 
 _DEG = 180.0 / math.pi
 
@@ -123,43 +119,3 @@ def dnatural_dtheta(transforms: Sequence[str], theta) -> np.ndarray:
         }
         out.append(slope[kind])
     return np.array(out)
-
-
-#: characters typed for a look-alike, both ways: a one (or I) for an l, a zero
-#: for an o, and an o for the zero of R0
-_LOOK_ALIKES = (
-    str.maketrans({"1": "l", "I": "l", "|": "l", "0": "o"}),
-    str.maketrans({"o": "0", "O": "0"}),
-)
-
-
-def _unknown_free(name: str) -> ValueError:
-    """The error for an unknown free parameter, suggesting the name meant.
-
-    A name that becomes a fittable one when its look-alike characters are
-    read as the letters they resemble (`zeta_1` for `zeta_l`) is suggested as
-    that; difflib's closest match would pick `zeta_t`, one letter away.
-    """
-    for table in _LOOK_ALIKES:
-        meant = name.translate(table)
-        if meant != name and meant in FITTABLE:
-            return ValueError(
-                f"unknown parameter {name!r}; did you mean {meant!r}? "
-                f"(valid: {', '.join(FITTABLE)})"
-            )
-    return unknown_name_error("parameter", name, list(FITTABLE))
-
-
-def validate_free(free: Sequence[str]) -> tuple[str, ...]:
-    """The names of the fitted parameters, checked: known, distinct, at least one."""
-    if isinstance(free, str):
-        free = tuple(n.strip() for n in free.split(",") if n.strip())
-    free = tuple(free)
-    if not free:
-        raise ValueError("'free' must name at least one parameter")
-    for name in free:
-        if name not in FITTABLE:
-            raise _unknown_free(name)
-    if len(set(free)) != len(free):
-        raise ValueError(f"'free' has duplicates: {free}")
-    return free

@@ -113,7 +113,7 @@ def add_output_options(p) -> None:
 
 def free_from_args(args) -> tuple[str, ...]:
     """The names of --free, checked (known to Params, distinct, at least one)."""
-    from .._identify.transforms import validate_free
+    from .._names import validate_free
 
     try:
         return validate_free(args.free)
@@ -195,6 +195,15 @@ def user_terms(err: ValueError) -> str:
     return text
 
 
+def check_data_path(path) -> None:
+    """`--data` names a file that exists (checked before JAX is imported;
+    what the file holds is checked when it is read)."""
+    if Path(path).is_dir():
+        raise CLIError(f"--data: {path!r} is a folder, not a file")
+    if not Path(path).is_file():
+        raise CLIError(f"--data: no such file: {path!r}")
+
+
 def load_data_file(args):
     """`--data`: a recording (.csv, or .npz with `time_s`), processed into its
     dwells with --points-per-rev and --max-period, or `Measurements`.
@@ -206,9 +215,8 @@ def load_data_file(args):
     from .._io import read_arrays
 
     path = args.data
+    check_data_path(path)
     if Path(path).suffix == ".csv":
-        if not Path(path).is_file():
-            raise CLIError(f"--data: no such file: {path!r}")
         reader = load_recording
     else:
         check_data_file(path)

@@ -17,6 +17,7 @@ from ._errors import CLIError
 from ._identify_options import (
     add_fit_options,
     add_output_options,
+    check_data_path,
     fit_settings,
     free_from_args,
     load_data_file,
@@ -95,9 +96,6 @@ def _refuse_unconverged(prior, path: str) -> None:
 
 
 def _cmd_design(args) -> int:
-    from .. import _identify
-    from .._identify.engine import ShootingError
-
     hz = parse_candidates(args.candidates)
     if not 1 <= args.dwells <= hz.size:
         raise CLIError(
@@ -105,6 +103,11 @@ def _cmd_design(args) -> int:
             f"got {args.dwells}"
         )
     free = free_from_args(args)
+    if args.data is not None:
+        check_data_path(args.data)
+    from .. import _identify  # imports JAX: after the checks that need none
+    from .._identify.engine import ShootingError
+
     settings = fit_settings(args)
     params = params_from_args(args)
     prior = None

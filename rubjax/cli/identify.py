@@ -19,6 +19,7 @@ from ._files import check_out
 from ._identify_options import (
     add_fit_options,
     add_output_options,
+    check_data_path,
     fit_settings,
     free_from_args,
     load_data_file,
@@ -102,8 +103,9 @@ def _synthetic(args, base, contact):
     return data
 
 
-def _load(args, settings):
-    """The data of --synthetic or --data (files checked first) and the start."""
+def _check(args) -> tuple[str, ...]:
+    """The checks that need no JAX (run before it is imported): the data's
+    source, the files, and the free parameters, which it returns."""
     if args.synthetic and args.data is not None:
         raise CLIError("give either --synthetic or --data, not both")
     if not args.synthetic and args.data is None:
@@ -112,7 +114,13 @@ def _load(args, settings):
         if not args.synthetic:
             raise CLIError("--save-data writes synthetic data: use it with --synthetic")
         check_out(args.save_data, option="--save-data")
-    free = free_from_args(args)
+    if args.data is not None:
+        check_data_path(args.data)
+    return free_from_args(args)
+
+
+def _load(args, settings, free):
+    """The data of --synthetic or --data, and the start."""
     start, base = _start(args, free)
     if args.data is not None:
         return load_data_file(args), start, free
@@ -150,11 +158,12 @@ def _summary(res) -> str:
 
 
 def _cmd_identify(args) -> int:
+    free = _check(args)
     from .. import _identify
     from .._identify.engine import ShootingError
 
     settings = fit_settings(args)
-    data, start, free = _load(args, settings)
+    data, start, free = _load(args, settings, free)
     try:
         res = _identify.identify(
             data, start, free, profile_points=args.profiles, **settings
