@@ -150,7 +150,12 @@ def _warnings_as_lines() -> Iterator[list[str]]:
         if text.startswith(_CACHE_WRITE_FAILED):
             held.append(text)
         else:
-            print(f"rubjax: warning: {text}", file=file or sys.stderr)
+            stream = file or sys.stderr
+            # On a terminal a progress line may be open (rewritten in place):
+            # clear it, so the warning stands on a line of its own and the
+            # progress goes on below it.
+            lead = "\r\033[K" if stream.isatty() else ""
+            print(f"{lead}rubjax: warning: {text}", file=stream)
 
     with warnings.catch_warnings():
         # "always": a failing write is counted each time, not once per place.
