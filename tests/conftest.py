@@ -8,6 +8,8 @@ configuration (step count, revolutions, model, method) the same.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -91,3 +93,27 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(_SHARED_SESSION.get(name, name)))
+
+
+@pytest.fixture
+def cli_text(tmp_path, monkeypatch, capsys):
+    """Run the `rubjax` command in-process in tmp_path.
+
+    Returns `run(argv) -> (status, stdout, stderr)`; an argparse error's
+    SystemExit becomes its status.
+    """
+    from rubjax.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    # main() exports XLA_FLAGS for JAX; keep it from leaking into later tests.
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+
+    def run(argv):
+        try:
+            code = main(argv)
+        except SystemExit as exit_:  # argparse errors
+            code = exit_.code
+        cap = capsys.readouterr()
+        return code, cap.out, cap.err
+
+    return run

@@ -10,7 +10,6 @@ status 2. docs/reliability.md lists the same cases in prose.
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import zipfile
 
@@ -28,7 +27,6 @@ from rubjax import (
     simulate,
     sweep,
 )
-from rubjax.cli import main
 from rubjax.plot import bifurcation
 
 NAN, INF = float("nan"), float("inf")
@@ -720,19 +718,12 @@ CLI_SWEEP_CASES = [
 
 
 @pytest.fixture
-def cli(tmp_path, monkeypatch, capsys):
+def cli(cli_text):
     """Run the CLI in-process in tmp_path; return (status, stderr lines)."""
-    monkeypatch.chdir(tmp_path)
-    # main() exports XLA_FLAGS for JAX; keep it from leaking into later tests.
-    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
     def run(argv):
-        try:
-            code = main(argv)
-        except SystemExit as exit_:  # argparse errors
-            code = exit_.code
-        err = capsys.readouterr().err.strip().splitlines()
-        return code, err
+        code, _, err = cli_text(argv)
+        return code, err.strip().splitlines()
 
     return run
 

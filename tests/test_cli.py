@@ -70,19 +70,12 @@ SWEEP = ["sweep", "--param", "s", "--values", "1,2"]
 
 
 @pytest.fixture
-def cli(tmp_path, monkeypatch, capsys):
+def cli(cli_text):
     """Run main() in tmp_path; return (status, stdout, stderr lines)."""
-    monkeypatch.chdir(tmp_path)
-    # main() exports XLA_FLAGS for JAX; keep it from leaking into later tests.
-    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
 
     def run(argv):
-        try:
-            code = main(argv)
-        except SystemExit as exit_:  # argparse errors
-            code = exit_.code
-        cap = capsys.readouterr()
-        return code, cap.out, cap.err.strip().splitlines()
+        code, out, err = cli_text(argv)
+        return code, out, err.strip().splitlines()
 
     return run
 

@@ -26,25 +26,13 @@ import rubjax as rj
 from rubjax._attractors import bifset as bs
 from rubjax._attractors.bifset_checkpoint import describe
 from rubjax._sweep import Progress
-from rubjax.cli import main
 from rubjax.examples import Mathieu, MathieuParams
 
 
 @pytest.fixture
-def cli(tmp_path, monkeypatch, capsys):
+def cli(cli_text):
     """Run main() in tmp_path; return (status, stdout, stderr)."""
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
-
-    def run(argv):
-        try:
-            code = main(argv)
-        except SystemExit as exit_:
-            code = exit_.code
-        cap = capsys.readouterr()
-        return code, cap.out, cap.err
-
-    return run
+    return cli_text
 
 
 # ---------------------------------------------------------------------------
