@@ -875,3 +875,20 @@ def test_the_plain_python_names_are_the_librarys():
 
     assert float(FIT_CONTACT.width) == _names.FIT_WIDTH
     assert rubjax.Params.NUMERIC == tuple(_names.PARAM_RANGES)
+
+
+def test_an_interrupt_with_nothing_kept_says_so(cli, monkeypatch):
+    """A command that keeps no checkpoint says nothing was kept and how to go
+    on, instead of a bare 'interrupted'."""
+    import rubjax._solve
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rubjax._solve, "simulate", interrupted)
+    code, _, err = cli(["simulate", "--s", "1.4", "--out", "a.npz"])
+    assert code == 130
+    assert err[-1] == (
+        "rubjax: interrupted; nothing was kept (rubjax simulate writes its result "
+        "only when it ends): run the command again"
+    )

@@ -186,7 +186,12 @@ def _run(args: argparse.Namespace) -> int:
         ck = getattr(args, "checkpoint", None)
         # a command may say what it kept in its own words (`args.kept`)
         what = getattr(args, "kept", None) or f"finished chunks are in {ck}"
-        kept = f"; {what} (rerun with --resume)" if ck else ""
+        kept = (
+            f"; {what} (rerun with --resume)"
+            if ck
+            else f"; nothing was kept (rubjax {args.command} writes its result "
+            "only when it ends): run the command again"
+        )
         # leading newline: a progress line on stderr ends without one
         print(f"\nrubjax: interrupted{kept}", file=sys.stderr)
         return 130
