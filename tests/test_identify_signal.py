@@ -143,6 +143,22 @@ def test_csv_round_trip(tmp_path):
     np.testing.assert_array_equal(load_recording(tmp_path / "r.npz").time_s, rec.time_s)
 
 
+def test_csv_header_is_a_plain_row(tmp_path):
+    """The header row is plain, as docs/files.md shows it (pandas reads it with
+    comment="#"); a file whose header starts with '# ' (written before) reads
+    the same."""
+    rec = Recording(**_recording(noise=1e-8))
+    save_recording(tmp_path / "r.csv", rec)
+    lines = (tmp_path / "r.csv").read_text().splitlines()
+    assert lines[0].startswith("# probe_angles_deg: ")
+    assert lines[1] == "time_s,probe_a_m,probe_b_m,keyphasor,segment"
+    old = tmp_path / "old.csv"
+    old.write_text("\n".join([lines[0], "# " + lines[1], *lines[2:]]) + "\n")
+    a, b = load_recording(tmp_path / "r.csv"), load_recording(old)
+    np.testing.assert_array_equal(a.time_s, b.time_s)
+    np.testing.assert_array_equal(a.keyphasor_s, b.keyphasor_s)
+
+
 def _mismatched(arrays):
     arrays["probe_b_m"] = arrays["probe_b_m"][:-3]
 

@@ -55,6 +55,8 @@ FIELDS = (
 
 #: the first line of a CSV recording, before its header
 _ANGLES_TAG = "# probe_angles_deg:"
+#: the header row of a CSV recording as `save_recording` writes it
+_CSV_COLUMNS = ("time_s", "probe_a_m", "probe_b_m", "keyphasor", "segment")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -257,15 +259,12 @@ def save_recording(path, recording: Recording) -> None:
         ]
     )
     a, b = (float(v) for v in recording.probe_angles_deg)
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
+        # the column names as a plain header row (no "# "), which is what
+        # pandas.read_csv(path, comment="#") and a spreadsheet take as names
+        f.write(f"{_ANGLES_TAG} {a!r}, {b!r}\n{','.join(_CSV_COLUMNS)}\n")
         np.savetxt(
-            tmp,
-            columns,
-            delimiter=",",
-            fmt=["%.17g", "%.17g", "%.17g", "%.6g", "%d"],
-            header=f"{_ANGLES_TAG[2:]} {a!r}, {b!r}\n"
-            "time_s,probe_a_m,probe_b_m,keyphasor,segment",
-            comments="# ",
+            f, columns, delimiter=",", fmt=["%.17g", "%.17g", "%.17g", "%.6g", "%d"]
         )
 
 
@@ -313,7 +312,8 @@ def _read_csv(path: Path) -> dict:
     if missing:
         raise ValueError(f"{shown} lacks the column(s) {missing} (header: {names})")
     try:
-        table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+        # skiprows counts the angle line and the header, "# "-prefixed or not
+        table = np.loadtxt(path, delimiter=",", comments="#", skiprows=2, ndmin=2)
     except ValueError as err:
         raise ValueError(f"{shown} is not a table of numbers ({err})") from None
     if table.shape[1] != len(names):
