@@ -48,6 +48,7 @@ from ._methods import AbstractMethod, AdaptiveStep, run_method
 from ._params import Params
 from ._record import Record, record_fields
 from ._recorder.base import AbstractRecorder
+from ._recorder.dense import Dense
 from ._results import SweepResult, extra_fields, field_meta
 from ._step_policy import fixed_step_counts
 from ._vector_field import make_model, model_params, point_coefficients
@@ -454,10 +455,14 @@ def _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s
     )
 
 
-def _recorders(recorders, method, mdl, names) -> tuple[tuple, tuple, dict]:
+def _recorders(recorders, method, mdl, names, dense) -> tuple[tuple, tuple, dict]:
     """The caller's recorders, checked; the run's fields; and what the
     metadata says of them (nothing without any, so that the metadata and the
-    checkpoint fingerprint of a plain sweep do not change)."""
+    checkpoint fingerprint of a plain sweep do not change).
+
+    With `dense` points the fields include the `Dense` recorder's, which the
+    engine adds for them (`run_method`), so that the orbits are kept.
+    """
     recorders = tuple(recorders)
     for r in recorders:
         if not isinstance(r, AbstractRecorder):
@@ -465,7 +470,10 @@ def _recorders(recorders, method, mdl, names) -> tuple[tuple, tuple, dict]:
                 "'recorders' must hold recorders (subclasses of "
                 f"rubjax._recorder.AbstractRecorder), got {r!r}"
             )
-    fields = record_fields(method.recorders(recorders))
+    run_with = method.recorders(recorders)
+    if dense and not any(isinstance(r, Dense) for r in run_with):
+        run_with = (*run_with, Dense())
+    fields = record_fields(run_with)
     extra = extra_fields(fields, names, mdl.state_names)
     if not recorders:
         return recorders, fields, {}
@@ -600,7 +608,10 @@ def sweep(
         raise ValueError("'resume=True' needs a checkpoint folder: pass checkpoint=...")
     plan = _plan(mdl, params, over, s, method, mode, direction, n_rev)
     meta = _sweep_metadata(params, mdl, method, plan, n_rev, n_keep, mode, direction, s)
-    recorders, fields, described = _recorders(recorders, method, mdl, plan.names)
+    dense = _dense_points(dense, method, plan.n_points)
+    recorders, fields, described = _recorders(
+        recorders, method, mdl, plan.names, bool(dense)
+    )
     meta.update(described)
     prog = (
         progress
@@ -612,7 +623,6 @@ def sweep(
     groups = plan.chains or [[p] for p in range(plan.n_points)]
     chunks = _chunks(groups, work, chunk_size)
     store = _store(checkpoint, meta, plan, resume, chunk_size)
-    dense = _dense_points(dense, method, plan.n_points)
     with _cluster(client) as dask_client:
         record = _run_chunks(
             mdl,

@@ -219,3 +219,14 @@ def test_adaptive_sweep_equals_adaptive_simulate():
     for i, s in enumerate(speeds):
         sol = rj.simulate(P, s, method=rj.AdaptiveStep(), n_rev=N_REV, n_keep=N_KEEP)
         np.testing.assert_array_equal(np.asarray(sol.state), res.samples[i])
+
+
+def test_sweep_keeps_the_dense_orbits_it_is_asked_for():
+    """`sweep(..., dense=...)` returns the flagged points' orbits (they were
+    recorded but dropped, so `rubjax figure3` ran its four orbits again), the
+    same bits as `simulate(..., dense=True)` on the same engine."""
+    kw = dict(model="lateral", n_rev=20, n_keep=5)
+    res = rj.sweep(P, over={"s": [1.0, 1.4]}, dense=[1], progress=False, **kw)
+    assert res.dense is not None and sorted(res.dense) == [1]
+    sol = rj.simulate(P, 1.4, method=rj.AdaptiveStep(), dense=True, **kw)
+    np.testing.assert_array_equal(res.dense[1], np.asarray(sol.orbit))
