@@ -132,8 +132,13 @@ def _figure3_sweeps(params, s, method, checkpoint, *, n_rev, n_keep, **kw):
     s_run = np.concatenate([s, ORBIT_SPEEDS]) if ride_along else s
     dense = range(len(s), len(s_run)) if ride_along else ()
     results, orbits = {}, {}
+    progress = kw.pop("progress")
     for name in _MODELS:
         ck = None if checkpoint is None else Path(checkpoint) / f"figure3_{name}"
+        # the count names the orbits riding along: "411 points" alone
+        # disagrees with the 407 speeds that the help and figure3.npz give
+        unit = f"points ({len(s)} speeds + {len(dense)} orbits)" if dense else "points"
+        prog = Progress(len(s_run), f"{name} sweep", enabled=progress, unit=unit)
         res = sweep(
             params,
             {"s": s_run},
@@ -143,6 +148,7 @@ def _figure3_sweeps(params, s, method, checkpoint, *, n_rev, n_keep, **kw):
             method=method,
             checkpoint=ck,
             dense=dense,
+            progress=prog,
             **kw,
         )
         results[name] = _take(res, slice(0, len(s)))
