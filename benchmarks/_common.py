@@ -210,8 +210,10 @@ def measure_process(
             `python -m` puts first on the child's module path.
 
     Returns:
-        dict with `command` (a shell-quoted string), `wall_s`, `peak_rss_mib`,
-        `returncode`, `stdout`.
+        dict with `command` (a shell-quoted string), `wall_s`, `cpu_s` (user
+        plus system time of the child and its waited-for descendants, which
+        other work on the machine changes far less than the wall time),
+        `peak_rss_mib`, `returncode`, `stdout`.
     """
     full_env = {**os.environ, **(env or {})}
     # Make `benchmarks` importable in the child as it is here.
@@ -244,6 +246,7 @@ def measure_process(
     return dict(
         command=command,
         wall_s=wall,
+        cpu_s=usage.ru_utime + usage.ru_stime,
         peak_rss_mib=usage.ru_maxrss / 1024.0,
         returncode=None if status is None else proc.returncode,
         stdout=stdout,

@@ -21,6 +21,7 @@ A command that runs past `--timeout` seconds is killed and recorded as such
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import sys
@@ -88,12 +89,14 @@ def run(name: str, timeout: float) -> dict:
         page=page,
         command=line,
         wall_s=round(m["wall_s"], 1),
+        cpu_s=round(m["cpu_s"], 1),
         peak_rss_mib=round(m["peak_rss_mib"]),
         returncode=m["returncode"],
         timed_out=m["returncode"] is None,
         load_before=before,
         load_after=after,
         finished=common.now(),
+        commit=(common.versions().get("git") or {}).get("commit"),
     )
 
 
@@ -113,35 +116,45 @@ def markdown(data: dict) -> str:
                 f"`{r['command']}`",
                 r["page"],
                 wall,
+                "?" if r.get("cpu_s") is None else f"{r['cpu_s']:.1f}",
                 r["peak_rss_mib"],
                 " / ".join(map(str, r["load_before"] or [])),
                 " / ".join(map(str, r["load_after"] or [])),
+                r["finished"],
+                (r.get("commit") or "?")[:7],
             ]
         )
     return "\n".join(
         [
             "### Documented commands, wall time",
             "",
-            f"Date {data['date']}; command `{data['command']}`; machine: "
+            f"Last run {data['date']}; command `{data['command']}` (rows of "
+            "commands it did not run are kept from earlier runs); machine: "
             f"{mach['cpu']}, {mach['cpus']} CPUs, {mach['memory_gib']:.1f} GiB; "
             f"rubjax commit {git.get('commit')}"
             f"{' (with uncommitted changes)' if git.get('dirty') else ''}; "
             f"jax {ver.get('jax')}.",
             "",
             "Each command a fresh `rubjax` process in an empty folder, one after "
-            "the other, with the persistent compilation cache as found. Load: "
+            "the other, with the persistent compilation cache as found. CPU s: "
+            "user plus system time of the process (less sensitive to other "
+            "work than the wall time; up to 2x the wall time on 2 CPUs). Load: "
             "the 1, 5 and 15 minute load averages before and after the command "
             "(on this 2-CPU machine a load above 2 means other work shares the "
-            "cores, and the times grow with it).",
+            "cores, and the times grow with it). A killed command ran past "
+            f"the timeout ({data['timeout_s']:.0f} s in the last run).",
             "",
             common.table(
                 [
                     "command",
                     "page",
                     "wall s",
+                    "CPU s",
                     "peak RSS MiB",
                     "load before",
                     "load after",
+                    "finished",
+                    "commit",
                 ],
                 rows,
             ),
@@ -166,9 +179,18 @@ def main(argv=None) -> int:
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])
     )
     data = dict(common.header(cmd.strip()), timeout_s=args.timeout, runs=[])
+    # an earlier file's runs of commands not run now are kept (each run
+    # carries its own date, load and commit)
+    path = common.RESULTS / f"{args.name}.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        commit = ((old.get("versions") or {}).get("git") or {}).get("commit")
+        kept = [{"commit": commit, **r} for r in old.get("runs", [])]
+        data["runs"] = [r for r in kept if r["name"] not in names]
     for name in names:
         data["runs"].append(run(name, args.timeout))
-        r = data["runs"][-1]
+        data["runs"].sort(key=lambda r: list(COMMANDS).index(r["name"]))
+        r = next(r for r in data["runs"] if r["name"] == name)
         print(
             f"[{name}] {r['wall_s']} s, exit {r['returncode']}, "
             f"load {r['load_before']} -> {r['load_after']}",
