@@ -142,7 +142,7 @@ def markdown(data: dict) -> str:
             "the 1, 5 and 15 minute load averages before and after the command "
             "(on this 2-CPU machine a load above 2 means other work shares the "
             "cores, and the times grow with it). A killed command ran past "
-            f"the timeout ({data['timeout_s']:.0f} s in the last run).",
+            "its run's timeout, the wall time shown: a lower bound.",
             "",
             common.table(
                 [
