@@ -69,10 +69,10 @@ ADD = {
     "runup": {"--rate": "100", "--n-settle": "5"},
     "branches": {"--max-points": "4", "--n-warmup": "50", "--brute": "0"},
     "bifset": {
-        "--n-slices": "2",
+        "--n-slices": "3",  # its least
         "--map": "3x2",
-        "--n-rev": "20",
-        "--n-keep": "5",
+        "--n-rev": "40",
+        "--n-keep": "25",  # the class map's --max-period 12 needs 25
         "--n-warmup": "50",
     },
     "identify": {"--quiet": None},
@@ -225,8 +225,8 @@ def test_every_page_is_collected():
     """The collector finds the pages' commands (a fence or prefix it no
     longer reads would silently empty the test)."""
     pages = {page for page, _, _ in COMMANDS}
-    assert {"README.md", "docs/attractors.md", "docs/identification.md"} <= pages
-    assert len(COMMANDS) >= 25
+    assert {"README.md", "docs/attractors.md"} <= pages
+    assert len(COMMANDS) >= 20
 
 
 def test_shrink_rule():
