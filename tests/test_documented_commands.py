@@ -28,8 +28,8 @@ A synopsis (`rubjax identify --data FILE [--free ...]`, `rubjax sweep ...
 names are checked against the parser instead.
 
 The README's Python blocks run in order in one namespace (each block its own
-test, in a folder of their own, with `rig.npz` given), unshrunk; those
-that compute much are marked slow.
+test, in a folder of their own, with `rig.npz` given), their largest grids
+shrunk by `PY_SHRINK`; those that compute much are marked slow.
 """
 
 from __future__ import annotations
@@ -320,6 +320,24 @@ def _python_blocks(page: str = "README.md"):
 #: words that make a README block slow (fits, charts, basins, long sweeps)
 SLOW_PYTHON = ("rj.identify", "rj.bifset", "rj.basins", "lyapunov=True", "rj.sweep")
 
+#: the shrink rule of the Python blocks (as `SHRINK`/`ADD` for the lines):
+#: text of a call -> the same call with small grids; unshrunk, the attractors
+#: block alone costs ~190 s of CPU (the full bifset chart and a 25 x 25 basin
+#: map) and the fit with profiles ~100 s
+PY_SHRINK = {
+    "period=2)\n": "period=2,\n                 n_slices=3, n_warmup=50,"
+    " class_map=dict(nx=3, ny=2, n_rev=40, n_keep=25))\n",
+    "grid=25)": "grid=2, n_rev=40, n_keep=25)",
+    "profile_points=5)": "profile_points=2)",
+}
+
+
+def shrink_python(code: str) -> str:
+    """`code` with the calls of `PY_SHRINK` made small."""
+    for old, new in PY_SHRINK.items():
+        code = code.replace(old, new)
+    return code
+
 
 @pytest.fixture(scope="module")
 def namespace(folders):
@@ -342,4 +360,11 @@ def test_readme_python_block_runs(code, namespace):
     if "rj" not in names:  # a block run alone: the quickstart's imports
         exec("import numpy as np\nimport rubjax as rj\np = rj.Params()", names)
     with _in(folder):
-        exec(compile(code, "README.md", "exec"), names)
+        exec(compile(shrink_python(code), "README.md", "exec"), names)
+
+
+def test_python_shrink_finds_its_calls():
+    """Every call `PY_SHRINK` shrinks is in a README block (an edited call
+    would otherwise run at full size, minutes of CI)."""
+    code = "\n".join(c for _, c in _python_blocks())
+    assert [k for k in PY_SHRINK if k not in code] == []
