@@ -62,6 +62,7 @@ __all__ = [
     "AbstractMethod",
     "AbstractPolicyStepMethod",
     "AbstractStepControlMethod",
+    "AbstractTracedMethod",
     "AdaptiveStep",
     "FixedStep",
     "LaneParts",
@@ -426,7 +427,25 @@ class AbstractPolicyStepMethod(AbstractMethod):
         return np.asarray(n_rev) * np.asarray(n_steps)
 
 
-class FixedStep(AbstractPolicyStepMethod):
+class AbstractTracedMethod(AbstractMethod):
+    """A method whose `run_point` is one traced program (jit, vmap, grad:
+    `FixedStep`, `Reference`) from the fixed-step policy's `n_steps` (its
+    steps, or the reference's first step), which the step budget bounds; it
+    records the plain `LANE_RECORDERS` (abstract)."""
+
+    traceable: ClassVar[bool] = True
+
+    def recorders(self, extra=()):
+        return (*LANE_RECORDERS, *extra)
+
+    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
+        check_step_budget(s, n_steps, n_rev, explicit=explicit)
+
+
+# `AbstractTracedMethod` first: in the other order the dataclass fields take
+# `traceable` from `AbstractPolicyStepMethod` (abstract there) and make it a
+# constructor argument instead of the class variable set here.
+class FixedStep(AbstractTracedMethod, AbstractPolicyStepMethod):
     """A diffrax solver with a fixed whole number of steps per revolution.
 
     The step count per revolution is `ceil(steps_per_period * T / T_fast)`,
@@ -457,7 +476,6 @@ class FixedStep(AbstractPolicyStepMethod):
     events: bool = eqx.field(default=False, static=True)
     settle: float | None = eqx.field(default=None, static=True)
 
-    traceable: ClassVar[bool] = True
     runs_on_lanes: ClassVar[bool] = True
     records_dense: ClassVar[bool] = False
 
@@ -472,12 +490,6 @@ class FixedStep(AbstractPolicyStepMethod):
     @property
     def tangent_solver(self):
         return self.solver
-
-    def recorders(self, extra=()):
-        return (*LANE_RECORDERS, *extra)
-
-    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
-        check_step_budget(s, n_steps, n_rev, explicit=explicit)
 
     def to_dict(self) -> dict[str, object]:
         return {

@@ -15,10 +15,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_step_budget
 from ._methods import (
-    LANE_RECORDERS,
-    AbstractMethod,
+    AbstractTracedMethod,
     PointRun,
     revolution_status,
     unit_steps,
@@ -30,7 +28,7 @@ from ._stepper.rk4 import RK4
 __all__ = ["Reference"]
 
 
-class Reference(AbstractMethod):
+class Reference(AbstractTracedMethod):
     """`diffrax.diffeqsolve` with a PID step controller (reference solutions).
 
     `atol` is dimensionless: it multiplies natural scales of the state (1 µm
@@ -44,7 +42,6 @@ class Reference(AbstractMethod):
     atol: float = eqx.field(default=1e-9, static=True)
     max_steps: int = eqx.field(default=10_000_000, static=True)
 
-    traceable: ClassVar[bool] = True
     runs_on_lanes: ClassVar[bool] = False
     records_dense: ClassVar[bool] = False
     steps_per_period: ClassVar[int] = DEFAULT_STEPS_PER_PERIOD
@@ -56,12 +53,6 @@ class Reference(AbstractMethod):
     @property
     def tangent_solver(self):
         return RK4()
-
-    def recorders(self, extra=()):
-        return (*LANE_RECORDERS, *extra)
-
-    def check_budget(self, s, n_steps, n_rev, *, explicit=False):
-        check_step_budget(s, n_steps, n_rev, explicit=explicit)
 
     def to_dict(self) -> dict[str, object]:
         return {
