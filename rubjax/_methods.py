@@ -415,9 +415,16 @@ class AbstractStepControlMethod(AbstractMethod):
 
 
 class AbstractPolicyStepMethod(AbstractMethod):
-    """A method that takes the fixed-step policy's steps per revolution
-    (abstract; `FixedStep`, and the tangents' `TangentStep`): its cost is
-    the steps it takes."""
+    """A method that takes the fixed-step policy's steps per revolution of a
+    fixed-step diffrax `solver` (abstract; `FixedStep`, and the tangents'
+    `TangentStep`): its cost is the steps it takes, and a sweep's tangents
+    take the same solver's steps."""
+
+    solver: eqx.AbstractVar[diffrax.AbstractSolver]
+
+    @property
+    def tangent_solver(self):
+        return self.solver
 
     def steps_per_rev(self, model, coeffs):
         return policy_steps(model, coeffs, self.steps_per_period)
@@ -486,10 +493,6 @@ class FixedStep(AbstractTracedMethod, AbstractPolicyStepMethod):
     @property
     def settles(self):
         return self.settle is not None
-
-    @property
-    def tangent_solver(self):
-        return self.solver
 
     def to_dict(self) -> dict[str, object]:
         return {

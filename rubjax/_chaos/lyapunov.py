@@ -106,10 +106,6 @@ class TangentStep(AbstractPolicyStepMethod):
     def settles(self):
         return False
 
-    @property
-    def tangent_solver(self):
-        return self.solver
-
     def to_dict(self) -> dict[str, object]:
         return {
             "kind": "tangent_step",
