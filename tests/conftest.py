@@ -88,11 +88,14 @@ def pytest_collection_modifyitems(config, items):
     """Group the tests by file for `--dist loadgroup`.
 
     A file's module-scoped fixtures (a continuation, a class map) cost tens
-    of seconds; a file kept in one worker computes them once.
+    of seconds; a file kept in one worker computes them once. A test that
+    names its own group (the documented commands, by page and subcommand)
+    keeps it.
     """
     for item in items:
-        name = item.path.name
-        item.add_marker(pytest.mark.xdist_group(_SHARED_SESSION.get(name, name)))
+        if item.get_closest_marker("xdist_group") is None:  # a test's own wins
+            name = item.path.name
+            item.add_marker(pytest.mark.xdist_group(_SHARED_SESSION.get(name, name)))
 
 
 @pytest.fixture

@@ -185,7 +185,38 @@ def _slow(argv: list[str]) -> bool:
 
 def _param(page: str, n: int, argv: list[str]):
     marks = [pytest.mark.slow] if _slow(argv) and not is_synopsis(argv) else []
+    # Spread over processes (pytest-xdist) by page and subcommand: the lines
+    # that read what another wrote (a sweep, then its --resume) stay together.
+    marks.append(pytest.mark.xdist_group(f"{page}:{argv[0]}"))
     return pytest.param(page, argv, id=f"{page}:{n}:{argv[0]}", marks=marks)
+
+
+def _without_out(argv: list[str]) -> list[str]:
+    """`argv` without its `--out` (where a result goes is not what it is)."""
+    out, skip = [], False
+    for word in argv:
+        if skip:
+            skip = False
+        elif word == "--out":
+            skip = True
+        elif not word.startswith("--out="):
+            out.append(word)
+    return out
+
+
+def _once(commands):
+    """The commands with a line shown again (to another `--out`) left out: it
+    would compute the same thing again (minutes for a chart or a fit). A
+    line that reads what an earlier line of its own page wrote (`--resume`)
+    is kept, as are synopses."""
+    seen, out = set(), []
+    for page, n, argv in commands:
+        key = tuple(_without_out(argv))
+        if key in seen and "--resume" not in argv:
+            continue
+        seen.add(key)
+        out.append((page, n, argv))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +289,8 @@ def test_synopsis_names_real_options(page, argv):
 
 
 @pytest.mark.parametrize(
-    ("page", "argv"), [_param(p, n, a) for p, n, a in COMMANDS if not is_synopsis(a)]
+    ("page", "argv"),
+    [_param(p, n, a) for p, n, a in _once(COMMANDS) if not is_synopsis(a)],
 )
 def test_documented_command_runs(page, argv, folders, monkeypatch, capsys):
     # main() exports XLA_FLAGS for JAX; keep it from leaking into later tests.
