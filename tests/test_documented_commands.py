@@ -20,8 +20,10 @@ says so): a line runs with its grids and revolution counts made small, so
 that the quick subset stays quick: a value given for an option of `SHRINK`
 is replaced, and the options of `ADD` are added for the subcommand where the
 line does not give them. What the docs show a user is never changed to
-make this easier. A line whose subcommand is in `SLOW` still runs that way,
-but is marked `slow` (CI runs it).
+make this easier. bifset follows its curves over `P2_FRACTION` of the
+second parameter's range, about the seed. A line shown again (to another
+`--out`) runs once. A line whose subcommand is in `SLOW` still runs that
+way, but is marked `slow` (CI runs it).
 
 A synopsis (`rubjax identify --data FILE [--free ...]`, `rubjax sweep ...
 --scheduler tcp://...`) cannot run: its subcommand and every option it
@@ -120,6 +122,44 @@ def shrink(argv: list[str]) -> list[str]:
     for name, value in add.items():
         if name not in given:
             out += [name] if value is None else [name, value]
+    return _narrow_second_range(out) if command == "bifset" else out
+
+
+#: bifset: the fraction of the second parameter's range that is followed
+#: (about its seed value). The curves are followed slice by slice, and where
+#: a bifurcation moves far between slices the step is halved again and
+#: again: over the whole documented range of beta that is ~2 minutes of CPU
+#: however few the slices; a tenth of it runs every phase in a fraction.
+P2_FRACTION = 0.1
+
+
+def narrowed(lo: float, hi: float, seed: float) -> tuple[float, float]:
+    """`P2_FRACTION` of [lo, hi] about `seed` (bifset's: the base value when
+    inside the range, else the middle), kept inside the range."""
+    half = 0.5 * P2_FRACTION * (hi - lo)
+    seed = seed if lo <= seed <= hi else 0.5 * (lo + hi)
+    centre = min(max(seed, lo + half), hi - half)
+    return centre - half, centre + half
+
+
+def _narrow_second_range(argv: list[str]) -> list[str]:
+    """A bifset line with its second parameter's range made `narrowed`."""
+    import rubjax as rj
+
+    params = "s,mu"
+    for i, word in enumerate(argv):
+        if word == "--params":
+            params = argv[i + 1]
+        elif word.startswith("--params="):
+            params = word.partition("=")[2]
+    second = params.split(",")[1]
+    flag = "--rts-range" if second == "rts" else f"--{second}"
+    out = list(argv)
+    for i, word in enumerate(out):
+        if word == flag and ":" in out[i + 1]:
+            lo, hi = (float(v) for v in out[i + 1].split(":"))
+            a, b = narrowed(lo, hi, float(getattr(rj.Params(), second)))
+            out[i + 1] = f"{a:.6g}:{b:.6g}"
     return out
 
 
@@ -271,6 +311,11 @@ def test_shrink_rule():
     assert shrink(["design", "--candidates=60:160:21"])[:3] == [
         "design", "--candidates", "60:160:3",
     ]  # fmt: skip
+    line = ["bifset", "--params", "s,beta", "--s", "2.4:2.7", "--beta", "0.02:0.08"]
+    assert shrink(line)[:7] == [*line[:6], "0.037:0.043"]
+    assert shrink(["bifset", "--mu", "0.3:0.7"])[:3] == ["bifset", "--mu", "0.48:0.52"]
+    assert narrowed(0.3, 0.7, 0.5) == pytest.approx((0.48, 0.52))
+    assert narrowed(0.3, 0.7, 0.3) == pytest.approx((0.3, 0.34))  # kept inside
 
 
 @pytest.mark.parametrize(
@@ -360,6 +405,9 @@ PY_SHRINK = {
     "period=2)\n": "period=2,\n                 n_slices=3, n_warmup=50,"
     " class_map=dict(nx=3, ny=2, n_rev=40, n_keep=25))\n",
     "grid=25)": "grid=2, n_rev=40, n_keep=25)",
+    # the second range narrowed as for the command lines (`narrowed`)
+    '"mu": (0.3, 0.7)}': '"mu": (0.48, 0.52)}',
+    "range(60, 161, 5)": "range(60, 161, 50)",
     "profile_points=5)": "profile_points=2)",
 }
 
