@@ -22,6 +22,7 @@ from pathlib import Path
 __all__ = [
     "compilation_cache_configured",
     "default_cache_dir",
+    "release_all_programs",
     "release_programs",
     "release_programs_after_use",
     "trim_heap",
@@ -151,6 +152,22 @@ def release_programs(*functions) -> None:
         clear = getattr(getattr(f, "_cached", f), "clear_cache", None)
         if clear is not None:
             clear()
+    gc.collect()
+    trim_heap()
+
+
+def release_all_programs() -> None:
+    """Drop every compiled program JAX holds (`jax.clear_caches`) and return
+    the freed memory, where `release_programs_after_use` turned it on;
+    nothing otherwise. For an analysis moving to a phase that runs none of
+    the programs before it (basins' Floquet step after its runs): the
+    engine's programs and the small eager ones are ~60 MB of a basin map's
+    floor, under the shooting program's load."""
+    if not _RELEASE["on"]:
+        return
+    import jax
+
+    jax.clear_caches()
     gc.collect()
     trim_heap()
 

@@ -63,11 +63,11 @@ def test_both_orbits_are_stable(grid5):
 
 
 def test_floquet_holds_one_shooting_program_at_a_time(grid5):
-    """Bounded memory: each period's shooting program (a few hundred MB on
-    XLA:CPU) is released before the next period's is loaded, so after a map
-    with two periods only the last one's is held."""
+    """Bounded memory: each period's shooting program (a hundred MB or more
+    on XLA:CPU) is released before the next period's is loaded, and the last
+    once the map is done, so after a map with two periods none is held."""
     assert list(grid5.periods) == [2, 5]
-    assert shoot_lanes._cached._cache_size() == 1
+    assert shoot_lanes._cached._cache_size() == 0
 
 
 def test_labels_are_canonical_across_grids(grid5, grid4):

@@ -48,12 +48,12 @@ from .._checks import check_int, check_real
 from .._methods import FixedStep, run_method
 from .._recorder.periods import Periods
 from .._results import check_shapes, load_result, save_result
-from .._runtime import release_programs, trim_heap
+from .._runtime import release_all_programs, release_programs, trim_heap
 from .._status import Status
 from .._step_policy import DEFAULT_STEPS_PER_PERIOD, resolve_steps
 from .._sweep import SEGMENT_TRIES, Progress
 from .._vector_field import make_model, model_params, point_coefficients
-from .lane_newton import shoot_lanes
+from .lane_newton import COMPACT_STEPPER, shoot_lanes
 from .shooting import STABILITY_CODES, newton_shoot, sorted_eigvals, stability_code
 
 __all__ = ["BasinResult", "basins"]
@@ -424,6 +424,7 @@ def basins(
     final = runs.pop("final")
     del runs, U  # the table holds the points it needs
     trim_heap()  # the shooting programs load on the heap the runs left free
+    release_all_programs()  # none of the runs' programs is run again
     fractions = np.array([np.mean(labels == i) for i in range(len(table))], float)
     periods, points, modulus, stable = _attractors(
         mdl, params, s, table, n_steps, floquet, shown
@@ -515,7 +516,7 @@ def _attractors(mdl, params, s, table, n_steps: int, floquet: bool, shown: Progr
         return periods, points, modulus, stable
     # Period by period, each period's shooting program released before the
     # next one's is loaded (`release_programs`): one is held at a time. The
-    # last stays, for a next call at the same period.
+    # last is released too (a one-shot command's picture is drawn next).
     ks = sorted({int(k) for k in periods if k})
     n_periodic = int(np.count_nonzero(periods))
     prog = Progress(
@@ -537,13 +538,18 @@ def _attractors(mdl, params, s, table, n_steps: int, floquet: bool, shown: Progr
             )
             done += 1
     prog.update(done, done, final=True)
+    release_programs(shoot_lanes)
     return periods, points, modulus, stable
 
 
 def _stability(mdl, params, sv, u, n_steps: int, k: int) -> tuple[float, int]:
     """(largest multiplier modulus, stability code) of the period-k orbit that
     Newton shooting finds from `u`; (NaN, `NOT_COMPUTED`) if it fails."""
-    _, _, mono, _, _, ok = newton_shoot(mdl, params, sv, u, n_steps, k)
+    # The compact program: basins hold one shooting program at a time, and
+    # its load is the peak of a basin map's memory.
+    _, _, mono, _, _, ok = newton_shoot(
+        mdl, params, sv, u, n_steps, k, stepper=COMPACT_STEPPER
+    )
     if not ok:
         return np.nan, NOT_COMPUTED
     mult = sorted_eigvals(mono)

@@ -50,6 +50,7 @@ from .._shapes import where_lanes
 from .._stepper import RK4, SolverStepper, Switching, Tangent, TangentState
 
 __all__ = [
+    "COMPACT_STEPPER",
     "NEWTON",
     "PLAIN_STEPPER",
     "STEPPER",
@@ -67,6 +68,16 @@ __all__ = [
 #: monodromy converges at RK4's order (`rubjax._stepper.switching`), as
 #: `FixedStep(events=True)` runs do
 STEPPER = Switching(SolverStepper(RK4()))
+
+#: `STEPPER` with a cut step's two parts taken in one loop around one RK4 step,
+#: and the crossing's Newton iterations in a loop (`Switching.loop_parts`): the
+#: same steps in a compiled shooting program a quarter the size (~12 800 XLA
+#: instructions instead of ~49 000; loading it from the compilation cache
+#: peaks ~120 MB above the process instead of ~410 MB). XLA contracts
+#: multiply-adds differently in it, so its results differ from `STEPPER`'s in
+#: the last bits (Floquet multipliers by ~1e-15). For callers that hold one
+#: shooting program at a time: basins' Floquet multipliers.
+COMPACT_STEPPER = Switching(SolverStepper(RK4()), loop_parts=True)
 
 #: the plain fixed-step map of `FixedStep()`: steps straddle the switch
 PLAIN_STEPPER = SolverStepper(RK4())

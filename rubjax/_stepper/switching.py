@@ -71,11 +71,21 @@ class Switching(AbstractStepper):
             from the crossing to its end on the other side.
         newton_iters: Newton iterations that locate a crossing on the step's
             interpolant after the secant guess.
+        loop_parts: take a cut step's two parts in a loop of two trips around
+            one step of the wrapped stepper, and the crossing's Newton
+            iterations in a loop, rather than written out: the same
+            operations in a quarter of the compiled program (a shooting
+            program is mostly this branch: ~12 800 XLA instructions instead
+            of ~49 000, loaded from the compilation cache with a peak of
+            ~120 MB instead of ~410 MB), though XLA contracts multiply-adds
+            differently in it, so results differ from the written-out steps'
+            in the last bits.
     """
 
     stepper: AbstractStepper
     stop: bool = eqx.field(default=False, static=True)
     newton_iters: int = eqx.field(default=4, static=True)
+    loop_parts: bool = eqx.field(default=False, static=True)
 
     def init(self, model, c, t, h, y):
         if not _switches(model):
@@ -134,6 +144,8 @@ class Switching(AbstractStepper):
         first = model.on_side(state.side)
         theta, _ = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
         tau = theta * h
+        if self.loop_parts:
+            return self._parts_in_loop(model, c, t, h, tau, y, state)
         part1 = self.stepper.step(first, c, t, tau, y, state.inner)
         yc, err1 = part1.y1, part1.err
         other = model.on_side(~state.side)
@@ -143,6 +155,35 @@ class Switching(AbstractStepper):
         if err2 is not None:
             err2 = jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2)
         return y2, err2, inner
+
+    def _parts_in_loop(self, model, c, t, h, tau, y, state):
+        """`_split`'s two parts, as two trips of one `lax.scan`: the first
+        from t for tau on the starting side, with the step's own stepper
+        state, the second from t + tau for h - tau on the other side, from
+        that side's fresh state."""
+        parts = (
+            jnp.arange(2),
+            jnp.stack([state.side, ~state.side]),
+            jnp.stack([jnp.broadcast_to(t, tau.shape), t + tau]),
+            jnp.stack([tau, h - tau]),
+        )
+
+        def part(y0, xs):
+            i, side, t0, h0 = xs
+            on = model.on_side(side)
+            fresh = self.stepper.init(on, c, t0, h0, y0)
+            inner0 = jax.tree_util.tree_map(
+                lambda a, b: jnp.where(i == 0, a, b), state.inner, fresh
+            )
+            s = self.stepper.step(on, c, t0, h0, y0, inner0)
+            return s.y1, (s.err, s.state)
+
+        y2, (errs, inners) = jax.lax.scan(part, y, parts)
+        inner = jax.tree_util.tree_map(lambda a: a[1], inners)
+        if errs is None:
+            return y2, None, inner
+        err1, err2 = errs[0], errs[1]
+        return y2, jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2), inner
 
     def _locate(self, model, first, c, t, h, y, y1, g1, state, inner1):
         """The crossing `(theta, state there)`, at t + theta h, of the step on
@@ -178,8 +219,13 @@ class Switching(AbstractStepper):
         # the result is not used).
         den = jnp.where(g0 != g1, g0 - g1, 1.0)
         theta = jnp.clip(g0 / den, 0.0, 1.0)
-        for _ in range(self.newton_iters):
-            theta = newton(theta)
+        if self.loop_parts:  # the same iterations, one of them in the program
+            theta = jax.lax.fori_loop(
+                0, self.newton_iters, lambda _, v: newton(v), theta
+            )
+        else:
+            for _ in range(self.newton_iters):
+                theta = newton(theta)
         return theta, at(theta)
 
 
