@@ -30,7 +30,10 @@ fraction 0).
 
 Each periodic attractor's Floquet multipliers come from Newton shooting
 (`rubjax._attractors.shooting.newton_shoot`) started on its last sample, with
-the same model, contact law and step count as the runs.
+the same model, contact law and step count as the runs, in the compact
+shooting program (`lane_newton.COMPACT_STEPPER`: a quarter of the default
+program, so that a basin map's memory stays bounded; its multipliers differ
+from `periodic_orbit`'s in the last bits, ~1e-15).
 """
 
 from __future__ import annotations

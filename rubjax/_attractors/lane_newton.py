@@ -75,8 +75,9 @@ STEPPER = Switching(SolverStepper(RK4()))
 #: instructions instead of ~49 000; loading it from the compilation cache
 #: peaks ~120 MB above the process instead of ~410 MB). XLA contracts
 #: multiply-adds differently in it, so its results differ from `STEPPER`'s in
-#: the last bits (Floquet multipliers by ~1e-15). For callers that hold one
-#: shooting program at a time: basins' Floquet multipliers.
+#: the last bits (measured: monodromy entries by up to 5e-14, multiplier
+#: moduli by 2e-15). For callers that hold one shooting program at a time:
+#: basins' Floquet multipliers.
 COMPACT_STEPPER = Switching(SolverStepper(RK4()), loop_parts=True)
 
 #: the plain fixed-step map of `FixedStep()`: steps straddle the switch
