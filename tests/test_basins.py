@@ -15,9 +15,12 @@ import pytest
 
 import rubjax as rj
 from rubjax._attractors.basins import BasinResult, basins
-from rubjax._attractors.lane_newton import shoot_lanes
+from rubjax._attractors.lane_newton import COMPACT_STEPPER, shoot_lanes
 from rubjax._attractors.plot import basins as plot_basins
+from rubjax._attractors.shooting import newton_shoot, sorted_eigvals
 from rubjax._runtime import release_programs_after_use
+from rubjax._step_policy import DEFAULT_STEPS_PER_PERIOD, resolve_steps
+from rubjax._vector_field import make_model, model_params
 
 #: basin maps with Floquet multipliers: tens of seconds
 pytestmark = pytest.mark.slow
@@ -107,3 +110,22 @@ def test_no_periodic_start_is_one_class():
     assert list(res.periods) == [0] and list(res.fractions) == [1.0]
     np.testing.assert_array_equal(res.labels, np.zeros((2, 2), int))
     assert res.table()[0]["class"] == "not periodic"
+
+
+def test_compact_shooting_program_gives_the_default_multipliers(grid5):
+    """Basins shoot with `COMPACT_STEPPER` (a cut step's parts and the
+    crossing's Newton in loops: a quarter of the program). It takes the same
+    steps as `STEPPER`: the same Newton iterations and the same monodromy up
+    to round-off (XLA contracts multiply-adds differently in it)."""
+    mdl = make_model("lateral")
+    params = model_params(mdl, P)
+    n_steps = int(resolve_steps(mdl, params, 2.5, None, DEFAULT_STEPS_PER_PERIOD))
+    u = grid5.points[1, 4]  # the period-5 attractor's last sample
+    default = newton_shoot(mdl, params, 2.5, u, n_steps, 5)
+    compact = newton_shoot(mdl, params, 2.5, u, n_steps, 5, stepper=COMPACT_STEPPER)
+    assert default[5] and compact[5]
+    assert default[4] == compact[4]  # Newton steps
+    np.testing.assert_allclose(compact[2], default[2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compact[0], default[0], rtol=1e-12, atol=0)
+    modulus = np.abs(sorted_eigvals(default[2])[0])
+    np.testing.assert_allclose(grid5.max_modulus[1], modulus, rtol=1e-12)
