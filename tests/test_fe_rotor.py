@@ -20,7 +20,11 @@ the number of modes.
 
 from __future__ import annotations
 
+import json
+
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -29,8 +33,8 @@ from rubjax._rotor import (
     DEFAULT_MODES,
     RubParams,
     beam_rotor,
-    craig_bampton,
     fe_rotor,
+    reduce_on_rub,
 )
 from rubjax._rotor.model import _unbalance_vectors
 from rubjax._status import Status
@@ -77,7 +81,7 @@ def test_constraint_modes_give_the_static_rub_response_exactly():
     f = np.array([3.0, -2.0])  # N
     full = np.linalg.solve(K, _load(f))
     for n_modes in (0, 2, 10):
-        red = craig_bampton(M, K, C, G, dofs, n_modes)
+        red = reduce_on_rub(M, K, C, G, dofs, n_modes)
         np.testing.assert_array_equal(red.T[dofs], np.eye(2, 2 + n_modes))
         z = np.linalg.solve(red.K, np.r_[f, np.zeros(n_modes)])
         np.testing.assert_allclose(z[:2], full[dofs], rtol=1e-10)
@@ -139,3 +143,104 @@ def test_the_papers_rotor_as_an_fe_model_gives_the_lateral_models_samples(fricti
     for name in ("x", "y"):
         err = np.max(np.abs(fe.component(name) - lat.component(name)))
         assert err < 1e-9 * c.R0, (name, err / c.R0)
+
+
+def linear_amplitudes(model, s):
+    """The reduced model's steady linear response, complex, on all dofs."""
+    u = np.asarray(model.linear_state(RubParams(), s))
+    w = s * model.omega_ref
+    T, nz = np.asarray(model.T), model.n_coord
+    return T @ u[:nz] - 1j * (T @ u[nz:]) / w
+
+
+@pytest.mark.parametrize("s", [0.8, 1.7, 3.0])
+def test_the_linear_response_converges_to_the_full_systems(s):
+    """Without the stator, the reduced rotor's unbalance response at the rub
+    and disc nodes against the full 36-dof frequency-domain solution: within
+    1e-3 with the default modes, and exact (round-off) with all of them."""
+    nodes = [4 * RUB_NODE, 4 * RUB_NODE + 1, 4 * DISC[0], 4 * DISC[0] + 1]
+    errors = {}
+    for n_modes in (0, 2, DEFAULT_MODES, 16, None):
+        model = beam_model(n_modes)
+        X = full_response(s, model.omega_ref)
+        Q = linear_amplitudes(model, s)
+        errors[n_modes] = np.max(np.abs(Q[nodes] - X[nodes])) / np.max(np.abs(X[nodes]))
+    assert errors[None] < 1e-11, errors
+    assert errors[DEFAULT_MODES] < 1e-3, errors
+    assert errors[16] < errors[DEFAULT_MODES] < errors[0], errors
+
+
+def test_a_run_without_contact_stays_on_the_linear_response():
+    """The time-domain field against the frequency-domain solution: started on
+    the linear steady state (the stator out of reach), the Poincaré samples
+    stay on it to the fixed step's accuracy, and the full dofs (the disc's
+    too) follow from `displacements`."""
+    model = beam_model()
+    params = RubParams(clearance=1e-2)
+    s = 1.7
+    u0 = model.linear_state(params, s)
+    sol = rj.simulate(params, s, model=model, n_rev=4, n_keep=2, y0=u0)
+    assert sol.status == Status.OK
+    np.testing.assert_allclose(
+        sol.state,
+        np.broadcast_to(u0, sol.state.shape),
+        rtol=0,
+        atol=1e-6 * np.max(np.abs(u0[:2])),
+    )
+    X = full_response(s, model.omega_ref)
+    q = np.asarray(model.displacements(sol.state[-1]))
+    disc = [4 * DISC[0], 4 * DISC[0] + 1]
+    np.testing.assert_allclose(q[disc], X[disc].real, atol=1e-3 * np.abs(X[disc]).max())
+
+
+def test_the_field_on_lanes_jit_and_the_switching_surface():
+    """The contract: a lane batch (n_state, B) gives each lane's field, both
+    sides' fields agree on the clearance circle
+    (so cut steps carry the flow's derivative: no saltation), the surface is
+    the distance from the stator centre less the clearance, a blow-up and a
+    NaN are failures, and the metadata is JSON."""
+    model = beam_model(2)
+    params = RubParams(clearance=1e-5, contact_stiffness=1e7, mu=0.3, delta=2e-6)
+    c = model.coefficients(params, 1.1)
+    rng = np.random.default_rng(0)
+    n = model.n_state
+    u = 1e-5 * rng.standard_normal((n, 5))
+    u[model.n_coord :] *= 300.0
+    cl = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (5,)), c)
+    # one program per shape, not op by op
+    field = eqx.filter_jit(lambda t, u, c: model(t, u, c))
+    batch = np.asarray(field(0.3e-3, u, cl))
+    for j in range(5):
+        one = np.asarray(field(0.3e-3, u[:, j], c))
+        np.testing.assert_allclose(batch[:, j], one, rtol=1e-14, atol=1e-30)
+    # Put every lane on the surface: r = R0 around (0, delta).
+    angle = rng.uniform(0, 2 * np.pi, 5)
+    u[0], u[1] = 1e-5 * np.cos(angle), 2e-6 + 1e-5 * np.sin(angle)
+    np.testing.assert_allclose(model.surface(u, cl), 0.0, atol=1e-20)
+    on_side = eqx.filter_jit(lambda t, u, c, side: model.field(t, u, c, side))
+    inside = np.asarray(on_side(0.0, u, cl, jnp.zeros(5, bool)))
+    touching = np.asarray(on_side(0.0, u, cl, jnp.ones(5, bool)))
+    np.testing.assert_allclose(touching, inside, rtol=1e-12, atol=0)
+    u[0, 0], u[1, 1] = np.nan, 1.0
+    codes = np.asarray(eqx.filter_jit(lambda u, c: model.failure(u, c))(u, cl))
+    assert list(codes[:3]) == [Status.NONFINITE, Status.DIVERGED, Status.OK]
+    meta = json.loads(json.dumps(model.to_dict()))
+    assert meta["name"] == "fe_rotor" and meta["n_coord"] == model.n_coord
+    assert beam_model(4).to_dict()["fingerprint"] != meta["fingerprint"]
+
+
+def test_the_contact_force_pushes_back_and_friction_opposes_the_slip():
+    """At the rub node the stator's force is k_c (r - R0) along -n in contact,
+    zero out of it, and its tangential part mu times that against the contact
+    point's slip (consistent) or along the spin (printed)."""
+    params = RubParams(clearance=1e-5, contact_stiffness=1e7, mu=0.2)
+    for friction, sign in (("consistent", -1.0), ("printed", 1.0)):
+        model = beam_model(0, friction=friction)
+        c = model.coefficients(params, 1.0)
+        u = np.zeros(model.n_state)
+        u[0] = 1.2e-5  # 2 µm in along +x: n = (1, 0), t = (0, 1)
+        fx, fy = model.rub_force(jnp.asarray(u), c)
+        assert np.isclose(float(fx), -1e7 * 2e-6, rtol=1e-12)
+        assert np.isclose(float(fy), sign * 0.2 * 1e7 * 2e-6, rtol=1e-9)
+        u[0] = 0.9e-5
+        assert model.rub_force(jnp.asarray(u), c) == (0.0, 0.0)

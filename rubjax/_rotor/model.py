@@ -43,13 +43,15 @@ As in the rotor models, coordinates are measured from rest: when the stator
 is preloaded (delta > R0) the normal force at rest is subtracted, so rest is
 an equilibrium without friction.
 
-The state is reduced (`craig_bampton`): z = (x_rub, y_rub, eta_1..eta_m),
-the rub node's displacement and the amplitudes of m rub-fixed modes, and the
-model's state is u = (z, z') of 2 (2 + m) components. So u[0], u[1] are the
-rub node's x, y (what `Solution.x`, `.y` and the sweeps' samples show), and
-the switching surface is the clearance circle g = r - R0 there: the cut
-steps, Floquet multipliers and grazing detection of the rotor models work
-unchanged. `FERotor.displacements` maps a state back to all n dofs.
+The state is reduced (`reduce_on_rub`: the lowest `n_modes` natural modes
+with the residual flexibility at the rub node and, by default, the static
+response to the unbalance): z = (x_rub, y_rub, eta_1, ...), the rub node's
+displacement and the amplitudes of the other shapes, and the model's state
+is u = (z, z') of 2 nz components. So u[0], u[1] are the rub node's x, y
+(what `Solution.x`, `.y` and the sweeps' samples show), and the switching
+surface is the clearance circle g = r - R0 there: the cut steps, Floquet
+multipliers and grazing detection of the rotor models work unchanged.
+`FERotor.displacements` maps a state back to all n dofs.
 
 With the switched law both sides' fields agree on the surface (the contact
 force vanishes there), so the steps cut there carry the flow's derivative.
@@ -79,7 +81,7 @@ from .._vector_field import (
     AbstractSwitchedModel,
     failure_code,
 )
-from .reduction import craig_bampton
+from .reduction import reduce_on_rub
 
 __all__ = [
     "DEFAULT_MODES",
@@ -94,8 +96,11 @@ __all__ = [
 #: degrees of freedom per node: x, y, theta_x, theta_y
 DOFS_PER_NODE = 4
 
-#: rub-fixed modes kept by default: the test rotor's Poincaré samples and
-#: Floquet multipliers change by under 1e-3 beyond it (tests/test_fe_rotor.py)
+#: natural modes kept by default: on the test beam rotor the linear response
+#: at the rub and disc nodes is then within 1e-3 of the full system's up to
+#: three times the first critical speed, and the rubbing orbit's Floquet
+#: multipliers within MULTIPLIER_CHANGE of those with more modes
+#: (tests/test_fe_rotor.py)
 DEFAULT_MODES = 6
 
 #: the friction directions (see the module doc)
@@ -201,7 +206,7 @@ class FERotor(AbstractSwitchedModel):
 
     Build it with `fe_rotor(M, K, C, G, rub_node=..., radius=...)`, which
     reduces the matrices; the fields are the reduced system, in the state
-    coordinates z = (x_rub, y_rub, eta_1..eta_m) (nz = 2 + m of them).
+    coordinates z = (x_rub, y_rub, eta_1, ...), nz of them.
 
     Attributes:
         name: "fe_rotor" (class variable).
@@ -219,7 +224,7 @@ class FERotor(AbstractSwitchedModel):
         radius: the rotor's radius at the rub node, m (static; the friction's
             slip speed).
         rub_node: the rub node's index (static).
-        n_modes: rub-fixed modes kept (static).
+        n_modes: natural modes kept (static).
         rate_K, rate_P: largest eigenvalue of M_r^-1 K_r, 1/s^2, and of the
             rub block of M_r^-1, 1/kg (static; the fastest rate's bound).
         rub_mass, rub_stiffness: M_r, K_r at (x_rub, x_rub), kg and N/m
@@ -263,8 +268,8 @@ class FERotor(AbstractSwitchedModel):
 
     @property
     def n_coord(self) -> int:
-        """Reduced coordinates nz = 2 + n_modes."""
-        return 2 + self.n_modes
+        """Reduced coordinates nz = 2 + n_modes + the static-correction shapes."""
+        return self.A_K.shape[0]
 
     def coefficients(self, params: RubParams, s) -> RubCoefficients:
         leaves = jnp.broadcast_arrays(
@@ -394,6 +399,7 @@ class FERotor(AbstractSwitchedModel):
             "n_dof": int(self.T.shape[0]),
             "rub_node": self.rub_node,
             "n_modes": self.n_modes,
+            "n_coord": self.n_coord,
             "omega_ref": self.omega_ref,
             "radius": self.radius,
             "friction": self.friction,
@@ -440,6 +446,7 @@ def fe_rotor(
     omega_ref: float | None = None,
     contact: AbstractContact | None = None,
     friction: str = "consistent",
+    static_correction: bool = True,
 ) -> FERotor:
     """A finite-element rotor model with a rub at `rub_node` (see the module doc).
 
@@ -450,13 +457,16 @@ def fe_rotor(
         rub_node: the node where the stator ring sits.
         radius: the rotor's radius at the rub node, m (the friction's lever).
         unbalance: a sequence of (node, m e in kg m, phase in rad).
-        n_modes: rub-fixed modes kept (default `DEFAULT_MODES`, at most
-            n - 2; None keeps them all: the exact full system).
+        n_modes: natural modes kept (default `DEFAULT_MODES`, at most n;
+            None keeps them all: the exact full system).
         omega_ref: the speed of s = 1, rad/s; None (default) is the first
             critical speed (the lowest natural frequency of M, K).
         contact: the contact law (`rubjax.Switched()` by default, or
             `rubjax.Smooth(width=...)`).
         friction: "consistent" (default: opposing the slip) or "printed".
+        static_correction: also keep the static response to the unbalance
+            (up to two shapes, `reduce_on_rub`'s `loads`; default True), so
+            that the forced response converges faster in `n_modes`.
 
     Returns:
         The `FERotor`.
@@ -474,16 +484,17 @@ def fe_rotor(
         raise ValueError(
             f"'rub_node' must be in [0, {n // DOFS_PER_NODE}), got {rub_node}"
         )
-    n_modes = n - 2 if n_modes is None else int(n_modes)
-    check_real("radius", radius, lo=0.0, lo_inclusive=True, unit="m")
+    n_modes = n if n_modes is None else int(n_modes)
+    radius = float(check_real("radius", radius, lo=0.0, lo_inclusive=True, unit="m"))
     friction = check_choice("friction", friction, FRICTION_LAWS)
     dofs = (DOFS_PER_NODE * rub_node, DOFS_PER_NODE * rub_node + 1)
-    red = craig_bampton(M, K, C, G, dofs, n_modes)
+    u_c, u_s = _unbalance_vectors(unbalance, n)
+    loads = np.stack([u_c, u_s], axis=1) if static_correction else None
+    red = reduce_on_rub(M, K, C, G, dofs, n_modes, loads)
     if omega_ref is None:
         omega_ref = _first_critical(np.asarray(K, float), M)
     else:
         omega_ref = float(check_real("omega_ref", omega_ref, lo=0.0, unit="rad/s"))
-    u_c, u_s = _unbalance_vectors(unbalance, n)
     Minv = np.linalg.inv(red.M)
     Minv = 0.5 * (Minv + Minv.T)
     L = np.linalg.cholesky(red.M)
@@ -494,9 +505,8 @@ def fe_rotor(
     digest = hashlib.sha256()
     for a in (M, np.asarray(K, float), C, G, u_c, u_s):
         digest.update(np.ascontiguousarray(a).tobytes())
-    digest.update(
-        repr((rub_node, n_modes, omega_ref, float(radius), friction)).encode()
-    )
+    settings = (rub_node, n_modes, static_correction, omega_ref, radius, friction)
+    digest.update(repr(settings).encode())
     return FERotor(
         A_K=jnp.asarray(Minv @ red.K),
         A_C=jnp.asarray(Minv @ red.C),
@@ -516,12 +526,12 @@ def fe_rotor(
         rub_mass=float(red.M[0, 0]),
         rub_stiffness=float(red.K[0, 0]),
         fingerprint=digest.hexdigest()[:16],
-        state_names=_state_names(n_modes),
+        state_names=_state_names(red.T.shape[1] - 2),
     )
 
 
-def _state_names(n_modes: int) -> tuple[str, ...]:
-    eta = tuple(f"eta{j + 1}" for j in range(n_modes))
+def _state_names(n_inner: int) -> tuple[str, ...]:
+    eta = tuple(f"eta{j + 1}" for j in range(n_inner))
     return ("x", "y", *eta, "vx", "vy", *(f"d{e}" for e in eta))
 
 

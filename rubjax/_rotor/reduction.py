@@ -1,28 +1,33 @@
 """The reduction of a finite-element rotor to a few coordinates, on the host.
 
 A rotor of n degrees of freedom, M q'' + (C + Omega G) q' + K q = f, is
-reduced to q = T z with z = (x_rub, y_rub, eta_1, ..., eta_m): Craig-Bampton
-on the rub node's two lateral degrees of freedom.
+reduced to q = T z by modal truncation with residual flexibility, written in
+the rub node's own displacements. The basis spans
 
-* The first two columns of T are the *constraint modes*: the static shapes
-  with a unit displacement of the rub node in x (in y) and no force anywhere
-  else, T_c = K^-1 B^T (B K^-1 B^T)^-1 (B picks the two rub dofs). Every
-  static response to a force at the rub node is a combination of them, so
-  the contact force is represented exactly in the static limit (it is the
-  residual flexibility of the truncated modes, or attachment modes, written
-  in the rub node's own displacements).
-* The other m columns are the lowest m undamped, non-rotating natural modes
-  of the rotor with the rub node held fixed (zero rub displacement), each
-  scaled to a largest component of 1 (with a positive sign), so that each
-  coordinate is the mode's largest displacement (m) or rotation (rad).
+* the lowest m undamped, non-rotating natural modes of the rotor (its
+  bearings included, no contact),
+* the static responses K^-1 B^T to a force at the rub node (B picks its two
+  lateral dofs): with them the truncated modes' residual flexibility at the
+  rub node is kept, so the contact force is represented exactly in the
+  static limit,
+* optionally the static responses K^-1 F to other load shapes (the
+  unbalance's; static correction of the forcing),
 
-The two rub coordinates are then the rub node's physical displacements
-(T's rows at the rub dofs are [I 0]), which is where the contact law and the
-switching surface |(x, y)| = clearance act. With m = n - 2 the basis spans
-every state and the reduction is exact; `tests/test_fe_rotor.py` shows the
-responses and Floquet multipliers converging as modes are added.
+and is written as T = [T_c, T_i]: the two constraint modes
+T_c = K^-1 B^T (B K^-1 B^T)^-1 (unit rub displacement in x, in y; no force
+anywhere else), then an M- and K-orthogonal (Ritz) basis of the rest of the
+span with the rub node at rest, ascending in frequency. So z = (x_rub,
+y_rub, eta_1, ...): T's rows at the rub dofs are [I 0], and the contact law
+and the clearance circle act on z[0], z[1] directly. A mode that the
+constraint modes already hold (a one-node rotor's lateral modes, a load at
+the rub node) adds no coordinate. Each column past the first two is scaled
+to a largest component of +1, so each coordinate is its shape's largest
+displacement (m) or rotation (rad).
 
-Everything here is NumPy float64, once per model (not traced).
+With all n modes the basis spans every state and the reduction is exact;
+`tests/test_fe_rotor.py` shows the responses and Floquet multipliers
+converging as modes are added. Everything here is NumPy float64, once per
+model (not traced).
 """
 
 from __future__ import annotations
@@ -32,20 +37,30 @@ import dataclasses
 import numpy as np
 import scipy.linalg
 
-__all__ = ["Reduction", "craig_bampton"]
+__all__ = ["Reduction", "reduce_on_rub"]
+
+#: a shape whose part outside the constraint modes is below this fraction of
+#: its size adds no coordinate
+RANK_TOL = 1e-9
+
+#: directions of the rest whose Gram eigenvalue (M-norm squared, columns of
+#: unit M-norm) is below this fraction of the largest are dependent on the
+#: others (round-off is ~1e-16 of it; a real direction dropped there would
+#: change the response by ~sqrt of it)
+GRAM_TOL = 1e-12
 
 
 @dataclasses.dataclass(frozen=True)
 class Reduction:
-    """A reduced rotor: q = T z, z = (x_rub, y_rub, eta_1..eta_m).
+    """A reduced rotor: q = T z, z = (x_rub, y_rub, eta_1, ...).
 
     Attributes:
-        T: the basis, (n, 2 + m), dimensionless (each column a shape in the
+        T: the basis, (n, nz), dimensionless (each column a shape in the
             full coordinates).
-        M, K, C, G: the reduced matrices T^T X T, (2 + m, 2 + m): kg, N/m,
-            N s/m, and kg (multiplied by Omega, rad/s, G gives N s/m).
-        fixed_frequencies: the natural frequencies of the kept rub-fixed
-            modes, rad/s, (m,), ascending.
+        M, K, C, G: the reduced matrices T^T X T, (nz, nz): kg, N/m, N s/m,
+            and kg (multiplied by Omega, rad/s, G gives N s/m).
+        frequencies: the natural frequencies of the kept free modes, rad/s,
+            (m,), ascending.
     """
 
     T: np.ndarray
@@ -53,7 +68,7 @@ class Reduction:
     K: np.ndarray
     C: np.ndarray
     G: np.ndarray
-    fixed_frequencies: np.ndarray
+    frequencies: np.ndarray
 
 
 def _square(name, a, n):
@@ -65,7 +80,9 @@ def _square(name, a, n):
     return a
 
 
-def craig_bampton(M, K, C, G, rub_dofs: tuple[int, int], n_modes: int) -> Reduction:
+def reduce_on_rub(
+    M, K, C, G, rub_dofs: tuple[int, int], n_modes: int, loads=None
+) -> Reduction:
     """Reduce a rotor on its rub node's two lateral dofs (see the module doc).
 
     Args:
@@ -74,7 +91,9 @@ def craig_bampton(M, K, C, G, rub_dofs: tuple[int, int], n_modes: int) -> Reduct
             must be symmetric and positive definite (the rotor held by its
             bearings: a free-free rotor has no static shapes).
         rub_dofs: the indices of the rub node's x and y dofs.
-        n_modes: rub-fixed modes kept, 0 <= n_modes <= n - 2.
+        n_modes: free modes kept, 0 <= n_modes <= n.
+        loads: None, or load shapes (n, k) whose static responses the basis
+            must hold exactly (the unbalance's).
 
     Returns:
         The `Reduction`.
@@ -91,8 +110,8 @@ def craig_bampton(M, K, C, G, rub_dofs: tuple[int, int], n_modes: int) -> Reduct
         raise ValueError(
             f"'rub_dofs' must be two distinct dofs in [0, {n}), got {rub_dofs!r}"
         )
-    if not 0 <= n_modes <= n - 2:
-        raise ValueError(f"'n_modes' must be in [0, {n - 2}], got {n_modes!r}")
+    if not 0 <= n_modes <= n:
+        raise ValueError(f"'n_modes' must be in [0, {n}], got {n_modes!r}")
     try:
         chol = scipy.linalg.cho_factor(K)
         scipy.linalg.cho_factor(M)
@@ -106,18 +125,16 @@ def craig_bampton(M, K, C, G, rub_dofs: tuple[int, int], n_modes: int) -> Reduct
     flex = scipy.linalg.cho_solve(chol, BT)
     Tc = flex @ np.linalg.inv(flex[b])
     Tc[b] = np.eye(2)  # exactly
-    # Rub-fixed modes: the eigenproblem without the two rub dofs.
-    inner = np.setdiff1d(np.arange(n), b)
-    lam, vec = scipy.linalg.eigh(K[np.ix_(inner, inner)], M[np.ix_(inner, inner)])
-    lam, vec = lam[:n_modes], vec[:, :n_modes]
-    Tm = np.zeros((n, n_modes))
-    Tm[inner] = vec
-    # Each mode scaled to a largest component of +1 (the sign fixed too, so
-    # that the basis does not depend on the eigensolver's choice).
-    for j in range(n_modes):
-        k = np.argmax(np.abs(Tm[:, j]))
-        Tm[:, j] /= Tm[k, j]
-    T = np.concatenate([Tc, Tm], axis=1)
+    lam, modes = scipy.linalg.eigh(K, M, subset_by_index=[0, max(n_modes, 1) - 1])
+    lam, modes = lam[:n_modes], modes[:, :n_modes]
+    shapes = [modes]
+    if loads is not None:
+        F = np.asarray(loads, dtype=float)
+        if F.ndim != 2 or F.shape[0] != n:
+            raise ValueError(f"'loads' must have shape ({n}, k), got {F.shape}")
+        shapes.append(scipy.linalg.cho_solve(chol, F))
+    Ti = _ritz(M, K, Tc, b, np.concatenate(shapes, axis=1))
+    T = np.concatenate([Tc, Ti], axis=1)
 
     def project(a):
         return T.T @ a @ T
@@ -129,5 +146,26 @@ def craig_bampton(M, K, C, G, rub_dofs: tuple[int, int], n_modes: int) -> Reduct
         K=0.5 * (Kr + Kr.T),
         C=project(C),
         G=project(G),
-        fixed_frequencies=np.sqrt(np.maximum(lam, 0.0)),
+        frequencies=np.sqrt(np.maximum(lam, 0.0)),
     )
+
+
+def _ritz(M, K, Tc, b, V):
+    """An M- and K-orthogonal basis of span(Tc, V) with the rub dofs at rest,
+    ascending in frequency, each column scaled to a largest component of +1;
+    the directions of V already in span(Tc) (or in the others) are dropped."""
+    size = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
+    V = V - Tc @ V[b]  # rub displacement removed: Tc's rows at b are I
+    kept = np.sqrt(np.einsum("ij,ij->j", V, M @ V)) > RANK_TOL * size
+    V = V[:, kept]
+    if V.shape[1] == 0:
+        return np.zeros((M.shape[0], 0))
+    V = V / np.sqrt(np.einsum("ij,ij->j", V, M @ V))
+    w, U = np.linalg.eigh(V.T @ M @ V)
+    keep = w > GRAM_TOL * w.max()
+    V = V @ (U[:, keep] / np.sqrt(w[keep]))
+    _, Y = np.linalg.eigh(V.T @ K @ V)
+    V = V @ Y
+    # The sign fixed too, so that the basis does not depend on the solver's.
+    peak = V[np.argmax(np.abs(V), axis=0), np.arange(V.shape[1])]
+    return V / peak
