@@ -53,15 +53,17 @@ BEAM = beam_rotor(
 )
 UNBALANCE = [(4, 2e-4, 0.3)]
 RUB_NODE = 6
+BEARINGS = (0, 8)
 
 
-def beam_model(n_modes=DEFAULT_MODES, **kw):
+def beam_model(n_modes=DEFAULT_MODES, bearing_nodes=BEARINGS, **kw):
     return fe_rotor(
         *BEAM[:4],
         rub_node=RUB_NODE,
         radius=0.025,
         unbalance=UNBALANCE,
         n_modes=n_modes,
+        bearing_nodes=bearing_nodes,
         **kw,
     )
 
@@ -157,7 +159,8 @@ def linear_amplitudes(model, s):
 def test_the_linear_response_converges_to_the_full_systems(s):
     """Without the stator, the reduced rotor's unbalance response at the rub
     and disc nodes against the full 36-dof frequency-domain solution: within
-    1e-3 with the default modes, and exact (round-off) with all of them."""
+    1e-5 with the default modes, and exact (round-off) with all of them;
+    without the bearings' static shapes the same modes give only 1e-3."""
     nodes = [4 * RUB_NODE, 4 * RUB_NODE + 1, 4 * DISC[0], 4 * DISC[0] + 1]
     errors = {}
     for n_modes in (0, 2, DEFAULT_MODES, 16, None):
@@ -166,8 +169,12 @@ def test_the_linear_response_converges_to_the_full_systems(s):
         Q = linear_amplitudes(model, s)
         errors[n_modes] = np.max(np.abs(Q[nodes] - X[nodes])) / np.max(np.abs(X[nodes]))
     assert errors[None] < 1e-11, errors
-    assert errors[DEFAULT_MODES] < 1e-3, errors
+    assert errors[DEFAULT_MODES] < 1e-5, errors
     assert errors[16] < errors[DEFAULT_MODES] < errors[0], errors
+    model = beam_model(bearing_nodes=())
+    X = full_response(s, model.omega_ref)
+    bare = np.max(np.abs(linear_amplitudes(model, s)[nodes] - X[nodes]))
+    assert 1e-4 < bare / np.max(np.abs(X[nodes])) < 1e-3
 
 
 def test_a_run_without_contact_stays_on_the_linear_response():

@@ -447,6 +447,7 @@ def fe_rotor(
     contact: AbstractContact | None = None,
     friction: str = "consistent",
     static_correction: bool = True,
+    bearing_nodes=(),
 ) -> FERotor:
     """A finite-element rotor model with a rub at `rub_node` (see the module doc).
 
@@ -467,6 +468,12 @@ def fe_rotor(
         static_correction: also keep the static response to the unbalance
             (up to two shapes, `reduce_on_rub`'s `loads`; default True), so
             that the forced response converges faster in `n_modes`.
+        bearing_nodes: nodes (the bearings, or any node with concentrated
+            stiffness or damping) whose static responses to x and y forces
+            join the basis: the truncated modes' share of a damped bearing's
+            force is then kept, which makes the damped response converge
+            much faster in `n_modes` (tests/test_fe_rotor.py; two more
+            coordinates per node). Default none.
 
     Returns:
         The `FERotor`.
@@ -489,7 +496,15 @@ def fe_rotor(
     friction = check_choice("friction", friction, FRICTION_LAWS)
     dofs = (DOFS_PER_NODE * rub_node, DOFS_PER_NODE * rub_node + 1)
     u_c, u_s = _unbalance_vectors(unbalance, n)
-    loads = np.stack([u_c, u_s], axis=1) if static_correction else None
+    shapes = [np.stack([u_c, u_s], axis=1)] if static_correction else []
+    for node in bearing_nodes:
+        node = int(node)
+        if not 0 <= node < n // DOFS_PER_NODE:
+            raise ValueError(f"bearing node {node} is not a node of the rotor")
+        unit = np.zeros((n, 2))
+        unit[[DOFS_PER_NODE * node, DOFS_PER_NODE * node + 1], [0, 1]] = 1.0
+        shapes.append(unit)
+    loads = np.concatenate(shapes, axis=1) if shapes else None
     red = reduce_on_rub(M, K, C, G, dofs, n_modes, loads)
     if omega_ref is None:
         omega_ref = _first_critical(np.asarray(K, float), M)
@@ -505,7 +520,8 @@ def fe_rotor(
     digest = hashlib.sha256()
     for a in (M, np.asarray(K, float), C, G, u_c, u_s):
         digest.update(np.ascontiguousarray(a).tobytes())
-    settings = (rub_node, n_modes, static_correction, omega_ref, radius, friction)
+    settings = (rub_node, n_modes, static_correction, tuple(bearing_nodes))
+    settings += (omega_ref, radius, friction)
     digest.update(repr(settings).encode())
     return FERotor(
         A_K=jnp.asarray(Minv @ red.K),
