@@ -251,3 +251,53 @@ def test_the_contact_force_pushes_back_and_friction_opposes_the_slip():
         assert np.isclose(float(fy), sign * 0.2 * 1e7 * 2e-6, rtol=1e-9)
         u[0] = 0.9e-5
         assert model.rub_force(jnp.asarray(u), c) == (0.0, 0.0)
+
+
+@pytest.mark.slow
+def test_a_rubbing_orbits_multipliers_converge_in_the_modes():
+    """A period-1 orbit of the beam rotor rubbing on an off-centre seal (in
+    contact over part of each revolution): Newton shooting through the cut
+    steps converges with any number of modes, the default's multipliers pass
+    their step check and lie within 1e-4 of those with 8 modes (measured
+    4.4e-5; 2 modes: 1.3e-3), and so does the orbit (3e-5). About 90 s
+    on 2 cores: three orbits of 10 to 16 coordinates at 430-1430 steps per
+    revolution (16 per period of the fastest shape)."""
+    params = RubParams(clearance=10e-6, contact_stiffness=1e7, mu=0.05, delta=4e-6)
+    s = 0.8
+    orbits = {}
+    for n_modes in (2, DEFAULT_MODES, 8):
+        model = beam_model(n_modes)
+        default = n_modes == DEFAULT_MODES
+        orbits[n_modes] = rj.periodic_orbit(
+            params,
+            s,
+            model=model,
+            y0=model.linear_state(params, s),
+            period=1,
+            steps_per_period=16,
+            record=default,
+            check_steps=default,
+        )
+        assert orbits[n_modes].converged
+        if default:
+            # The orbit enters and leaves contact: the steps were cut there.
+            g = np.asarray(
+                model.surface(
+                    jnp.asarray(orbits[n_modes].orbit).T,
+                    model.coefficients(params, s),
+                )
+            )
+            assert g.min() < 0.0 < g.max()
+
+    def dominant(orbit):
+        m = np.asarray(orbit.multipliers())
+        return m[np.argsort(-np.abs(m), kind="stable")][:4]
+
+    ref = dominant(orbits[8])
+    change = np.max(np.abs(dominant(orbits[DEFAULT_MODES]) - ref))
+    assert change < 1e-4
+    assert np.max(np.abs(dominant(orbits[2]) - ref)) > 5 * change
+    assert orbits[DEFAULT_MODES].step_check.change < 1e-6
+    rub = np.asarray(orbits[8].state[:2])
+    moved = np.asarray(orbits[DEFAULT_MODES].state[:2]) - rub
+    assert np.max(np.abs(moved)) < 1e-4 * np.max(np.abs(rub))

@@ -44,14 +44,22 @@ is preloaded (delta > R0) the normal force at rest is subtracted, so rest is
 an equilibrium without friction.
 
 The state is reduced (`reduce_on_rub`: the lowest `n_modes` natural modes
-with the residual flexibility at the rub node and, by default, the static
-response to the unbalance): z = (x_rub, y_rub, eta_1, ...), the rub node's
-displacement and the amplitudes of the other shapes, and the model's state
-is u = (z, z') of 2 nz components. So u[0], u[1] are the rub node's x, y
+with the residual flexibility at the rub node, by default the static
+response to the unbalance, and the static responses at `bearing_nodes`):
+z = (x_rub, y_rub, eta_1, ...), the rub node's displacement and the
+amplitudes of the other shapes, and the model's state is u = (z, z') of
+2 nz components. So u[0], u[1] are the rub node's x, y
 (what `Solution.x`, `.y` and the sweeps' samples show), and the switching
 surface is the clearance circle g = r - R0 there: the cut steps, Floquet
 multipliers and grazing detection of the rotor models work unchanged.
 `FERotor.displacements` maps a state back to all n dofs.
+
+Cost. The fixed-step policy takes 48 steps per period of the fastest shape
+kept (`fastest_rate`, a bound with the contact stiffness), and the static
+shapes are stiff: on the test rotor 6 modes with the bearings' shapes give
+about 3000 RK4 steps per revolution at s = 0.8. Their share of the response
+is small, so `steps_per_period=16` is often enough (the test's periodic
+orbit passes its step check there at 2e-8).
 
 With the switched law both sides' fields agree on the surface (the contact
 force vanishes there), so the steps cut there carry the flow's derivative.
@@ -96,11 +104,13 @@ __all__ = [
 #: degrees of freedom per node: x, y, theta_x, theta_y
 DOFS_PER_NODE = 4
 
-#: natural modes kept by default: on the test beam rotor the linear response
-#: at the rub and disc nodes is then within 1e-3 of the full system's up to
-#: three times the first critical speed, and the rubbing orbit's Floquet
-#: multipliers within MULTIPLIER_CHANGE of those with more modes
-#: (tests/test_fe_rotor.py)
+#: natural modes kept by default. On the test beam rotor (8 elements, a disc,
+#: two damped bearings given as `bearing_nodes`, a seal rub) the linear
+#: response at the rub and disc nodes is then within 1e-5 of the full
+#: system's up to three times the first critical speed, and a rubbing
+#: orbit's Floquet multipliers within 5e-5 of those with 8 or 10 modes (2
+#: modes: 1.3e-3); tests/test_fe_rotor.py. A rotor with more modes below its
+#: speed range needs more.
 DEFAULT_MODES = 6
 
 #: the friction directions (see the module doc)

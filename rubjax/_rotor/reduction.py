@@ -10,8 +10,10 @@ the rub node's own displacements. The basis spans
   lateral dofs): with them the truncated modes' residual flexibility at the
   rub node is kept, so the contact force is represented exactly in the
   static limit,
-* optionally the static responses K^-1 F to other load shapes (the
-  unbalance's; static correction of the forcing),
+* optionally the static responses K^-1 F to other load shapes: the
+  unbalance's (static correction of the forcing) and unit forces at the
+  bearings (so that the truncated modes' share of a damped bearing's force
+  is kept),
 
 and is written as T = [T_c, T_i]: the two constraint modes
 T_c = K^-1 B^T (B K^-1 B^T)^-1 (unit rub displacement in x, in y; no force
