@@ -301,3 +301,34 @@ def test_a_rubbing_orbits_multipliers_converge_in_the_modes():
     rub = np.asarray(orbits[8].state[:2])
     moved = np.asarray(orbits[DEFAULT_MODES].state[:2]) - rub
     assert np.max(np.abs(moved)) < 1e-4 * np.max(np.abs(rub))
+
+
+def test_the_default_adaptive_sweep_runs_the_fe_model():
+    """`rj.sweep`'s default method (per-lane error control) takes the FE
+    model as it is: on the paper's rotor it agrees with the lateral model's
+    adaptive sweep to the tolerance (the two models' error scales differ, so
+    not to the bit: measured 3.6e-7 of the clearance)."""
+    model, params, c = jeffcott("printed")
+    speeds = np.array([1.4, 3.85])
+    kw = dict(n_rev=150, n_keep=10, progress=False)
+    fe = rj.sweep(params, {"s": speeds}, model=model, **kw)
+    lat = rj.sweep(None, {"s": speeds}, model="lateral", **kw)
+    assert np.all(fe.status == Status.OK)
+    assert np.max(np.abs(fe.y - lat.y)) < 1e-5 * c.R0
+
+
+def test_rest_is_an_equilibrium_with_a_preloaded_stator_and_smooth_contact():
+    """With the stator centre beyond the clearance (delta > R0: pressed on
+    at rest) and no friction, rest is an equilibrium: the normal force there
+    is subtracted, as in the rotor models; the same with the smooth law."""
+    params = RubParams(clearance=1e-5, contact_stiffness=1e7, mu=0.0, delta=1.5e-5)
+    for contact in (rj.Switched(), rj.Smooth(width=1e-7)):
+        model = beam_model(2, contact=contact)
+        assert model.switches() == isinstance(contact, rj.Switched)
+        c = model.coefficients(params, 1.0)
+        u = jnp.zeros(model.n_state)
+        # At t with Omega t = pi/2 the unbalance force is along +-y; take
+        # the unbalance out to see the contact alone.
+        c = eqx.tree_at(lambda k: k.unbalance, c, jnp.asarray(0.0))
+        np.testing.assert_array_equal(np.asarray(model(0.0, u, c)), 0.0)
+        assert float(model.surface(u, c)) == pytest.approx(5e-6)
