@@ -332,3 +332,15 @@ def test_rest_is_an_equilibrium_with_a_preloaded_stator_and_smooth_contact():
         c = eqx.tree_at(lambda k: k.unbalance, c, jnp.asarray(0.0))
         np.testing.assert_array_equal(np.asarray(model(0.0, u, c)), 0.0)
         assert float(model.surface(u, c)) == pytest.approx(5e-6)
+
+
+def test_error_scales_follow_each_lanes_linear_response():
+    """The adaptive engine's per-lane scales: the rub node's linear unbalance
+    response, capped at 1 µm and floored, as in the rotor models; on the
+    paper's rotor they are the lateral model's to round-off."""
+    model, params, _ = jeffcott("printed")
+    s = jnp.asarray([0.05, 0.3, 1.4])
+    ours = np.asarray(model.error_scales(model.coefficients(params, s)))
+    theirs = np.asarray(rj.Lateral().error_scales(rj.Params().coefficients(s)))
+    np.testing.assert_allclose(ours, theirs, rtol=1e-14)
+    assert ours[0, 0] < ours[0, 1] < ours[0, 2] == 1e-6

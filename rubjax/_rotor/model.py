@@ -85,6 +85,7 @@ from .._sincos import sincos
 from .._vector_field import (
     DIVERGENCE_RADII,
     LENGTH_SCALE,
+    RESPONSE_FLOOR,
     SLIP_SCALE,
     AbstractSwitchedModel,
     failure_code,
@@ -386,6 +387,16 @@ class FERotor(AbstractSwitchedModel):
         """Every dof of the full rotor, q = T z (m, rad), from a state."""
         return jnp.tensordot(self.T, u[: self.n_coord], axes=1)
 
+    def _linear_amplitudes(self, c: RubCoefficients):
+        """Z, (*lanes, nz) complex: the steady unbalance response without the
+        stator, z(t) = Re(Z e^{i Omega t}), from
+        (A_K - Omega^2 + i Omega (A_C + Omega A_G)) Z
+        = unbalance Omega^2 (U_cos - i U_sin)."""
+        w = jnp.asarray(c.Omega)[..., None, None]
+        A = self.A_K - w**2 * jnp.eye(self.n_coord) + 1j * w * (self.A_C + w * self.A_G)
+        f = (c.unbalance * c.Omega**2)[..., None] * (self.U_cos - 1j * self.U_sin)
+        return jnp.linalg.solve(A, f[..., None])[..., 0]
+
     def linear_state(self, params: RubParams, s) -> Float[Array, " n_state"]:
         """The steady state at t = 0 (the start of a revolution) of the rotor
         without the stator, at one speed ratio `s`: the reduced system's
@@ -393,15 +404,22 @@ class FERotor(AbstractSwitchedModel):
         forced orbit, and the linear response to check a run against.
 
         Returns:
-            u0, (n_state,): z = Re Z and z' = Re(i Omega Z) with
-            (A_K - Omega^2 + i Omega (A_C + Omega A_G)) Z
-            = unbalance Omega^2 (U_cos - i U_sin).
+            u0, (n_state,): z = Re Z and z' = Re(i Omega Z), with Z the
+            complex amplitudes of the steady response.
         """
         c = self.coefficients(params, s)
-        w = c.Omega
-        A = self.A_K - w**2 * jnp.eye(self.n_coord) + 1j * w * (self.A_C + w * self.A_G)
-        Z = jnp.linalg.solve(A, c.unbalance * w**2 * (self.U_cos - 1j * self.U_sin))
-        return jnp.concatenate([Z.real, -w * Z.imag])
+        Z = self._linear_amplitudes(c)
+        return jnp.concatenate([Z.real, -c.Omega * Z.imag])
+
+    def error_scales(self, c: RubCoefficients):
+        # As the rotor models': each lane's forced response, here the rub
+        # node's linear unbalance response (the larger of x and y), capped
+        # at the grid-wide unit (contact and nonlinear motion make it no
+        # smaller until they grow it) and floored (s -> 0 stays finite).
+        Z = self._linear_amplitudes(c)
+        amplitude = jnp.maximum(jnp.abs(Z[..., 0]), jnp.abs(Z[..., 1]))
+        ratio = jnp.clip(amplitude / LENGTH_SCALE, RESPONSE_FLOOR, 1.0)
+        return self.scales(c) * ratio
 
     def to_dict(self) -> dict[str, object]:
         return {
