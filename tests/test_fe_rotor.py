@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 import rubjax as rj
 from rubjax._rotor import (
@@ -344,3 +345,31 @@ def test_error_scales_follow_each_lanes_linear_response():
     theirs = np.asarray(rj.Lateral().error_scales(rj.Params().coefficients(s)))
     np.testing.assert_allclose(ours, theirs, rtol=1e-14)
     assert ours[0, 0] < ours[0, 1] < ours[0, 2] == 1e-6
+
+
+def test_the_beam_rotors_forward_whirl_stiffens_with_speed():
+    """The disc's gyroscopic sign (`beam_rotor`): of the second mode pair
+    (the disc tilting), the forward whirl (x leading y by a quarter period)
+    rises with the speed and the backward whirl falls."""
+    M, K, G = BEAM.M, BEAM.K, BEAM.G
+    n = len(M)
+
+    def second_pair(omega):
+        A = np.block(
+            [
+                [np.zeros((n, n)), np.eye(n)],
+                [-np.linalg.solve(M, K), -np.linalg.solve(M, omega * G)],
+            ]
+        )
+        lam, vec = np.linalg.eig(A)
+        up = np.imag(lam) > 0
+        lam, vec = lam[up], vec[:, up]
+        order = np.argsort(lam.imag)[2:4]
+        # forward: y = -i x at a node off mid-span (node 2)
+        forward = [np.real(1j * vec[9, j] / vec[8, j]) > 0 for j in order]
+        return {f: w for f, w in zip(forward, lam[order].imag, strict=True)}
+
+    # At rest the pair is one double frequency (either whirl).
+    rest = np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True)[2])
+    fast = second_pair(3000.0)
+    assert fast[True] > 1.2 * rest and fast[False] < 0.8 * rest
