@@ -96,6 +96,18 @@ def pytest_collection_modifyitems(config, items):
         if item.get_closest_marker("xdist_group") is None:  # a test's own wins
             name = item.path.name
             item.add_marker(pytest.mark.xdist_group(_SHARED_SESSION.get(name, name)))
+    # The longest groups first (the workers take groups in this order): a
+    # long group started last would leave one worker running alone at the end.
+    items.sort(key=lambda item: _LONGEST_FIRST.get(item.path.name, len(_LONGEST_FIRST)))
+
+
+#: files whose groups take longest (minutes of CPU on 2 cores), longest first;
+#: the site after the notebooks it renders
+_LONGEST_FIRST = {
+    "test_notebooks.py": 0,
+    "test_site.py": 0,
+    "test_documented_commands.py": 1,
+}
 
 
 @pytest.fixture
