@@ -20,41 +20,21 @@ import time
 import numpy as np
 
 import rubjax as rj
-from rubjax._rotor import DEFAULT_MODES, RubParams, beam_rotor, fe_rotor
-from rubjax._rotor.model import _unbalance_vectors
+from rubjax._rotor import DEFAULT_MODES, RubParams
+from rubjax._rotor.example import BEARINGS, DISC, RUB_NODE, example_rotor, full_response
 
-DISC = (4, 16.6, 16.6 * (3 * 0.15**2 + 0.03**2) / 12, 16.6 * 0.15**2 / 2)
-BEAM = beam_rotor(
-    8,
-    1.0,
-    0.05,
-    discs=[DISC],
-    bearings=[(0, 2e7, 1e4), (8, 2e7, 1e4)],
-    rayleigh=(0.0, 2e-5),
-)
-UNBALANCE = [(4, 2e-4, 0.3)]
-RUB_NODE, BEARINGS = 6, (0, 8)
 NODES = [4 * RUB_NODE, 4 * RUB_NODE + 1, 4 * DISC[0], 4 * DISC[0] + 1]
 
 
 def model(n_modes, bearing_nodes=BEARINGS):
-    return fe_rotor(
-        *BEAM[:4],
-        rub_node=RUB_NODE,
-        radius=0.025,
-        unbalance=UNBALANCE,
-        n_modes=n_modes,
-        bearing_nodes=bearing_nodes,
-    )
+    return example_rotor(n_modes, bearing_nodes)
 
 
 def linear_error(m, s):
     """Largest error of the reduced linear response at the rub and disc
     nodes, relative to the largest full response there."""
-    M, K, C, G = BEAM[:4]
     w = s * m.omega_ref
-    u_c, u_s = _unbalance_vectors(UNBALANCE, M.shape[0])
-    X = np.linalg.solve(K - w**2 * M + 1j * w * (C + w * G), w**2 * (u_c - 1j * u_s))
+    X = full_response(s, m.omega_ref)
     u = np.asarray(m.linear_state(RubParams(), s))
     T, nz = np.asarray(m.T), m.n_coord
     Q = T @ u[:nz] - 1j * (T @ u[nz:]) / w

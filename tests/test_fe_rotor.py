@@ -33,49 +33,26 @@ import rubjax as rj
 from rubjax._rotor import (
     DEFAULT_MODES,
     RubParams,
-    beam_rotor,
     fe_rotor,
     reduce_on_rub,
 )
-from rubjax._rotor.model import _unbalance_vectors
+from rubjax._rotor.example import (
+    BEARINGS,
+    DISC,
+    MATRICES,
+    RUB_NODE,
+    example_rotor,
+    full_response,
+)
 from rubjax._status import Status
 
-# The test beam rotor: 1 m shaft of 50 mm diameter, 8 elements (9 nodes, 36
-# dofs), a 16.6 kg disc at mid-span (node 4), bearings at the ends; a seal
-# rub at node 6 (radius 25 mm), the unbalance on the disc.
-DISC = (4, 16.6, 16.6 * (3 * 0.15**2 + 0.03**2) / 12, 16.6 * 0.15**2 / 2)
-BEAM = beam_rotor(
-    8,
-    1.0,
-    0.05,
-    discs=[DISC],
-    bearings=[(0, 2e7, 1e4), (8, 2e7, 1e4)],
-    rayleigh=(0.0, 2e-5),
-)
-UNBALANCE = [(4, 2e-4, 0.3)]
-RUB_NODE = 6
-BEARINGS = (0, 8)
+# The test beam rotor (rubjax/_rotor/example.py): 36 dofs, a disc at node 4,
+# bearings at the ends, a seal rub at node 6.
+BEAM = MATRICES
 
 
 def beam_model(n_modes=DEFAULT_MODES, bearing_nodes=BEARINGS, **kw):
-    return fe_rotor(
-        *BEAM[:4],
-        rub_node=RUB_NODE,
-        radius=0.025,
-        unbalance=UNBALANCE,
-        n_modes=n_modes,
-        bearing_nodes=bearing_nodes,
-        **kw,
-    )
-
-
-def full_response(s, omega_ref):
-    """The full 36-dof rotor's steady unbalance response: complex amplitudes."""
-    M, K, C, G = BEAM[:4]
-    w = s * omega_ref
-    u_c, u_s = _unbalance_vectors(UNBALANCE, M.shape[0])
-    A = K - w**2 * M + 1j * w * (C + w * G)
-    return np.linalg.solve(A, w**2 * (u_c - 1j * u_s))
+    return example_rotor(n_modes, bearing_nodes, **kw)
 
 
 def test_constraint_modes_give_the_static_rub_response_exactly():

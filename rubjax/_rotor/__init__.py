@@ -6,7 +6,8 @@
 * `reduction.py`: the reduction on the rub node (modal truncation with
   residual flexibility there, in the rub node's own displacements);
 * `beam.py`: a small Euler-Bernoulli beam rotor's matrices (shaft elements,
-  discs, bearings as springs), for tests and examples.
+  discs, bearings as springs), for tests and examples;
+* `example.py`: the beam rotor of the tests and of docs/fe_rotor.md.
 """
 
 from .beam import RotorMatrices, beam_rotor

@@ -149,6 +149,16 @@ class RubParams(eqx.Module):
     delta: Float[Array, "..."] = _field(0.0)
     unbalance: Float[Array, "..."] = _field(1.0)
 
+    #: the fields, in the order of `RubCoefficients` (after the drive speed)
+    NUMERIC: ClassVar[tuple[str, ...]] = (
+        "clearance",
+        "contact_stiffness",
+        "contact_damping",
+        "mu",
+        "delta",
+        "unbalance",
+    )
+
     def __check_init__(self):
         check_real("clearance", self.clearance, lo=0.0, unit="m")
         check_real(
@@ -171,17 +181,7 @@ class RubParams(eqx.Module):
 
     def to_dict(self) -> dict[str, object]:
         """The fields as floats (for metadata; scalar fields only)."""
-        return {
-            k: float(getattr(self, k))
-            for k in (
-                "clearance",
-                "contact_stiffness",
-                "contact_damping",
-                "mu",
-                "delta",
-                "unbalance",
-            )
-        }
+        return {k: float(getattr(self, k)) for k in self.NUMERIC}
 
 
 class RubCoefficients(eqx.Module):
@@ -285,17 +285,7 @@ class FERotor(AbstractSwitchedModel):
     def coefficients(self, params: RubParams, s) -> RubCoefficients:
         leaves = jnp.broadcast_arrays(
             jnp.asarray(s, float) * self.omega_ref,
-            *(
-                jnp.asarray(getattr(params, k), float)
-                for k in (
-                    "clearance",
-                    "contact_stiffness",
-                    "contact_damping",
-                    "mu",
-                    "delta",
-                    "unbalance",
-                )
-            ),
+            *(jnp.asarray(getattr(params, k), float) for k in RubParams.NUMERIC),
         )
         return RubCoefficients(*leaves)
 
