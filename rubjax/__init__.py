@@ -2,9 +2,11 @@
 
 Importing rubjax turns on JAX's 64-bit mode (`jax_enable_x64`): the responses
 are micrometres inside a millimetre clearance, and float64 is the default. It
-also keeps compiled programs in a persistent compilation cache (unless one is
-configured already, or RUBJAX_CACHE_DIR is set to an empty string), so a new
-process or notebook kernel skips compiling what an earlier one compiled.
+also keeps compiled programs in a persistent compilation cache (in
+$RUBJAX_CACHE_DIR where set, else one configured already, else
+~/.cache/rubjax/xla; RUBJAX_CACHE_DIR set to an empty string turns it off),
+so a new process or notebook kernel skips compiling what an earlier one
+compiled.
 
 The public names are imported on first use (`rubjax.sweep` imports the sweep
 and JAX with it): `import rubjax` alone imports no JAX, so that the command
@@ -16,6 +18,7 @@ one inherit them.
 """
 
 import importlib as _importlib
+import os as _os
 from typing import TYPE_CHECKING
 
 from ._runtime import compilation_cache_configured as _cache_configured
@@ -25,7 +28,9 @@ from ._runtime import use_float64 as _use_float64
 # Responses are ~1e-6 m inside a 1e-3 m clearance: r - R0 is a small difference
 # of nearly equal numbers, so float64 is the default (documented in the README).
 _use_float64()
-if not _cache_configured():
+# RUBJAX_CACHE_DIR, where set, wins over a JAX cache folder already set: that
+# may be one inherited from the process that started this one (see above).
+if not _cache_configured() or "RUBJAX_CACHE_DIR" in _os.environ:
     _use_compilation_cache()
 
 #: public name -> the module that defines it (imported on first use); a

@@ -94,6 +94,9 @@ def use_compilation_cache(folder: str | None = None) -> str:
     if folder:
         _set("jax_compilation_cache_dir", folder)
         _set("jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_S)
+    elif "jax" not in sys.modules:
+        # off: also a folder this process inherited for JAX from its parent
+        os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
     return folder
 
 

@@ -892,3 +892,25 @@ def test_an_interrupt_with_nothing_kept_says_so(cli, monkeypatch):
         "rubjax: interrupted; nothing was kept (rubjax simulate writes its result "
         "only when it ends): run the command again"
     )
+
+
+def test_rubjax_cache_dir_wins_over_an_inherited_jax_cache_folder(tmp_path):
+    """A process started by one that imported rubjax inherits its
+    JAX_COMPILATION_CACHE_DIR; RUBJAX_CACHE_DIR, where set, still decides
+    (a folder, or "" for none)."""
+    code = (
+        "import sys, rubjax, jax\nprint(jax.config.jax_compilation_cache_dir or '')\n"
+    )
+    inherited = str(tmp_path / "inherited")
+    for ours, expected in ((str(tmp_path / "ours"), str(tmp_path / "ours")), ("", "")):
+        env = {
+            **_env(),
+            "JAX_COMPILATION_CACHE_DIR": inherited,
+            "RUBJAX_CACHE_DIR": ours,
+        }
+        done = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert done.stdout.strip() == expected
