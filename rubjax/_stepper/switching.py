@@ -151,10 +151,7 @@ class Switching(AbstractStepper):
         other = model.on_side(~state.side)
         inner = self.stepper.init(other, c, t + tau, h - tau, yc)
         part2 = self.stepper.step(other, c, t + tau, h - tau, yc, inner)
-        y2, err2, inner = part2.y1, part2.err, part2.state
-        if err2 is not None:
-            err2 = jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2)
-        return y2, err2, inner
+        return part2.y1, _larger(err1, part2.err), part2.state
 
     def _parts_in_loop(self, model, c, t, h, tau, y, state):
         """`_split`'s two parts, as two trips of one `lax.scan`: the first
@@ -180,10 +177,7 @@ class Switching(AbstractStepper):
 
         y2, (errs, inners) = jax.lax.scan(part, y, parts)
         inner = jax.tree_util.tree_map(lambda a: a[1], inners)
-        if errs is None:
-            return y2, None, inner
-        err1, err2 = errs[0], errs[1]
-        return y2, jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2), inner
+        return y2, None if errs is None else _larger(errs[0], errs[1]), inner
 
     def _locate(self, model, first, c, t, h, y, y1, g1, state, inner1):
         """The crossing `(theta, state there)`, at t + theta h, of the step on
@@ -233,3 +227,11 @@ def _switches(model) -> bool:
     from .._vector_field import AbstractSwitchedModel
 
     return isinstance(model, AbstractSwitchedModel) and model.switches()
+
+
+def _larger(err1, err2):
+    """A cut step's error estimate: the larger of its two parts', component
+    by component (None for a stepper without one)."""
+    if err2 is None:
+        return None
+    return jnp.where(jnp.abs(err1) > jnp.abs(err2), err1, err2)
