@@ -48,9 +48,8 @@ def test_samples_follow_the_covariance():
     corr = sample[0, 1] / np.sqrt(sample[0, 0] * sample[1, 1])
     true = fit.covariance[0, 1] / np.sqrt(fit.covariance[0, 0] * fit.covariance[1, 1])
     assert abs(corr - true) < 4 / np.sqrt(20_000)
-    np.testing.assert_allclose(
-        draws.mean(0), fit.values, atol=4 * np.sqrt(np.diag(fit.covariance) / 20_000)
-    )
+    se = np.sqrt(np.diag(fit.covariance) / 20_000)
+    assert np.all(np.abs(draws.mean(0) - fit.values) < 4 * se)
     assert redrawn == 0
 
 
