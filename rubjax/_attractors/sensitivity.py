@@ -683,6 +683,9 @@ def bifurcation_sensitivity(
         "residual_tol": RESIDUAL_TOL,
         "step_check_steps_per_rev": 2 * n_steps if step_check else None,
         "value_at_twice_steps": None if doubled is None else doubled.value,
+        "relative_at_twice_steps": None
+        if doubled is None
+        else {n: _json(v) for n, v in doubled.relative.items()},
         "branches_protocol": protocol,
         "seconds": elapsed,
     }
