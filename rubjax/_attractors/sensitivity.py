@@ -905,11 +905,11 @@ def sensitivity_at(
     Raises:
         ValueError: where Newton does not converge from the prediction.
     """
+    if _batch_size(params, sens.s if s is None else s) != 1:
+        raise ValueError("sensitivity_at takes one point; use locate_bifurcation")
     solved, scale, setup, (params_b, s_b, n_steps) = _locate(
         sens, params, s, steps_per_rev, names=sens.names
     )
-    if _batch_size(params, setup.s if s is None else s) != 1:
-        raise ValueError("sensitivity_at takes one point; use locate_bifurcation")
     if not solved.ok[0]:
         raise ValueError(
             f"Newton on the augmented system did not converge to the {sens.type} "
