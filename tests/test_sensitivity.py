@@ -32,7 +32,7 @@ from rubjax._attractors import (
     bifurcation_sensitivity,
     locate_bifurcation,
 )
-from rubjax._attractors.sensitivity import sensitivity_at
+from rubjax._attractors.sensitivity import _eigen, sensitivity_at
 from rubjax._methods import FixedStep
 
 #: a period-2 orbit at s = 2.5816 (SI), as in tests/test_grazing.py
@@ -359,3 +359,29 @@ def test_grazing_against_finite_differences(graze_sens, jeffcott_grazing, jeffco
             fds.append((at[1] - at[0]) / (2 * th * h))
         assert abs(fds[0] - fds[1]) < 1e-3 * abs(fds[1]), (name, fds)
         assert abs(sens.sensitivity[name] - fds[1]) < 1e-3 * abs(fds[1]), name
+
+
+def test_multiplier_derivative_by_its_eigenvectors():
+    """d lambda = u^T (dM) v with u^T v = 1 (`_eigen`), for the complex pair
+    of a Neimark-Sacker point, the multiplier nearest -1 and nearest +1,
+    against central differences of the eigenvalues of M(x) = M0 + x M1."""
+    rng = np.random.default_rng(3)
+    rot = 0.98 * np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    M0 = np.zeros((4, 4))
+    M0[:2, :2], M0[2, 2], M0[3, 3] = rot, -0.97, 1.01
+    Q = rng.normal(size=(4, 4))
+    M0 = Q @ M0 @ np.linalg.inv(Q)
+    M1 = rng.normal(size=(4, 4))
+    for kind, pick in (
+        ("neimark-sacker", lambda ev: ev[np.argmin(np.abs(ev - 0.98 * np.exp(0.7j)))]),
+        ("period-doubling", lambda ev: ev[np.argmin(np.abs(ev + 1.0))]),
+        ("fold", lambda ev: ev[np.argmin(np.abs(ev - 1.0))]),
+    ):
+        _, lam, v, u = _eigen(kind, M0[None])
+        assert lam[0] == pytest.approx(pick(np.linalg.eigvals(M0)), abs=1e-12)
+        exact = complex(u[0] @ M1 @ v[0])
+        h = 1e-6
+        fd = (
+            pick(np.linalg.eigvals(M0 + h * M1)) - pick(np.linalg.eigvals(M0 - h * M1))
+        ) / (2 * h)
+        assert abs(exact - fd) < 1e-6 * abs(fd), kind
