@@ -24,6 +24,7 @@ from . import (
     branches,
     figures,
     identify,
+    risk,
     runup,
     simulate,
     sweep,
@@ -45,6 +46,7 @@ SUBCOMMAND_MODULES = (
     basins,
     waterfall,
     runup,
+    risk,
 )
 
 
