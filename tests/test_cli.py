@@ -43,6 +43,7 @@ SUBCOMMANDS = {
     "basins",
     "waterfall",
     "runup",
+    "risk",
 }
 SHARED = (
     "--width",

@@ -105,7 +105,10 @@ def wilson_interval(k, n, z: float = Z95) -> tuple[np.ndarray, np.ndarray]:
     z2 = z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z / (1 + z2 / n) * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return np.clip(centre - half, 0.0, 1.0), np.clip(centre + half, 0.0, 1.0)
+    # exactly 0 and 1 at the ends (the formula reaches them up to round-off)
+    lower = np.where(k == 0, 0.0, np.clip(centre - half, 0.0, 1.0))
+    upper = np.where(k == n, 1.0, np.clip(centre + half, 0.0, 1.0))
+    return lower, upper
 
 
 # ---------------------------------------------------------------------------
@@ -309,10 +312,25 @@ def _speeds(params, s, hz, n_samples: int) -> tuple[np.ndarray, str, np.ndarray]
     return grid, "Hz", 2.0 * np.pi * grid[None, :] / omega_s1[:, None]
 
 
-def _point_params(drawn, free, n_speeds: int):
-    """The drawn parameters with one entry per (sample, speed) point, C order."""
-    fields = {n: np.repeat(np.asarray(getattr(drawn, n)), n_speeds) for n in free}
-    return drawn.replace(**fields) if fields else drawn
+def _draw(drawn, free, m: int):
+    """Draw `m` of a batched `Params`, its free fields plain floats."""
+    return drawn.replace(**{n: float(np.asarray(getattr(drawn, n))[m]) for n in free})
+
+
+def _per_point(model, method, drawn, free, s_run):
+    """`(coeffs, n_steps)` of every (draw, speed) point, C order, each draw's
+    computed as a sweep of that draw computes them (its parameters plain
+    numbers, broadcast against the speeds): batched parameter fields would
+    compile other arithmetic (a power's last bit), and a lane's steps follow
+    its coefficients' bits, so each point's run is that of `sweep`."""
+    coeffs, n_steps = [], []
+    for m in range(s_run.shape[0]):
+        one = _draw(drawn, free, m)
+        coeffs.append(point_coefficients(model, one, s_run[m]))
+        steps = fixed_step_counts(model, one, s_run[m], method.steps_per_period)
+        n_steps.append(np.broadcast_to(steps, s_run[m].shape))
+    flat = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *coeffs)
+    return flat, np.concatenate(n_steps)
 
 
 def _chunks(work: np.ndarray) -> list[np.ndarray]:
@@ -488,14 +506,9 @@ def regime_probability(
     grid, unit, s_run = _speeds(drawn, s, hz, samples)
     check_speed(s_run)
     N = grid.size
-    point_params = _point_params(drawn, summary.free, N)
     s_flat = s_run.reshape(-1)
-    n_steps = np.broadcast_to(
-        fixed_step_counts(mdl, point_params, s_flat, method.steps_per_period),
-        s_flat.shape,
-    ).copy()
+    coeffs, n_steps = _per_point(mdl, method, drawn, summary.free, s_run)
     method.check_budget(s_flat, n_steps, n_rev)
-    coeffs = point_coefficients(mdl, point_params, s_flat)
     prog = (
         progress
         if isinstance(progress, Progress)

@@ -17,11 +17,11 @@ import time
 import numpy as np
 
 from .._io import save_figure
-from .._names import MODEL_NAMES
 from . import _arguments as arguments
 from ._errors import CLIError, report_status
 from ._files import check_out_dir, write_or_fallback
 from ._folder_commands import folder_files
+from ._physics_options import add_model_options, model_from_args
 
 _risk = arguments.library("rubjax._chaos.risk")
 _plot = arguments.library("rubjax._chaos.risk_plot")
@@ -103,13 +103,21 @@ def _handler(args) -> int:
     files = check_out_dir(args.out, FILES)
     npz, png = (files / f for f in FILES)
     grid = np.linspace(*(args.s or args.hz), args.num)
+    model = model_from_args(args)
+    fit = _fit_file.FitSummary.load(args.fit)
+    if fit.model is not None and fit.model != model.name:
+        print(
+            f"rubjax: warning: the fit is of the {fit.model} model; the "
+            f"{model.name} model runs (--model)",
+            file=sys.stderr,
+        )
     t0 = time.perf_counter()
     res = _risk.regime_probability(
-        _fit_file.FitSummary.load(args.fit),
+        fit,
         **({"s": grid} if args.s else {"hz": grid}),
         samples=args.samples,
         seed=args.seed,
-        model=args.model,
+        model=model,
         n_rev=args.n_rev,
         n_keep=args.n_keep,
         max_period=args.max_period,
@@ -187,12 +195,7 @@ def register(sub) -> None:
     p.add_argument("--num", type=int, required=True, help="number of speeds")
     arguments.add_option(p, "--samples", DEFAULTS, "draws of the fit's Gaussian")
     arguments.add_option(p, "--seed", DEFAULTS, "seed of the draws")
-    p.add_argument(
-        "--model",
-        default=None,
-        choices=MODEL_NAMES,
-        help="the model (default: the fit's own, else torsional)",
-    )
+    add_model_options(p, DEFAULTS, model="torsional")
     arguments.add_run_options(p, DEFAULTS)
     arguments.add_max_period_option(p, DEFAULTS)
     p.add_argument(
