@@ -79,11 +79,21 @@ ADD = {
     },
     "identify": {"--quiet": None},
     "design": {"--quiet": None},
+    # the fit behind the documented figure, wherever the line runs; 2 draws,
+    "risk": {
+        "--fit": str(ROOT / "docs" / "figures" / "risk_s2p59" / "fit.json"),
+        "--samples": "2",
+        # the configuration of tests/test_risk.py (its programs compiled)
+        "--n-rev": "300",
+        "--n-keep": "40",
+        "--max-period": "8",
+    },
 }
 
 #: options whose values ADD replaces even where the line gives them (a rate
-#: the line sets is what makes a run-up long)
-REPLACE = {"--rate"}
+#: the line sets is what makes a run-up long; a fit's file named relative to
+#: the repository, and its draws)
+REPLACE = {"--rate", "--fit", "--samples"}
 
 #: subcommands that stay over ~10 s however small: marked slow
 SLOW = {"figures", "figure3", "figure4", "branches", "bifset", "identify", "design"}

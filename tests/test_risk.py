@@ -134,23 +134,24 @@ def _fit_json(path, sd_beta=0.0005):
 
 
 def test_cli_writes_the_file_and_the_plot(cli_text, tmp_path):
-    fit = _fit_json(tmp_path / "fit.json")
-    argv = ["risk", "--fit", str(fit), "--s", "2.58:2.595", "--num", "2",
+    fit = ROOT / "docs" / "figures" / "risk_s2p59" / "fit.json"
+    # the documented line as tests/test_documented_commands.py shrinks it
+    argv = ["risk", "--fit", str(fit), "--s", "2.584:2.6", "--num", "3",
             "--samples", "2", "--n-rev", "300", "--n-keep", "40",
             "--max-period", "8", "--out", str(tmp_path / "out")]  # fmt: skip
     code, out, err = cli_text([*argv, "--json"])
     assert code == 0, err
     data = json.loads(out)
-    assert data["grid"] == [2.58, 2.595] and data["samples"] == 2
+    assert data["grid"] == [2.584, 2.592, 2.6] and data["samples"] == 2
     assert data["regimes"]["period-2"]["probability"][0] == 1.0
     assert "torsional risk" in err  # the progress lines
     res = rk.RiskResult.load(tmp_path / "out" / "risk.npz")
-    assert res.regime.shape == (2, 2)
+    assert res.regime.shape == (2, 3)
     assert (tmp_path / "out" / "risk.png").stat().st_size > 10_000
     code, out, err = cli_text([*argv, "--quiet"])
     assert code == 0 and err == ""
-    assert out.startswith("torsional risk: 2 draws x 2 speeds")
-    assert "s = 2.58: period-2 1.00 [0.34, 1.00]" in out
+    assert out.startswith("torsional risk: 2 draws x 3 speeds")
+    assert "s = 2.584: period-2 1.00 [0.34, 1.00]; contact 1.00" in out
 
 
 @pytest.mark.parametrize(
@@ -186,10 +187,15 @@ def test_cli_errors_name_the_option(cli_text, tmp_path, monkeypatch, extra, matc
     assert err.strip().startswith("rubjax: error: ") and match in err, err
 
 
-def _onset(beta: float, lo: float, hi: float, rounds: int = 3) -> float:
-    """The first speed ratio (to (hi - lo) / 9^rounds) past which a run from
-    rest is no longer period 2, by rounds of 8-point sweeps."""
-    for _ in range(rounds):
+def _onset(beta: float, lo: float, hi: float) -> float:
+    """The speed ratio past which a run from rest is no longer period 2.
+
+    A sweep of 8 speeds in [lo, hi] brackets it (period 2 below, not above);
+    within that bracket, 8 more speeds place it at the fraction of them that
+    are period 2 (the boundary is a band there, ~1e-4 wide, where the slowly
+    decaying transient next to a multiplier of -1 decides it, and points on
+    either side interleave)."""
+    for last in (False, True):
         s = np.linspace(lo, hi, 10)[1:-1]
         r = rubjax.sweep(over={"s": s}, params=Params(beta=beta), progress=False,
                          **RUN)  # fmt: skip
@@ -197,10 +203,11 @@ def _onset(beta: float, lo: float, hi: float, rounds: int = 3) -> float:
         c = classify(r.samples.reshape(-1, RUN["n_keep"], n_state), status=r.status,
                      **CLASSIFY)  # fmt: skip
         two = (c.labels == 0) & (c.periods == 2)
-        i = int(np.argmin(two)) if not two.all() else s.size
-        assert two[:i].all() and not two[i:].any(), (beta, s, c.names)
-        lo, hi = (s[i - 1] if i else lo), (s[i] if i < s.size else hi)
-    return 0.5 * (lo + hi)
+        if last:
+            return lo + (hi - lo) * (np.sum(two) + 0.5) / (s.size + 1)
+        i = int(np.argmin(two))
+        assert 0 < i and two[:i].all() and not two[i:].any(), (beta, s, c.names)
+        lo, hi = s[i - 1], s[i]
 
 
 @pytest.mark.slow
@@ -212,7 +219,9 @@ def test_probability_across_the_doubling_follows_the_delta_method():
     h, sd = 0.001, 0.0005
     s0 = _onset(0.04, 2.580, 2.600)
     slope = (_onset(0.04 + h, 2.580, 2.605) - _onset(0.04 - h, 2.575, 2.600)) / (2 * h)
-    assert 3.0 < slope < 4.5  # docs/attractors.md: about 3.7 per unit of beta
+    # docs/attractors.md: the doubling moves 3.7 in s per unit of beta on
+    # average over beta = 0.02-0.07; this is the local slope at 0.04
+    assert 3.0 < slope < 6.0
     sigma = slope * sd
     s = s0 + sigma * np.array([-1.0, 0.0, 1.0])
     M = 48
@@ -221,13 +230,21 @@ def test_probability_across_the_doubling_follows_the_delta_method():
     )
     p = res.of("period-2")
     phi = np.array([0.5 * math.erfc((x - s0) / (sigma * math.sqrt(2))) for x in s])
+    # the same through the draws themselves: period 2 where s lies below the
+    # onset moved by the draw's beta (no Monte-Carlo noise of the draws)
+    onsets = s0 + slope * (res.draws[:, 0] - 0.04)
+    drawn = np.mean(s[None, :] < onsets[:, None], axis=0)
     print(f"onset {s0:.5f}, slope {slope:.3f}, sigma {sigma:.5f}")
-    print("P(period-2)", p, "delta method", phi)
+    print("P(period-2)", p, "delta method", phi, "by the draws", drawn)
     assert 0.2 < p[1] < 0.8
     assert p[0] >= p[1] >= p[2]
     # 3 binomial standard errors of M draws, and 0.05 for the linearisation
     # and the onset's location
     assert np.all(np.abs(p - phi) <= 3 * np.sqrt(phi * (1 - phi) / M) + 0.05)
+    # measured: 0.77, 0.35, 0.02 against 0.81, 0.46, 0.04 by the draws (the
+    # delta method's 0.84, 0.50, 0.16): the draws' beta fell low, and up to 5
+    # of the 48 sit in the onset's band, where from rest either is seen
+    assert np.all(np.abs(p - drawn) <= 0.15)
 
 
 def test_a_bad_fit_file_is_answered_before_jax(tmp_path):

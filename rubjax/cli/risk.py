@@ -133,7 +133,7 @@ def _handler(args) -> int:
         print(json.dumps({**res.to_dict(), "files": [str(npz), str(png)]}))
         print(f"rubjax risk: {where}", file=sys.stderr)
     else:
-        print(f"{_summary(res)}, {where}")
+        print(f"{_summary(res)}\n{where}")
     return status
 
 
