@@ -103,8 +103,9 @@ SLOW = {"figures", "figure3", "figure4", "branches", "bifset", "identify", "desi
 SLOW_TORSIONAL = {"analyse"}
 
 #: words that make a line slow whatever its subcommand: a fit of the rig's
-#: recording, a Dask cluster started
-SLOW_WORDS = ("--data", "--scheduler")
+#: recording, a Dask cluster started, Lyapunov exponents (their tangent
+#: program compiles for ~40 s of CPU)
+SLOW_WORDS = ("--data", "--scheduler", "--lyapunov")
 
 
 def shrink(argv: list[str]) -> list[str]:

@@ -187,6 +187,26 @@ def test_cli_errors_name_the_option(cli_text, tmp_path, monkeypatch, extra, matc
     assert err.strip().startswith("rubjax: error: ") and match in err, err
 
 
+@pytest.mark.slow
+def test_lyapunov_exponents_tell_chaos_from_other_motion(tmp_path):
+    """The documented line with --lyapunov, as tests/test_documented_commands
+    shrinks it (one compiled tangent program for both): the exponents are
+    negative on the periodic orbits and positive on the chaotic one."""
+    fit = ROOT / "docs" / "figures" / "risk_s2p59" / "fit.json"
+    res = rk.regime_probability(
+        fit, np.linspace(2.584, 2.6, 3), samples=2, lyapunov=True, progress=False,
+        **RUN, **CLASSIFY,
+    )  # fmt: skip
+    assert res.lyapunov.shape == (2, 3)
+    for regime, want in (("period-2", [1, 0, 0]), ("period-4", [0, 1, 0])):
+        np.testing.assert_array_equal(res.of(regime), want)
+    np.testing.assert_array_equal(res.of("chaotic"), [0, 0, 1])
+    assert np.all(res.lyapunov[:, :2] < 0) and np.all(res.lyapunov[:, 2] > 1.0)
+    back = rk.RiskResult.load(res.save(tmp_path))
+    np.testing.assert_array_equal(back.lyapunov, res.lyapunov)
+    assert back.meta["protocol"]["lyapunov"] is True
+
+
 def _onset(beta: float, lo: float, hi: float) -> float:
     """The speed ratio past which a run from rest is no longer period 2.
 

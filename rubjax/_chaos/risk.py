@@ -4,8 +4,11 @@
 fit's Gaussian (`rubjax._identify.fit_file.FitSummary.samples`), runs every
 (sample, speed) pair from rest as one batched run on the lane engine (the
 sweep's chunks, `rubjax._sweep.run_chunk_task`, each point with its own
-coefficients), classifies every run (`rubjax._chaos.classify.classify`: the
-repeat test, then the 0-1 test) and counts, at each speed, how many of the M
+coefficients, computed for each draw as a sweep of that draw computes them,
+so that a draw's runs are bit for bit those of `sweep`), classifies every
+run (`rubjax._chaos.classify.classify`: the repeat test, then, with
+`lyapunov=True`, the largest Lyapunov exponent, then the 0-1 test) and
+counts, at each speed, how many of the M
 samples fall in each regime: period k (1 .. `max_period`), quasi-periodic,
 chaotic, unresolved, failed. Separately it says whether each run is in
 contact (the switching function g = r - R0, about the stator's centre,
@@ -136,6 +139,8 @@ class RiskResult(SavedInFolder):
         meta: parameters (the fit's estimates), the fit's covariance, model,
             method and protocol (grid, samples, seed, n_rev, n_keep).
         z: the normal quantile of the intervals (default 1.96: 95 %).
+        lyapunov: (M, N) each run's largest Lyapunov exponent, 1/s, where
+            asked for (`regime_probability(..., lyapunov=True)`), else None.
     """
 
     grid: np.ndarray
@@ -150,6 +155,7 @@ class RiskResult(SavedInFolder):
     regimes: tuple[str, ...]
     meta: dict
     z: float = Z95
+    lyapunov: np.ndarray | None = None
 
     kind: ClassVar[str] = "risk"
 
@@ -260,6 +266,8 @@ class RiskResult(SavedInFolder):
         their intervals, for readers without rubjax)."""
         arrays = {k: np.asarray(getattr(self, k)) for k in self._ARRAYS}
         arrays["contact"] = arrays["contact"].astype(np.int8)
+        if self.lyapunov is not None:
+            arrays["lyapunov"] = np.asarray(self.lyapunov)
         iv = self.interval
         return {
             **arrays,
@@ -280,6 +288,7 @@ class RiskResult(SavedInFolder):
             free=tuple(meta["free"]),
             regimes=tuple(meta["regimes"]),
             z=float(meta.get("z", Z95)),
+            lyapunov=arrays.get("lyapunov"),
             meta=meta,
         )
 
@@ -454,6 +463,7 @@ def regime_probability(
     max_period: int = 12,
     rtol: float = 1e-3,
     contact_revs: int | None = None,
+    lyapunov: bool = False,
     z: float = Z95,
     progress: bool | Progress = True,
 ) -> RiskResult:
@@ -478,6 +488,11 @@ def regime_probability(
             needs n_keep > 2 max_period.
         contact_revs: revolutions of the contact probe after each run
             (default `max_period`).
+        lyapunov: also compute each point's largest Lyapunov exponent, as
+            `sweep(..., lyapunov=True)` does (a tangent run of every point
+            from rest, about 1.9x the CPU time of a fixed-step run), so that
+            the classification tells chaotic from quasi-periodic motion by
+            the exponent, and not by the 0-1 test alone.
         z: the normal quantile of the intervals (1.96: 95 %).
         progress: progress lines on stderr (or a `Progress`).
 
@@ -521,7 +536,21 @@ def regime_probability(
     kept, status, final = run_points(
         mdl, method, coeffs, n_steps, n_rev=n_rev, n_keep=n_keep, progress=prog
     )
-    cls = classify(kept, status=status, rtol=rtol, max_period=max_period)
+    exponents = period = None
+    if lyapunov:
+        from .lyapunov import lyapunov_points
+
+        prog.note("Lyapunov exponents: a tangent run of every point")
+        exponents = np.asarray(
+            lyapunov_points(
+                mdl, coeffs, n_steps, n_rev=n_rev, n_keep=n_keep,
+                solver=method.tangent_solver,
+            ).exponents
+        )  # fmt: skip
+        period = np.asarray(mdl.period(coeffs))
+    cls = classify(
+        kept, exponents, period=period, status=status, rtol=rtol, max_period=max_period
+    )
     prog.note(f"contact: {contact_revs} more revolutions of each run")
     gap = contact_gaps(mdl, coeffs, final, kept, n_steps, contact_revs)
     draws = np.zeros((samples, len(summary.free)))
@@ -543,7 +572,10 @@ def regime_probability(
             max_period=max_period,
             rtol=rtol,
             contact_revs=contact_revs,
-            classification="repeat test, then the 0-1 test (rubjax.classify)",
+            lyapunov=bool(lyapunov),
+            classification="repeat test, then "
+            + ("the largest Lyapunov exponent and " if lyapunov else "")
+            + "the 0-1 test (rubjax.classify)",
             contact="max of g = r - R0 over the kept samples and every step end "
             "of contact_revs revolutions after the run (fixed-step RK4, cut "
             "at the switch) >= 0",
@@ -574,4 +606,5 @@ def regime_probability(
         regimes=regime_names(max_period),
         meta=meta,
         z=float(z),
+        lyapunov=None if exponents is None else exponents.reshape(shape),
     )

@@ -121,6 +121,7 @@ def _handler(args) -> int:
         n_rev=args.n_rev,
         n_keep=args.n_keep,
         max_period=args.max_period,
+        lyapunov=args.lyapunov,
         progress=not args.quiet,
     )
     elapsed = time.perf_counter() - t0
@@ -198,6 +199,13 @@ def register(sub) -> None:
     add_model_options(p, DEFAULTS, model="torsional")
     arguments.add_run_options(p, DEFAULTS)
     arguments.add_max_period_option(p, DEFAULTS)
+    p.add_argument(
+        "--lyapunov",
+        action="store_true",
+        help="also compute each run's largest Lyapunov exponent (about 1.9x "
+        "the CPU time), so that chaos and quasi-periodic motion are told apart "
+        "by it and not by the 0-1 test alone",
+    )
     p.add_argument(
         "--json", action="store_true", help="print the probabilities as JSON"
     )
