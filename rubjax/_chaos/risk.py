@@ -490,7 +490,9 @@ def regime_probability(
             (default `max_period`).
         lyapunov: also compute each point's largest Lyapunov exponent, as
             `sweep(..., lyapunov=True)` does (a tangent run of every point
-            from rest, about 1.9x the CPU time of a fixed-step run), so that
+            from rest, about 1.9x the CPU time of a fixed-step run and many
+            times the adaptive one's: 530 s against 29 s for the figure of
+            docs/attractors.md), so that
             the classification tells chaotic from quasi-periodic motion by
             the exponent, and not by the 0-1 test alone.
         z: the normal quantile of the intervals (1.96: 95 %).
