@@ -69,8 +69,10 @@ OTHER_REGIMES = ("quasi-periodic", "chaotic", "unresolved", "failed")
 #: z of the two-sided 95 % interval, the default confidence of the intervals
 Z95 = 1.959963984540054
 
-#: the contact probe's steps: the shooting's (RK4, cut at the switch)
-PROBE_STEPPER = Switching(SolverStepper(RK4()))
+#: the contact probe's steps: the shooting's (RK4, cut at the switch), a
+#: cut step's two parts in one loop (`Switching.loop_parts`: the same steps
+#: to the last bits, in a program that compiles in 9 s instead of 15)
+PROBE_STEPPER = Switching(SolverStepper(RK4()), loop_parts=True)
 
 
 def regime_names(max_period: int) -> tuple[str, ...]:
