@@ -1,5 +1,5 @@
 """Plots of attractors: continued branches over a bifurcation diagram, basin maps,
-two-parameter class maps.
+two-parameter class maps, a bifurcation's sensitivities (a tornado chart).
 
 Each function draws into a given matplotlib `Axes`, or into a new
 `matplotlib.figure.Figure` (never pyplot's global state), and returns the
@@ -22,6 +22,7 @@ __all__ = [
     "bifset",
     "branches",
     "draw_class_map",
+    "sensitivity_tornado",
 ]
 
 #: (matplotlib marker, colour) of each bifurcation type of `BranchResult.bif_type`
@@ -513,4 +514,64 @@ def bifset(result, *, ax=None, title=None):
         )
     if title:
         ax.set_title(title)
+    return ax
+
+
+def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
+    """A tornado chart of a bifurcation's relative sensitivities.
+
+    One horizontal bar per parameter, theta / p * dp / d theta (p the
+    bifurcation's location in the branch's parameter), the largest |value|
+    on top: a bar of 0.1 says that a 1 % change of that parameter moves the
+    bifurcation by 0.1 % of its location. Positive bars (a larger parameter
+    moves it up) in red, negative in blue; each bar is labelled with its
+    value.
+
+    Args:
+        sens: a `BifurcationSensitivity`, or its `to_dict()` (the JSON of
+            `rubjax sensitivity`): its `relative`, `type`, `param` and
+            `value` are drawn.
+        ax: the axes to draw in; None makes a new `Figure` (6.4 in wide, its
+            height from the number of bars).
+        title: optional title; None names the bifurcation and its place.
+        top: the most bars (the largest |value|; default 12; None: all).
+            Parameters with a NaN sensitivity are left out.
+
+    Returns:
+        The `Axes`, x the relative sensitivity (dimensionless).
+    """
+    d = sens if isinstance(sens, dict) else sens.to_dict()
+    rel = {
+        k: float(v)
+        for k, v in d["relative"].items()
+        if v is not None and np.isfinite(float(v))
+    }
+    order = sorted(rel, key=lambda k: abs(rel[k]), reverse=True)
+    order = order if top is None else order[: int(top)]
+    ax = _new_axes(ax, size=(6.4, 1.2 + 0.32 * max(len(order), 1)))
+    values = [rel[k] for k in order]
+    y = np.arange(len(order))[::-1]  # the largest at the top
+    colours = ["tab:red" if v > 0 else "tab:blue" for v in values]
+    ax.barh(y, values, color=colours, height=0.7)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(y, order)
+    span = max((abs(v) for v in values), default=1.0) or 1.0
+    for yi, v in zip(y, values, strict=True):
+        ax.annotate(
+            f"{v:+.3g}",
+            (v, yi),
+            xytext=(4 if v >= 0 else -4, 0),
+            textcoords="offset points",
+            ha="left" if v >= 0 else "right",
+            va="center",
+            fontsize="small",
+        )
+    ax.set_xlim(-1.3 * span, 1.3 * span)
+    param = str(d.get("param", "p"))
+    ax.set_xlabel(
+        rf"relative sensitivity $(\theta/{param})\,\partial {param}/\partial\theta$"
+    )
+    if title is None:
+        title = f"{d.get('type', 'bifurcation')} at {param} = {float(d['value']):.6g}"
+    ax.set_title(title)
     return ax

@@ -25,6 +25,7 @@ from . import (
     figures,
     identify,
     runup,
+    sensitivity,
     simulate,
     sweep,
     waterfall,
@@ -45,6 +46,7 @@ SUBCOMMAND_MODULES = (
     basins,
     waterfall,
     runup,
+    sensitivity,
 )
 
 
