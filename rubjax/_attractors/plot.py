@@ -8,6 +8,8 @@ axes. Displacements are shown in micrometres.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .shooting import STABLE
@@ -517,6 +519,11 @@ def bifset(result, *, ax=None, title=None):
     return ax
 
 
+#: the tornado chart's x axis is symmetric-log when its largest bar is more
+#: than this many times its smallest non-zero one
+SYMLOG_RATIO = 100.0
+
+
 def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
     """A tornado chart of a bifurcation's relative sensitivities.
 
@@ -525,7 +532,8 @@ def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
     on top: a bar of 0.1 says that a 1 % change of that parameter moves the
     bifurcation by 0.1 % of its location. Positive bars (a larger parameter
     moves it up) in red, negative in blue; each bar is labelled with its
-    value.
+    value. Where the bars span more than `SYMLOG_RATIO`, the x axis is
+    symmetric-log (linear, shaded, below the smallest bar).
 
     Args:
         sens: a `BifurcationSensitivity`, or its `to_dict()` (the JSON of
@@ -540,6 +548,8 @@ def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
     Returns:
         The `Axes`, x the relative sensitivity (dimensionless).
     """
+    import matplotlib.ticker
+
     d = sens if isinstance(sens, dict) else sens.to_dict()
     rel = {
         k: float(v)
@@ -566,7 +576,25 @@ def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
             va="center",
             fontsize="small",
         )
-    ax.set_xlim(-1.3 * span, 1.3 * span)
+    small = min((abs(v) for v in values if v != 0), default=span)
+    if span > SYMLOG_RATIO * small:
+        # Sensitivities span decades (a clearance's hundreds, a damping's
+        # 1e-4): on a linear axis all but the largest bars vanish. A
+        # symmetric-log axis, linear below the smallest bar, shows each.
+        thresh = max(small, span * 1e-9)
+        ax.set_xscale("symlog", linthresh=thresh)
+        ax.set_xlim(-30 * span, 30 * span)
+        ax.axvspan(-thresh, thresh, color="0.92", zorder=0)
+        # a tick every few decades (matplotlib's one per decade crowd)
+        lo, hi = math.ceil(math.log10(thresh)), math.floor(math.log10(30 * span))
+        every = max(1, math.ceil((hi - lo + 1) / 3))
+        exps = list(range(hi, lo - 1, -every))[::-1]
+        ticks = [-(10.0**e) for e in exps[::-1]] + [0.0] + [10.0**e for e in exps]
+        labels = [f"$-10^{{{e}}}$" for e in exps[::-1]] + ["0"]
+        ax.set_xticks(ticks, labels + [f"$10^{{{e}}}$" for e in exps])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+    else:
+        ax.set_xlim(-1.3 * span, 1.3 * span)
     param = str(d.get("param", "p"))
     ax.set_xlabel(
         rf"relative sensitivity $(\theta/{param})\,\partial {param}/\partial\theta$"

@@ -166,9 +166,9 @@ def _per(top: str, bottom: str) -> str:
     """The unit of d top / d bottom ('-' dimensionless)."""
     if bottom == "-":
         return top
-    if top == "-":
-        return f"1/{bottom}" if " " not in bottom else f"1/({bottom})"
-    return f"{top}/{bottom}" if " " not in bottom else f"{top}/({bottom})"
+    if " " in bottom or "/" in bottom:  # kg m, kg/m^3: a unit of several parts
+        bottom = f"({bottom})"
+    return f"1/{bottom}" if top == "-" else f"{top}/{bottom}"
 
 
 # -- sensitivity --------------------------------------------------------------------
@@ -186,6 +186,13 @@ def _run_sensitivity(args) -> int:
     if names is not None and free:
         names = (*names, *(n for n in free if n not in names))
     png = _out_png(args, path)
+    if args.fit is not None and png.with_suffix(".json").resolve() == (
+        Path(args.fit).resolve()
+    ):
+        raise CLIError(
+            f"--out {str(png)!r} would write its JSON over --fit {args.fit!r}: "
+            "name the chart otherwise"
+        )
     from .._sweep import Progress
 
     shown = Progress(None, "sensitivity", enabled=not args.quiet)
@@ -252,7 +259,7 @@ def _table(sens, unc) -> str:
         u = _unit(n)
         lines.append(
             f"  {n:<9} {theta:>12.5g} {u:<7} {sens.sensitivity[n]:>12.4e} "
-            f"{_per(pu, u):<9} {sens.relative[n]:>+10.4f}"
+            f"{_per(pu, u):<9} {sens.relative[n]:>+10.4g}"
         )
     lines.append(
         f"  (relative: θ/{p} · d{p}/dθ, the % change of the location per % change "
@@ -261,15 +268,20 @@ def _table(sens, unc) -> str:
     if unc is not None:
         lo, hi = unc.interval
         unit = "" if pu == "-" else f" {pu}"
+        moved = (
+            f" (re-located at the fit's estimates: {p} = {unc.value:.10g})"
+            if unc.offset
+            else ""
+        )
         lines.append(
-            f"fit ({', '.join(unc.free)}): standard error of {p} by the delta method "
-            f"{unc.stderr:.3g}{unit}"
+            f"fit ({', '.join(unc.free)}){moved}: standard error of {p} by the "
+            f"delta method {unc.stderr:.4g}{unit}"
         )
         if unc.n_samples:
             lines.append(
                 f"  sampled: {unc.n_samples} draws, {unc.n_located} located, "
                 f"{unc.n_failed} not located ({unc.redrawn} redrawn outside a "
-                f"range); standard error {unc.sampled_stderr:.3g}{unit} "
+                f"range); standard error {unc.sampled_stderr:.4g}{unit} "
                 f"(ratio {unc.ratio:.3f}), {100 * unc.level:g} % interval "
                 f"{lo:.8g}-{hi:.8g}"
             )
@@ -338,7 +350,7 @@ def _redesign_text(res) -> str:
             f"({100 * res.relative[n]:+.3f} %)"
         )
     lines.append(
-        f"  predicted {p} = {res.predicted:.8g} (Newton on the augmented system"
+        f"  predicted {p} = {res.predicted:.10g} (Newton on the augmented system"
         + ("" if res.converged else f"; NOT within {res.tol:g} of the target")
         + ")"
     )
@@ -350,7 +362,7 @@ def _redesign_text(res) -> str:
     else:
         ok = "within" if res.verified_ok else "NOT within"
         lines.append(
-            f"  verified {p} = {res.verified:.8g} by a fresh continuation "
+            f"  verified {p} = {res.verified:.10g} by a fresh continuation "
             f"({abs(res.verified - res.target):.1e} from the target: {ok} "
             f"{res.verify_tol:g})"
         )
