@@ -92,6 +92,7 @@ nav:
       - model.md
       - reproduction.md
       - identification.md
+      - sensitivity.md
       - reliability.md
       - files.md
       - architecture.md

@@ -43,6 +43,8 @@ SUBCOMMANDS = {
     "basins",
     "waterfall",
     "runup",
+    "sensitivity",
+    "redesign",
 }
 SHARED = (
     "--width",

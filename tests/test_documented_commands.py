@@ -87,6 +87,9 @@ REPLACE = {"--rate"}
 
 #: subcommands that stay over ~10 s however small: marked slow
 SLOW = {"figures", "figure3", "figure4", "branches", "bifset", "identify", "design"}
+#: (sensitivity, redesign: second derivatives of the shooting map compile for
+#: minutes)
+SLOW |= {"sensitivity", "redesign"}
 
 #: subcommands slow on the torsional model (the default): its shooting
 #: programs compile for ~20 s of CPU

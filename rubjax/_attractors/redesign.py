@@ -240,7 +240,7 @@ def redesign(
                 f"verifying: a fresh continuation at the new parameters over "
                 f"{sens.param} = {win[0]:.6g}-{win[1]:.6g}"
             )
-        verified, check = _verify(sens, here, new_params, win, target)
+        verified, check = _verify(sens, here, new_params, win, target, progress)
     return RedesignResult(
         type=str(sens.type),
         param=str(sens.param),
@@ -303,7 +303,7 @@ def _located(here, vary, theta):
     return found if math.isfinite(float(found.value)) else None
 
 
-def _verify(sens, here, params, win, target):
+def _verify(sens, here, params, win, target, progress):
     """(the location nearest `target` of a fresh continuation, its result)."""
     from .continuation import continuation
 
@@ -319,6 +319,7 @@ def _verify(sens, here, params, win, target):
         orbit=np.asarray(here.state),
         steps_per_rev=int(sens.steps_per_rev),
         switch=False,
+        progress=False if progress is None else progress,
     )
     found = [
         b["param"]

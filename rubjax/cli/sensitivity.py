@@ -247,7 +247,7 @@ def _table(sens, unc) -> str:
     )
     lines = [f"{where} (period {sens.period}, {sens.steps_per_rev} steps/rev{step})"]
     head = f"  {'parameter':<9} {'value':>12} {'unit':<7} {'d' + p + '/dθ':>12} "
-    lines.append(head + f"{'unit':<9} {'relative':>10}")
+    lines.append(head + f"{'unit':<10} {'relative':>10}")
     order = sorted(
         sens.sensitivity,
         key=lambda n: -abs(sens.relative[n]) if math.isfinite(sens.relative[n]) else 0,
@@ -259,7 +259,7 @@ def _table(sens, unc) -> str:
         u = _unit(n)
         lines.append(
             f"  {n:<9} {theta:>12.5g} {u:<7} {sens.sensitivity[n]:>12.4e} "
-            f"{_per(pu, u):<9} {sens.relative[n]:>+10.4g}"
+            f"{_per(pu, u):<10} {sens.relative[n] + 0.0:>+10.4g}"  # no -0
         )
     lines.append(
         f"  (relative: θ/{p} · d{p}/dθ, the % change of the location per % change "
@@ -346,8 +346,8 @@ def _redesign_text(res) -> str:
         u = _unit(n)
         u = "" if u == "-" else f" {u}"
         lines.append(
-            f"  {n:<8} {res.old[n]:.6g}{u} -> {res.new[n]:.6g}{u} "
-            f"({100 * res.relative[n]:+.3f} %)"
+            f"  {n:<8} {res.old[n]:.6g}{u} -> {res.new[n]:.8g}{u} "
+            f"({100 * res.relative[n]:+.4g} %)"
         )
     lines.append(
         f"  predicted {p} = {res.predicted:.10g} (Newton on the augmented system"
