@@ -44,6 +44,8 @@ SUBCOMMANDS = {
     "waterfall",
     "runup",
     "risk",
+    "sensitivity",
+    "redesign",
 }
 SHARED = (
     "--width",

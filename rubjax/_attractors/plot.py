@@ -1,5 +1,5 @@
 """Plots of attractors: continued branches over a bifurcation diagram, basin maps,
-two-parameter class maps.
+two-parameter class maps, a bifurcation's sensitivities (a tornado chart).
 
 Each function draws into a given matplotlib `Axes`, or into a new
 `matplotlib.figure.Figure` (never pyplot's global state), and returns the
@@ -7,6 +7,8 @@ axes. Displacements are shown in micrometres.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -22,6 +24,7 @@ __all__ = [
     "bifset",
     "branches",
     "draw_class_map",
+    "sensitivity_tornado",
 ]
 
 #: (matplotlib marker, colour) of each bifurcation type of `BranchResult.bif_type`
@@ -513,4 +516,90 @@ def bifset(result, *, ax=None, title=None):
         )
     if title:
         ax.set_title(title)
+    return ax
+
+
+#: the tornado chart's x axis is symmetric-log when its largest bar is more
+#: than this many times its smallest non-zero one
+SYMLOG_RATIO = 100.0
+
+
+def sensitivity_tornado(sens, *, ax=None, title=None, top: int | None = 12):
+    """A tornado chart of a bifurcation's relative sensitivities.
+
+    One horizontal bar per parameter, theta / p * dp / d theta (p the
+    bifurcation's location in the branch's parameter), the largest |value|
+    on top: a bar of 0.1 says that a 1 % change of that parameter moves the
+    bifurcation by 0.1 % of its location. Positive bars (a larger parameter
+    moves it up) in red, negative in blue; each bar is labelled with its
+    value. Where the bars span more than `SYMLOG_RATIO`, the x axis is
+    symmetric-log (linear, shaded, below the smallest bar).
+
+    Args:
+        sens: a `BifurcationSensitivity`, or its `to_dict()` (the JSON of
+            `rubjax sensitivity`): its `relative`, `type`, `param` and
+            `value` are drawn.
+        ax: the axes to draw in; None makes a new `Figure` (6.4 in wide, its
+            height from the number of bars).
+        title: optional title; None names the bifurcation and its place.
+        top: the most bars (the largest |value|; default 12; None: all).
+            Parameters with a NaN sensitivity are left out.
+
+    Returns:
+        The `Axes`, x the relative sensitivity (dimensionless).
+    """
+    import matplotlib.ticker
+
+    d = sens if isinstance(sens, dict) else sens.to_dict()
+    rel = {
+        k: float(v)
+        for k, v in d["relative"].items()
+        if v is not None and np.isfinite(float(v))
+    }
+    order = sorted(rel, key=lambda k: abs(rel[k]), reverse=True)
+    order = order if top is None else order[: int(top)]
+    ax = _new_axes(ax, size=(6.4, 1.2 + 0.32 * max(len(order), 1)))
+    values = [rel[k] for k in order]
+    y = np.arange(len(order))[::-1]  # the largest at the top
+    colours = ["tab:red" if v > 0 else "tab:blue" for v in values]
+    ax.barh(y, values, color=colours, height=0.7)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(y, order)
+    span = max((abs(v) for v in values), default=1.0) or 1.0
+    for yi, v in zip(y, values, strict=True):
+        ax.annotate(
+            f"{v:+.3g}",
+            (v, yi),
+            xytext=(4 if v >= 0 else -4, 0),
+            textcoords="offset points",
+            ha="left" if v >= 0 else "right",
+            va="center",
+            fontsize="small",
+        )
+    small = min((abs(v) for v in values if v != 0), default=span)
+    if span > SYMLOG_RATIO * small:
+        # Sensitivities span decades (a clearance's hundreds, a damping's
+        # 1e-4): on a linear axis all but the largest bars vanish. A
+        # symmetric-log axis, linear below the smallest bar, shows each.
+        thresh = max(small, span * 1e-9)
+        ax.set_xscale("symlog", linthresh=thresh)
+        ax.set_xlim(-30 * span, 30 * span)
+        ax.axvspan(-thresh, thresh, color="0.92", zorder=0)
+        # a tick every few decades (matplotlib's one per decade crowd)
+        lo, hi = math.ceil(math.log10(thresh)), math.floor(math.log10(30 * span))
+        every = max(1, math.ceil((hi - lo + 1) / 3))
+        exps = list(range(hi, lo - 1, -every))[::-1]
+        ticks = [-(10.0**e) for e in exps[::-1]] + [0.0] + [10.0**e for e in exps]
+        labels = [f"$-10^{{{e}}}$" for e in exps[::-1]] + ["0"]
+        ax.set_xticks(ticks, labels + [f"$10^{{{e}}}$" for e in exps])
+        ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+    else:
+        ax.set_xlim(-1.3 * span, 1.3 * span)
+    param = str(d.get("param", "p"))
+    ax.set_xlabel(
+        rf"relative sensitivity $(\theta/{param})\,\partial {param}/\partial\theta$"
+    )
+    if title is None:
+        title = f"{d.get('type', 'bifurcation')} at {param} = {float(d['value']):.6g}"
+    ax.set_title(title)
     return ax

@@ -26,6 +26,7 @@ from . import (
     identify,
     risk,
     runup,
+    sensitivity,
     simulate,
     sweep,
     waterfall,
@@ -47,6 +48,7 @@ SUBCOMMAND_MODULES = (
     waterfall,
     runup,
     risk,
+    sensitivity,
 )
 
 
