@@ -38,6 +38,15 @@ if not _cache_configured() or "RUBJAX_CACHE_DIR" in _os.environ:
 _WHERE = {
     **dict.fromkeys(("BasinResult", "basins"), "._attractors.basins"),
     **dict.fromkeys(("BifSet", "bifset"), "._attractors.bifset"),
+    **dict.fromkeys(
+        ("BifurcationUncertainty", "bifurcation_uncertainty"),
+        "._attractors.bif_uncertainty",
+    ),
+    **dict.fromkeys(
+        ("BifurcationSensitivity", "bifurcation_sensitivity", "locate_bifurcation"),
+        "._attractors.sensitivity",
+    ),
+    **dict.fromkeys(("RedesignResult", "redesign"), "._attractors.redesign"),
     "BranchResult": "._attractors.branch_result",
     **dict.fromkeys(("ClassMap", "class_map"), "._attractors.classmap"),
     "continuation": "._attractors.continuation",
@@ -49,6 +58,7 @@ _WHERE = {
         ("Classification", "classify", "distinct_values"), "._chaos.classify"
     ),
     **dict.fromkeys(("LyapunovResult", "lyapunov"), "._chaos.lyapunov"),
+    **dict.fromkeys(("RiskResult", "regime_probability"), "._chaos.risk"),
     **dict.fromkeys(
         ("RampLateral", "RampTorsional", "RunupResult", "runup"), "._chaos.runup"
     ),
@@ -76,6 +86,7 @@ _WHERE = {
         ),
         "._identify",
     ),
+    "FitSummary": "._identify.fit_file",
     **dict.fromkeys(("AdaptiveStep", "FixedStep"), "._methods"),
     **dict.fromkeys(("Coefficients", "Params"), "._params"),
     "Reference": "._reference",
@@ -107,10 +118,20 @@ if TYPE_CHECKING:  # what editors and type checkers see: the names, eagerly
     from . import examples as examples
     from . import figures, plot
     from ._attractors.basins import BasinResult, basins
+    from ._attractors.bif_uncertainty import (
+        BifurcationUncertainty,
+        bifurcation_uncertainty,
+    )
     from ._attractors.bifset import BifSet, bifset
     from ._attractors.branch_result import BranchResult
     from ._attractors.classmap import ClassMap, class_map
     from ._attractors.continuation import continuation
+    from ._attractors.redesign import RedesignResult, redesign
+    from ._attractors.sensitivity import (
+        BifurcationSensitivity,
+        bifurcation_sensitivity,
+        locate_bifurcation,
+    )
     from ._attractors.shooting import (
         PeriodicOrbit,
         ShootingError,
@@ -119,6 +140,7 @@ if TYPE_CHECKING:  # what editors and type checkers see: the names, eagerly
     )
     from ._chaos.classify import Classification, classify, distinct_values
     from ._chaos.lyapunov import LyapunovResult, lyapunov
+    from ._chaos.risk import RiskResult, regime_probability
     from ._chaos.runup import RampLateral, RampTorsional, RunupResult, runup
     from ._chaos.spectra import WaterfallResult, waterfall
     from ._classic import Classic
@@ -138,6 +160,7 @@ if TYPE_CHECKING:  # what editors and type checkers see: the names, eagerly
         simulate_recording,
         synthesize,
     )
+    from ._identify.fit_file import FitSummary
     from ._methods import AdaptiveStep, FixedStep
     from ._params import Coefficients, Params
     from ._reference import Reference
@@ -199,11 +222,14 @@ __all__ = [
     "AdaptiveStep",
     "BasinResult",
     "BifSet",
+    "BifurcationSensitivity",
+    "BifurcationUncertainty",
     "BranchResult",
     "ClassMap",
     "Classic",
     "Classification",
     "Coefficients",
+    "FitSummary",
     "FixedStep",
     "IdentifyResult",
     "Lateral",
@@ -214,7 +240,9 @@ __all__ = [
     "RampLateral",
     "RampTorsional",
     "Recording",
+    "RedesignResult",
     "Reference",
+    "RiskResult",
     "RunupResult",
     "ShootingError",
     "Smooth",
@@ -226,6 +254,8 @@ __all__ = [
     "WaterfallResult",
     "basins",
     "bifset",
+    "bifurcation_sensitivity",
+    "bifurcation_uncertainty",
     "class_map",
     "classify",
     "continuation",
@@ -237,6 +267,7 @@ __all__ = [
     "identify",
     "load_measurements",
     "load_recording",
+    "locate_bifurcation",
     "lyapunov",
     "make_contact",
     "make_loss",
@@ -244,6 +275,8 @@ __all__ = [
     "periodic_orbit",
     "plot",
     "process_recording",
+    "redesign",
+    "regime_probability",
     "runup",
     "save_measurements",
     "save_recording",

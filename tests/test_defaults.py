@@ -59,10 +59,17 @@ def test_the_entry_points_are_found():
     assert named <= set(ENTRY_POINTS), named - set(ENTRY_POINTS)
 
 
+#: entry points that work on an input made with a model (a branches file,
+#: a fit): their `model=None` is "the input's own", not a choice of theirs
+FROM_INPUT = {"rubjax.bifurcation_sensitivity", "rubjax.regime_probability"}
+
+
 @pytest.mark.parametrize("name", sorted(ENTRY_POINTS))
 def test_every_entry_point_defaults_to_make_models_choice(name):
     expected = _defaults(make_model)
     got = _defaults(ENTRY_POINTS[name])
+    if name in FROM_INPUT:
+        assert got.pop("model") is None, name
     assert got == {k: expected[k] for k in got}, name
 
 

@@ -55,8 +55,9 @@ class FitSummary:
         sigma: the fit's residual scale (about 1 when the model explains a
             recording to its noise); NaN when not known.
         converged: whether the fit said it converged.
-        model, contact: the model and contact law the fit used (names, or
-            None when the source does not say).
+        model, contact: the model and contact law the fit used (names;
+            `identify`'s defaults, "torsional" and "switched", when the
+            source does not say).
         source: where it came from (a file's path, or "result").
     """
 
@@ -66,8 +67,8 @@ class FitSummary:
     covariance: np.ndarray
     sigma: float = math.nan
     converged: bool = True
-    model: str | None = None
-    contact: str | None = None
+    model: str = "torsional"
+    contact: str = "switched"
     source: str = "result"
 
     def __post_init__(self):
@@ -118,8 +119,8 @@ class FitSummary:
                 covariance=np.asarray(fit.covariance, dtype=float),
                 sigma=float(fit.sigma),
                 converged=bool(fit.converged),
-                model=protocol.get("model"),
-                contact=protocol.get("contact"),
+                model=protocol.get("model") or "torsional",
+                contact=protocol.get("contact") or "switched",
             )
         raise TypeError(
             "'fit' must be an IdentifyResult, the JSON of `rubjax identify "
@@ -169,8 +170,8 @@ class FitSummary:
             covariance=cov,
             sigma=float(data.get("sigma", math.nan)),
             converged=bool(data.get("converged", True)),
-            model=data.get("model") or protocol.get("model"),
-            contact=data.get("contact") or protocol.get("contact"),
+            model=data.get("model") or protocol.get("model") or "torsional",
+            contact=data.get("contact") or protocol.get("contact") or "switched",
             source=source,
         )
 
