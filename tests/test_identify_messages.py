@@ -9,7 +9,9 @@ tests/test_identify_recording.py.
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -18,7 +20,14 @@ import rubjax as rj
 import rubjax._identify
 from rubjax import cli
 from rubjax._identify import Design, IdentifyResult, Measurements, save_measurements
-from rubjax._identify.diagnosis import explain, misfit, stop_kind, suggest_free
+from rubjax._identify.diagnosis import (
+    explain,
+    misfit,
+    sigma_limit,
+    stop_kind,
+    suggest_free,
+    unexplained_note,
+)
 from rubjax._identify.transforms import validate_free
 
 #: the rig recording's six dwells (tests/rig_recording.py), Hz
@@ -132,6 +141,45 @@ def test_misfit_only_against_a_noise_estimate():
     assert misfit(68.2, True) and misfit(float("nan"), True)
     assert not misfit(1.23, True) and not misfit(3.0, True)
     assert not misfit(68.2, False)  # measurements carry no noise estimate
+
+
+def test_sigma_limit_is_the_noise_spread():
+    # tests/blind_rig.py's dwells: periods 1, 1, 1, 1, 4, 2 at 32 points per
+    # revolution over 24 revolutions, 5 parameters
+    m_d = [64, 64, 64, 64, 256, 128]
+    nu = [736, 736, 736, 736, 640, 704]
+    var = 2 / 635 + sum((a / 640) ** 2 * 2 / b for a, b in zip(m_d, nu, strict=True))
+    limit = sigma_limit(m_d, nu, 5)
+    assert limit == pytest.approx(math.sqrt(1 + 3 * math.sqrt(var)), rel=1e-12)
+    assert 1.08 < limit < 1.1  # the switched fit's 0.980 is in, the smooth 1.17 out
+    assert sigma_limit(m_d, nu, 5, z=0.0) == 1.0
+    note = unexplained_note(1.17, limit)
+    assert note.startswith("sigma 1.17 is above 1.09, the most the recording's noise")
+    assert "does not explain the data to within their noise" in note
+    assert "standard errors (the noise's alone) are optimistic" in note
+
+
+def test_summary_says_the_model_misses_the_noise(data_file, stub_fit, capsys):
+    free = ("mu", "beta", "zeta_l", "me", "alpha")
+    result = _result(free, sigma=1.17)
+    note = unexplained_note(1.17, 1.087)
+    stub_fit["result"] = dataclasses.replace(
+        result,
+        model_explains_noise=False,
+        sigma_limit=1.087,
+        warnings=(note,),
+    )
+    assert cli.main(["identify", "--data", data_file]) == 0
+    out, err = capsys.readouterr()
+    assert out.splitlines()[-1] == "warning: " + note
+    assert err == ""
+    assert cli.main(["identify", "--data", data_file, "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["model_explains_noise"] is False and obj["sigma_limit"] == 1.087
+    assert obj["warnings"] == [note]
+    stub_fit["result"] = dataclasses.replace(result, model_explains_noise=True)
+    assert cli.main(["identify", "--data", data_file]) == 0
+    assert not capsys.readouterr().out.splitlines()[-1].startswith("warning")
 
 
 def test_explain_the_rig_misfit():

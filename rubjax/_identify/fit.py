@@ -20,13 +20,20 @@ import numpy as np
 
 from .._params import Params
 from .dataset import as_data, contact_note, fit_problem, model_orbits, phase_shift_deg
-from .diagnosis import explain, misfit, stop_kind, suggest_free
+from .diagnosis import (
+    explain,
+    misfit,
+    sigma_limit,
+    stop_kind,
+    suggest_free,
+    unexplained_note,
+)
 from .engine import ShootingError, detect_period
 from .groups import FitProblem, Point
 from .lm import FitProgress, Settings, iterate
 from .measurements import Measurements
 from .profiles import Profile, profiles
-from .signal import MAX_PERIOD, POINTS_PER_REV
+from .signal import MAX_PERIOD, POINTS_PER_REV, periodic_average
 from .transforms import (
     natural_values,
     to_unconstrained,
@@ -94,6 +101,15 @@ class IdentifyResult:
         protocol: how the data were processed and fitted (JSON-ready).
         suggested_free: when not converged with residuals far above a
             recording's noise, the parameters to free instead; else ().
+        model_explains_noise: for a recording, whether sigma is within
+            `sigma_limit`, the most its noise explains
+            (`diagnosis.sigma_limit`: 3 standard deviations of the
+            residuals' chi-square); when False, `warnings` says that the model
+            does not explain the data to within their noise and that the
+            standard errors are optimistic. None for `Measurements` (they
+            carry no noise estimate).
+        sigma_limit: that limit for a recording (dimensionless, as sigma),
+            else None.
     """
 
     params: Params
@@ -119,6 +135,8 @@ class IdentifyResult:
     model_orbits: tuple[np.ndarray, ...] | None = None
     protocol: dict = dataclasses.field(default_factory=dict)
     suggested_free: tuple[str, ...] = ()
+    model_explains_noise: bool | None = None
+    sigma_limit: float | None = None
 
     @property
     def mu(self) -> float:
@@ -169,6 +187,8 @@ class IdentifyResult:
             params=self.params.to_dict(),
             protocol=self.protocol,
             suggested_free=list(self.suggested_free),
+            model_explains_noise=self.model_explains_noise,
+            sigma_limit=self.sigma_limit,
         )
         if self.profiles:
             out["profiles"] = {n: p.to_dict() for n, p in self.profiles.items()}
@@ -359,14 +379,30 @@ def _run(data, params0, options: _Options, settings: Settings, progress) -> _Fit
     return _Fit(problem, it, point, analysis, tuple(notes))
 
 
+def _noise_check(dwells, p: int, sigma: float) -> tuple[bool, float, str | None]:
+    """Whether a recording's noise explains sigma: (explains, limit, warning)."""
+    limit = sigma_limit(
+        [d.orbit.size for d in dwells],
+        [periodic_average(d.revolutions, d.period)[2] for d in dwells],
+        p,
+    )
+    explains = bool(sigma <= limit)
+    return explains, limit, None if explains else unexplained_note(sigma, limit)
+
+
 def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyResult:
     problem, it, analysis = fit.problem, fit.it, fit.uncertainty
     values = _wrapped(problem.free, analysis.values)
     max_multiplier = _max_multiplier(fit.point)
     recording = not isinstance(data, Measurements)
-    orbits = None
+    orbits = explains = limit = None
+    flagged = []
     if recording:
         orbits = tuple(model_orbits(problem, fit.point))
+        explains, limit, note = _noise_check(data, len(problem.free), analysis.sigma)
+        if note is not None:
+            flagged.append(note)
+            progress.log("identify: warning: " + note)
     far = misfit(analysis.sigma, recording)
     converged = it.done and max_multiplier < 1.0 and not far
     explained = None
@@ -397,11 +433,13 @@ def _result(fit: _Fit, data, progress, protocol, profiled, t_start) -> IdentifyR
         speeds_hz=np.array(_in_dwell_order(problem, problem.speeds_hz)),
         period=tuple(int(k) for k in _in_dwell_order(problem, problem.lane_periods)),
         identifiable=analysis.identifiable,
-        warnings=(*analysis.warnings, *fit.notes),
+        warnings=(*analysis.warnings, *fit.notes, *flagged),
         profiles=profiled,
         model_orbits=orbits,
         protocol=protocol,
         suggested_free=suggest_free(problem.free) if far else (),
+        model_explains_noise=explains,
+        sigma_limit=limit,
     )
 
 

@@ -129,7 +129,8 @@ def _load(args, settings, free):
 
 def _summary(res) -> str:
     """The human-readable result: one line per parameter with its unit, then
-    how the fit ended, its residuals and the dwells."""
+    how the fit ended, its residuals and the dwells, and a warning line when
+    the model does not explain a recording to within its noise."""
     from ._identify_options import cli_message, is_recording, unit_label
 
     width = max(len(n) for n in res.free)
@@ -154,6 +155,10 @@ def _summary(res) -> str:
         + ", ".join(str(k) for k in res.period)
         + " revolutions",
     ]
+    if res.model_explains_noise is False:
+        from .._identify.diagnosis import unexplained_note
+
+        lines.append("warning: " + unexplained_note(res.sigma, res.sigma_limit))
     return "\n".join(lines)
 
 
