@@ -246,7 +246,26 @@ def _solver_step(solver, it: Iteration, settings: Settings, progress) -> bool:
             return True
     else:
         progress.record(it.iteration, it.loss, np.asarray(y), lam, False, it.trial_ok)
+        if it.iteration > 1 and it.trial_ok and _at_noise_floor(it, settings.ftol):
+            it.message = "converged: relative loss change below ftol"
+            it.done = True
+            return True
     return _stop_after_step(it, lam, bool(lib_ok), settings.max_iter)
+
+
+def _at_noise_floor(it: Iteration, ftol: float) -> bool:
+    """Whether a rejected trial changed the loss by less than ftol of it.
+
+    The ftol test of MINPACK's lmder counts the actual change of the loss
+    whether or not the step is kept. At the optimum of a switched-law fit the
+    loss is flat to its own rounding (the crossings' Newton solves, the
+    shooting's tolerance): a step there raises it by ~1e-13 of itself, is
+    rejected, and the damping grows until a step lowers it by as little; on
+    the blind rig (tests/blind_rig.py) that was 12 of 17 evaluations, each
+    at the same loss to 7 digits. Such a step says what an accepted one with
+    a gain below ftol says.
+    """
+    return abs(it.trial.loss - it.loss) < ftol * it.loss
 
 
 def _stop_after_step(it: Iteration, lam: float, lib_ok: bool, max_iter: int) -> bool:

@@ -23,7 +23,7 @@ from .._names import FIT_WIDTH
 from .._params import Params
 from .._program_cache import cached_jit, register_output
 from .._vector_field import AbstractModel, make_model
-from .engine import lane_warmup, resolve_steps, shoot_lanes
+from .engine import COMPACT_STEPPER, lane_warmup, resolve_steps, shoot_lanes
 from .measurements import Measurements
 from .transforms import to_natural, transform_for, validate_free
 
@@ -50,6 +50,17 @@ FIT_CONTACT = Smooth(width=FIT_WIDTH)
 
 #: revolutions after the warm-up whose ends are kept to read the period from
 N_TAIL = 16
+
+#: the fit's steps (warm-up and shooting): RK4 cut at the contact switch, a
+#: cut step's two parts in one loop (`Switching.loop_parts`). The written-out
+#: cut steps make each period group's shooting program four times larger, and
+#: compiling them was nearly all of a switched fit's time: on the blind rig of
+#: tests/blind_rig.py (three period groups), 84 s of CPU for the warm-ups and
+#: the first evaluations against 42 s in this form. The steps are the same;
+#: XLA contracts multiply-adds differently in the loop, so orbits differ in
+#: the last bits (residuals and Jacobian entries by ~1e-13 of their size).
+#: A smooth law does not switch, and steps as plain RK4 either way.
+FIT_STEPPER = COMPACT_STEPPER
 
 
 # ---------------------------------------------------------------------------
@@ -330,7 +341,13 @@ def residuals_and_jacobian(problem: Problem, theta, u_guess):
             lambda e: jax.jvp(lambda th: _coefficients(problem, th), (theta,), (e,))[1]
         )(jnp.eye(p))
     shot = shoot_lanes(
-        problem.model, c, c_tangents, u_guess.T, problem.steps_per_rev, problem.period
+        problem.model,
+        c,
+        c_tangents,
+        u_guess.T,
+        problem.steps_per_rev,
+        problem.period,
+        stepper=FIT_STEPPER,
     )
 
     def speed_lanes_first(x):
@@ -376,7 +393,7 @@ def residuals_and_jacobian(problem: Problem, theta, u_guess):
 @cached_jit
 def _warm_start(model, params, speeds_hz, y0, n_steps: int, n_warmup: int):
     c = _speed_coefficients(model, params, speeds_hz)
-    return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL)
+    return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL, FIT_STEPPER)
 
 
 def warm_start(problem: Problem, n_warmup: int):
