@@ -133,6 +133,20 @@ def test_failed_shooting_is_rejected_not_taken(data2, monkeypatch):
     assert all(b > a for a, b in itertools.pairwise(lams))
 
 
+def test_a_rejected_step_at_the_loss_floor_ends_the_iteration():
+    # MINPACK's ftol test counts a rejected step's change of the loss too: a
+    # switched-law fit's loss is flat to its rounding at the optimum, and its
+    # rejected steps there changed it by less than ftol (tests/blind_rig.py)
+    from types import SimpleNamespace
+
+    from rubjax._identify.lm import _at_noise_floor
+
+    loss = 304.948
+    for change, stops in ((1e-13, True), (-1e-13, True), (1e-8, False)):
+        trial = SimpleNamespace(loss=loss * (1 + change))
+        assert _at_noise_floor(SimpleNamespace(loss=loss, trial=trial), 1e-10) is stops
+
+
 def _write(path, **arrays):
     np.savez(path, **arrays)
     return str(path)

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 import rubjax as rj
+from rubjax._identify import FIT_CONTACT
 from tests import blind_rig
 
 FREE = ("mu", "beta", "zeta_l", "me", "alpha")
@@ -70,6 +71,7 @@ def test_independent_model_is_rubjax_physics():
     assert np.max(np.abs(theirs - mine) / amplitude) < 1e-6
 
 
+@pytest.mark.slow
 def test_recording_is_as_described(recording):
     dwells = rj.process_recording(recording)
     assert [d.period for d in dwells] == list(blind_rig.PERIODS)
@@ -95,7 +97,7 @@ def test_calibration(switched_fit):
 @pytest.mark.slow
 def test_smooth_law_is_flagged(recording, switched_fit):
     fit = rj.identify(
-        recording, rj.Params(), FREE, model="torsional", contact=rj.FIT_CONTACT
+        recording, rj.Params(), FREE, model="torsional", contact=FIT_CONTACT
     )
     z = standardised(fit)
     assert abs(z["beta"]) > 3.0, z

@@ -259,11 +259,11 @@ def _at_noise_floor(it: Iteration, ftol: float) -> bool:
     The ftol test of MINPACK's lmder counts the actual change of the loss
     whether or not the step is kept. At the optimum of a switched-law fit the
     loss is flat to its own rounding (the crossings' Newton solves, the
-    shooting's tolerance): a step there raises it by ~1e-13 of itself, is
-    rejected, and the damping grows until a step lowers it by as little; on
-    the blind rig (tests/blind_rig.py) that was 12 of 17 evaluations, each
-    at the same loss to 7 digits. Such a step says what an accepted one with
-    a gain below ftol says.
+    shooting's tolerance): a step there can raise it by a few rounding
+    errors, is rejected, and the damping grows until a step lowers it by as
+    little; on the blind rig (tests/blind_rig.py) that was 11 of 17
+    evaluations, all at the same loss to 7 digits. Such a step says what an
+    accepted one with a gain below ftol says.
     """
     return abs(it.trial.loss - it.loss) < ftol * it.loss
 
