@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .._params import Params
-from .residuals import Problem, residuals_and_jacobian, warm_start
+from .residuals import Problem, residuals_and_jacobian, warm_start_lanes
 
 __all__ = ["FitProblem", "Point"]
 
@@ -123,8 +123,17 @@ class FitProblem:
         Returns the states (n_lanes, n_state) and the ends of the revolutions
         after them (n_lanes, N_TAIL, n_state), to read the periods from.
         """
-        states, ends = zip(*(warm_start(g, n_warmup) for g in self.groups), strict=True)
-        return np.concatenate(states), np.concatenate(ends)
+        # One program for every lane: each group's step count keeps its
+        # slowest lane at >= steps_per_period steps per fastest natural period,
+        # so the largest keeps every lane there. A warm-up per group compiled
+        # one program per step count (three of the six a blind-rig fit of
+        # periods 1, 2 and 4 compiled, tests/blind_rig.py); the warm states
+        # are only Newton's starts and the ends' periods.
+        lanes = np.concatenate([g.speeds_hz for g in self.groups])
+        steps = max(g.steps_per_rev for g in self.groups)
+        return warm_start_lanes(
+            self.groups[0].model, self.params0, lanes, steps, n_warmup
+        )
 
     def evaluate(self, theta, u_guess) -> Point:
         """Residuals and Jacobian at `theta`, Newton warm-started from `u_guess`.

@@ -40,6 +40,7 @@ __all__ = [
     "rms_weights",
     "unweigh",
     "warm_start",
+    "warm_start_lanes",
     "weigh",
 ]
 
@@ -403,15 +404,22 @@ def warm_start(problem: Problem, n_warmup: int):
     ends of the `N_TAIL` revolutions after them (n_speeds, N_TAIL, n_state),
     to read the period from.
     """
-    n_speeds = problem.speeds_hz.shape[0]
-    y0 = np.zeros((problem.model.n_state, n_speeds))
-    states, ends = _warm_start(
+    return warm_start_lanes(
         problem.model,
         problem.params0,
         problem.speeds_hz,
-        y0,
         problem.steps_per_rev,
         n_warmup,
+    )
+
+
+def warm_start_lanes(model, params0: Params, speeds_hz, steps_per_rev: int, n_warmup):
+    """`warm_start` of `model` at `params0` at the speeds `speeds_hz` (Hz),
+    `steps_per_rev` fixed steps per revolution at every speed."""
+    n_speeds = np.shape(speeds_hz)[0]
+    y0 = np.zeros((model.n_state, n_speeds))
+    states, ends = _warm_start(
+        model, params0, np.asarray(speeds_hz), y0, steps_per_rev, n_warmup
     )
     return np.asarray(states).T, np.moveaxis(np.asarray(ends), -1, 0)
 
