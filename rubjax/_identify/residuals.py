@@ -56,10 +56,11 @@ N_TAIL = 16
 #: cut step's two parts in one loop (`Switching.loop_parts`). The written-out
 #: cut steps make each period group's shooting program four times larger, and
 #: compiling them was nearly all of a switched fit's time: on the blind rig of
-#: tests/blind_rig.py (three period groups), 84 s of CPU for the warm-ups and
-#: the first evaluations against 42 s in this form. The steps are the same;
-#: XLA contracts multiply-adds differently in the loop, so orbits differ in
-#: the last bits (residuals and Jacobian entries by ~1e-13 of their size).
+#: tests/blind_rig.py (three period groups) `rubjax identify` took 88 s of CPU
+#: with an empty compilation cache, 45 s in this form (docs/identification.md).
+#: The steps are the same; XLA contracts multiply-adds differently in the
+#: loop, so orbits differ in the last bits (the fit's estimates and standard
+#: errors there by ~1e-13 relative).
 #: A smooth law does not switch, and steps as plain RK4 either way.
 FIT_STEPPER = COMPACT_STEPPER
 
