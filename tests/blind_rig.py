@@ -22,25 +22,20 @@ every speed) and 2 % noise (of each probe's RMS in its dwell, independent
 per sample). Each dwell starts from rest and is recorded after
 `WARMUP_REVOLUTIONS`.
 
-Generating it takes minutes of CPU (Python's integrator, about 2 000
-contact events), so the recording is committed as tests/data/blind_rig.npz;
-tests/test_identify_blind.py regenerates a short piece and compares it.
-Run as a script to write it again:
+Making it takes about 13 s of CPU (some 4 000 contact events, each
+piece a call of `solve_ivp`), so tests/test_identify_blind.py makes it
+afresh, once per module. Run as a script to write it:
 
-    .venv/bin/python tests/blind_rig.py tests/data/blind_rig.npz
+    .venv/bin/python tests/blind_rig.py rig.npz      # or rig.csv
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
-
-#: the committed recording
-DATA = Path(__file__).parent / "data" / "blind_rig.npz"
 
 #: Table 1 (spec.md): E, G, L, R0, d, a, h, rho, delta, zeta_t, rts; Kt on the
 #: whole shaft's length (Lt = L, the default of rubjax's `kt_length`)
@@ -138,6 +133,8 @@ def field(c: dict, touching: bool):
     (the integrator never sees the kink): Fr = K1 R0 + K2 (r - R0) if
     touching, else K1 r.
     """
+    if c["delta"] > c["R0"]:
+        raise ValueError("delta > R0 takes eq 10's constant, not written out here")
     M, J, K1, K2, Kt = c["M"], c["J"], c["K1"], c["K2"], c["Kt"]
     Cl, Ct, me, alpha = c["Cl"], c["Ct"], c["me"], c["alpha"]
     R0, delta, a, mu, Omega = c["R0"], c["delta"], c["a"], c["mu"], c["Omega"]
