@@ -23,7 +23,7 @@ from .._names import FIT_WIDTH
 from .._params import Params
 from .._program_cache import cached_jit, register_output
 from .._vector_field import AbstractModel, make_model
-from .engine import lane_warmup, resolve_steps, shoot_lanes
+from .engine import COMPACT_STEPPER, lane_warmup, resolve_steps, shoot_lanes
 from .measurements import Measurements
 from .transforms import to_natural, transform_for, validate_free
 
@@ -40,6 +40,7 @@ __all__ = [
     "rms_weights",
     "unweigh",
     "warm_start",
+    "warm_start_lanes",
     "weigh",
 ]
 
@@ -50,6 +51,18 @@ FIT_CONTACT = Smooth(width=FIT_WIDTH)
 
 #: revolutions after the warm-up whose ends are kept to read the period from
 N_TAIL = 16
+
+#: the fit's steps (warm-up and shooting): RK4 cut at the contact switch, a
+#: cut step's two parts in one loop (`Switching.loop_parts`). The written-out
+#: cut steps make each period group's shooting program four times larger, and
+#: compiling them was nearly all of a switched fit's time: on the blind rig of
+#: tests/blind_rig.py (three period groups) `rubjax identify` took 88 s of CPU
+#: with an empty compilation cache, 45 s in this form (docs/identification.md).
+#: The steps are the same; XLA contracts multiply-adds differently in the
+#: loop, so orbits differ in the last bits (the fit's estimates and standard
+#: errors there by ~1e-13 relative).
+#: A smooth law does not switch, and steps as plain RK4 either way.
+FIT_STEPPER = COMPACT_STEPPER
 
 
 # ---------------------------------------------------------------------------
@@ -330,7 +343,13 @@ def residuals_and_jacobian(problem: Problem, theta, u_guess):
             lambda e: jax.jvp(lambda th: _coefficients(problem, th), (theta,), (e,))[1]
         )(jnp.eye(p))
     shot = shoot_lanes(
-        problem.model, c, c_tangents, u_guess.T, problem.steps_per_rev, problem.period
+        problem.model,
+        c,
+        c_tangents,
+        u_guess.T,
+        problem.steps_per_rev,
+        problem.period,
+        stepper=FIT_STEPPER,
     )
 
     def speed_lanes_first(x):
@@ -376,7 +395,7 @@ def residuals_and_jacobian(problem: Problem, theta, u_guess):
 @cached_jit
 def _warm_start(model, params, speeds_hz, y0, n_steps: int, n_warmup: int):
     c = _speed_coefficients(model, params, speeds_hz)
-    return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL)
+    return lane_warmup(model, c, y0, n_steps, n_warmup, N_TAIL, FIT_STEPPER)
 
 
 def warm_start(problem: Problem, n_warmup: int):
@@ -386,15 +405,22 @@ def warm_start(problem: Problem, n_warmup: int):
     ends of the `N_TAIL` revolutions after them (n_speeds, N_TAIL, n_state),
     to read the period from.
     """
-    n_speeds = problem.speeds_hz.shape[0]
-    y0 = np.zeros((problem.model.n_state, n_speeds))
-    states, ends = _warm_start(
+    return warm_start_lanes(
         problem.model,
         problem.params0,
         problem.speeds_hz,
-        y0,
         problem.steps_per_rev,
         n_warmup,
+    )
+
+
+def warm_start_lanes(model, params0: Params, speeds_hz, steps_per_rev: int, n_warmup):
+    """`warm_start` of `model` at `params0` at the speeds `speeds_hz` (Hz),
+    `steps_per_rev` fixed steps per revolution at every speed."""
+    n_speeds = np.shape(speeds_hz)[0]
+    y0 = np.zeros((model.n_state, n_speeds))
+    states, ends = _warm_start(
+        model, params0, np.asarray(speeds_hz), y0, steps_per_rev, n_warmup
     )
     return np.asarray(states).T, np.moveaxis(np.asarray(ends), -1, 0)
 
