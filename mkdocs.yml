@@ -104,6 +104,7 @@ nav:
       - api/sweeps.md
       - api/periodic.md
       - api/attractors.md
+      - api/sensitivity.md
       - api/classification.md
       - api/runup.md
       - api/identification.md

@@ -29,7 +29,9 @@ __all__ = [
     "lyapunov",
     "orbit",
     "orbit_legend_handles",
+    "risk",
     "runup",
+    "sensitivity_tornado",
     "waterfall",
 ]
 
@@ -611,4 +613,10 @@ def _runup_legends(ax, legs) -> None:
 
 
 # Attractor plots live in their own module; they are part of this namespace.
-from ._attractors.plot import basins, bifset, branches  # noqa: E402
+from ._attractors.plot import (  # noqa: E402
+    basins,
+    bifset,
+    branches,
+    sensitivity_tornado,
+)
+from ._chaos.risk_plot import risk  # noqa: E402

@@ -212,7 +212,7 @@ def untraced(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("tracing started")
 
-    monkeypatch.setattr(groups, "warm_start", boom)
+    monkeypatch.setattr(groups, "warm_start_lanes", boom)
     monkeypatch.setattr(groups, "residuals_and_jacobian", boom)
 
 
