@@ -14,14 +14,16 @@ speeds), for a smoke run. Methods, everything else equal, progress off:
 
 * `plain`: `AdaptiveStep()`, the default;
 * `events`: `AdaptiveStep(events=True)`, as the library builds it
-  (`rubjax._methods.with_events`: `Switching(EmbeddedPair("tsit5"))`, i.e.
-  `stop=False`: a try that crosses r = R0 is split at the located crossing
-  into a step up to it on the first side and one from it to the end of the
-  try on the other, and the error the controller sees is the second part's);
-* `events_stop` (unless `--no-stop`): the same pair wrapped in
-  `Switching(..., stop=True)` (a try that crosses stops at the crossing; the
-  PI controller advances by the step's `h_taken`). The library has no public switch
-  for it, so this benchmark subclasses `AdaptiveStep` (`_StopAtSwitch`).
+  (`rubjax._methods.AdaptiveStep.lane_parts`): a try that crosses r = R0
+  stops at the located crossing (the PI controller advances by the step's
+  `h_taken`), and the next try starts there on the other side;
+* `events_split` (unless `--no-split`): the same pair wrapped in
+  `Switching(..., stop=False)`, as the library built `events=True` before
+  (a try that crosses is split at the located crossing into a step up to it
+  on the first side and one from it to the end of the try on the other; the
+  error the controller sees is the larger of the two parts'). No public
+  method builds it now, so this benchmark subclasses `AdaptiveStep`
+  (`_SplitAtSwitch`).
 
 All runs in one process, with one XLA host device per core (as the `rubjax`
 command sets them) and the persistent compilation cache off, so that
@@ -34,7 +36,7 @@ Step statistics. `rubjax.sweep`'s result keeps no step counts, and
 `simulate(...)` returns none either; the lane engine's `run_method` returns
 accepted and rejected tries per point, and `sweep` drops them. This benchmark
 wraps `rubjax._sweep.run_method` (the one rubjax private it reaches into
-besides the stop variant's parts, `RUBJAX_PRIVATES`) to keep them from the
+besides the split variant's parts, `RUBJAX_PRIVATES`) to keep them from the
 very calls that are timed: per point `accepted`, `rejected`, and per call the
 lane loop's `iterations` (busiest device) and lanes per device.
 
@@ -66,7 +68,7 @@ reference is run too, and each method's agreement with it is counted.
 The machine may be shared: the wall times are then noisy, and the CPU times
 (`run_cpu_s`, over both threads) say more about the work done.
 
-Run: python -m benchmarks.bench_events [--repeat N] [--quick] [--no-stop]
+Run: python -m benchmarks.bench_events [--repeat N] [--quick] [--no-split]
 Writes benchmarks/results/events.json and events.md (events_quick.* with
 --quick), each atomically.
 """
@@ -119,27 +121,27 @@ def _setup_process() -> None:
         )
 
 
-def _methods(with_stop: bool) -> dict:
+def _methods(with_split: bool) -> dict:
     """The methods compared, by name (plain first: the reference)."""
     import rubjax as rj
     from rubjax._methods import LaneParts
     from rubjax._stepper.switching import Switching
 
-    class _StopAtSwitch(rj.AdaptiveStep):
-        """`AdaptiveStep(events=True)` with `Switching(stop=True)` (benchmark only)."""
+    class _SplitAtSwitch(rj.AdaptiveStep):
+        """`AdaptiveStep(events=True)` with `Switching(stop=False)` (benchmark only)."""
 
         def lane_parts(self, model):
             parts = rj.AdaptiveStep.lane_parts(self, model)
             inner = parts.stepper
             inner = inner.stepper if isinstance(inner, Switching) else inner
-            return LaneParts(model, Switching(inner, stop=True), parts.controller)
+            return LaneParts(model, Switching(inner, stop=False), parts.controller)
 
         def to_dict(self):
-            return {**rj.AdaptiveStep.to_dict(self), "switching": "stop"}
+            return {**rj.AdaptiveStep.to_dict(self), "switching": "split"}
 
     out = {"plain": rj.AdaptiveStep(), "events": rj.AdaptiveStep(events=True)}
-    if with_stop:
-        out["events_stop"] = _StopAtSwitch(events=True)
+    if with_split:
+        out["events_split"] = _SplitAtSwitch(events=True)
     return out
 
 
@@ -464,7 +466,7 @@ def _model_run(rj, counts, params, s, hz, model, methods, repeat, compile_totals
     )
 
 
-def run(repeat: int, quick: bool, with_stop: bool) -> dict:
+def run(repeat: int, quick: bool, with_split: bool) -> dict:
     _setup_process()
     import rubjax as rj
     from rubjax.figures import figure3_speeds
@@ -472,7 +474,7 @@ def run(repeat: int, quick: bool, with_stop: bool) -> dict:
     params = rj.Params()
     s = np.asarray(figure3_speeds(params, reduced=quick))
     hz = np.rint(s * float(params.Omega_s1) / (2 * np.pi)).astype(int)
-    methods = _methods(with_stop)
+    methods = _methods(with_split)
     compile_totals = common.compile_event_totals()
     out = dict(
         machine=common.machine(),
@@ -480,7 +482,7 @@ def run(repeat: int, quick: bool, with_stop: bool) -> dict:
         date=common.now(),
         quick=quick,
         repeat=repeat,
-        with_stop=with_stop,
+        with_split=with_split,
         protocol=dict(
             n_rev=N_REV, n_keep=N_KEEP, speeds=len(s), hz=[int(hz[0]), int(hz[-1])]
         ),
@@ -529,10 +531,10 @@ def markdown(r: dict) -> str:
         "run (compile = JAX's backend-compile events).",
         "",
         "`plain` = `AdaptiveStep()`; `events` = `AdaptiveStep(events=True)` as "
-        "the library builds it (`Switching(stop=False)`: the crossing try is "
-        "split at the crossing and goes on to its end); `events_stop` = the same "
-        "pair in `Switching(stop=True)` (benchmark-local: the try stops at the "
-        "crossing).",
+        "the library builds it (the try stops at the crossing); `events_split` = "
+        "the same pair in `Switching(stop=False)` (benchmark-local, the library's "
+        "`events=True` before: the crossing try is split at the crossing and goes "
+        "on to its end).",
         "",
         "## Cost",
         "",
@@ -673,7 +675,7 @@ def markdown(r: dict) -> str:
         "amplitude), smallest over shifts of the samples by less than the period.",
     ]
     quick = (" --quick" if r["quick"] else "") + (
-        "" if r["with_stop"] else " --no-stop"
+        "" if r.get("with_split", True) else " --no-split"
     )
     lines += [
         "",
@@ -709,13 +711,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="timed calls after the first")
     ap.add_argument("--quick", action="store_true", help="every 10th Hz (smoke run)")
     ap.add_argument(
-        "--no-stop", action="store_true", help="skip the Switching(stop=True) variant"
+        "--no-split", action="store_true", help="skip the Switching(stop=False) variant"
     )
     ap.add_argument("--out", type=Path, default=common.RESULTS, help="results folder")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
-    r = run(args.repeat, args.quick, not args.no_stop)
+    r = run(args.repeat, args.quick, not args.no_split)
     path = write(r, args.out, "events_quick" if args.quick else "events")
     print(markdown(r))
     print(f"wrote {path} and {path.with_suffix('.md')}", file=sys.stderr)

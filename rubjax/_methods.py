@@ -118,9 +118,13 @@ class LaneParts(eqx.Module):
         return y if self.form is None else self.form.from_lanes(y, t, coeffs)
 
 
-def with_events(stepper: AbstractStepper, events: bool) -> AbstractStepper:
-    """`stepper`, with its steps cut at a switching surface when `events`."""
-    return Switching(stepper) if events else stepper
+def with_events(
+    stepper: AbstractStepper, events: bool, *, stop: bool = False
+) -> AbstractStepper:
+    """`stepper`, with its steps cut at a switching surface when `events`:
+    split there and going on to their end (fixed steps), or with `stop`
+    ending there (error-controlled tries, `Switching(stop=True)`)."""
+    return Switching(stepper, stop=stop) if events else stepper
 
 
 def unit_steps(coeffs) -> np.ndarray:
@@ -568,7 +572,12 @@ class AdaptiveStep(AbstractStepControlMethod):
             (accepted: [1, factormax], rejected: [factormin, safety]).
         h0_fraction: first trial step as a fraction of the fastest natural
             period `2 pi / model.fastest_rate(c)`.
-        events: cut tries at the contact switch (`rubjax._stepper.switching`).
+        events: end tries at the contact switch: a try that crosses r = R0
+            stops at the located crossing (`Switching(stop=True)`), and the
+            next starts there on the other side, so that error control sees
+            one smooth piece per try (`benchmarks/results/events.md`: orbits
+            repeat to ~1e-10 instead of ~5e-5, at about a third of the
+            rejected tries).
         settle: end a point early once its samples repeat, as for
             `FixedStep`. The step sequence here differs from revolution to
             revolution, so samples repeat only to about the integrator's error
@@ -653,7 +662,7 @@ class AdaptiveStep(AbstractStepControlMethod):
         )
         return LaneParts(
             model,
-            with_events(EmbeddedPair(self.pair), self.events),
+            with_events(EmbeddedPair(self.pair), self.events, stop=True),
             controller,
             settle=make_settle(self.settle),
         )
