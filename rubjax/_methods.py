@@ -54,6 +54,7 @@ from ._stepper.base import AbstractStepper
 from ._stepper.pair import TABLEAUX, EmbeddedPair
 from ._stepper.rk4 import RK4
 from ._stepper.solver import SolverStepper
+from ._stepper.stop_at_switch import StopAtSwitch
 from ._stepper.switching import Switching
 
 __all__ = [
@@ -118,13 +119,9 @@ class LaneParts(eqx.Module):
         return y if self.form is None else self.form.from_lanes(y, t, coeffs)
 
 
-def with_events(
-    stepper: AbstractStepper, events: bool, *, stop: bool = False
-) -> AbstractStepper:
-    """`stepper`, with its steps cut at a switching surface when `events`:
-    split there and going on to their end (fixed steps), or with `stop`
-    ending there (error-controlled tries, `Switching(stop=True)`)."""
-    return Switching(stepper, stop=stop) if events else stepper
+def with_events(stepper: AbstractStepper, events: bool) -> AbstractStepper:
+    """`stepper`, with its steps cut at a switching surface when `events`."""
+    return Switching(stepper) if events else stepper
 
 
 def unit_steps(coeffs) -> np.ndarray:
@@ -573,7 +570,8 @@ class AdaptiveStep(AbstractStepControlMethod):
         h0_fraction: first trial step as a fraction of the fastest natural
             period `2 pi / model.fastest_rate(c)`.
         events: end tries at the contact switch: a try that crosses r = R0
-            stops at the located crossing (`Switching(stop=True)`), and the
+            stops at the located crossing (`Switching(stop=True)`'s tries,
+            located cheaply: `rubjax._stepper.stop_at_switch`), and the
             next starts there on the other side, so that error control sees
             one smooth piece per try (`benchmarks/results/events.md`: orbits
             repeat to ~1e-10 instead of ~5e-5, at about a third of the
@@ -662,7 +660,9 @@ class AdaptiveStep(AbstractStepControlMethod):
         )
         return LaneParts(
             model,
-            with_events(EmbeddedPair(self.pair), self.events, stop=True),
+            StopAtSwitch(EmbeddedPair(self.pair))
+            if self.events
+            else EmbeddedPair(self.pair),
             controller,
             settle=make_settle(self.settle),
         )
