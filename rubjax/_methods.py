@@ -577,10 +577,15 @@ class AdaptiveStep(AbstractStepControlMethod):
             repeat to ~1e-10 instead of ~5e-5, at about a third of the
             rejected tries).
         settle: end a point early once its samples repeat, as for
-            `FixedStep`. The step sequence here differs from revolution to
-            revolution, so samples repeat only to about the integrator's error
-            (5e-5 of the amplitude, median over Figure 3): a tolerance far
-            below it rarely ends a point. Default None.
+            `FixedStep`. Without `events` the step sequence differs from
+            revolution to revolution, so samples repeat only to about the
+            integrator's error (5e-5 of the amplitude, median over Figure 3)
+            and a tolerance far below it rarely ends a point; with `events`
+            they repeat to ~1e-10 (lateral), and 1e-8 ends 74 of 82 lateral
+            Figure 3 speeds after 252 of 500 revolutions on average, every
+            kept sample within 4.3e-8 of the amplitude of the full run (the
+            lightly damped torsional twist: 18 of 82, within 4.8e-8).
+            Default None.
     """
 
     pair: str = eqx.field(default="tsit5", static=True)

@@ -25,7 +25,12 @@ repeats to rounding and 1e-9 is met early (Figure 3's lateral sweep: 379 of
 lightly damped and settles later). The adaptive
 engine's step sequence differs between revolutions, so its samples repeat
 only to about its error (median 5e-5 of the amplitude over Figure 3): a
-tight tolerance rarely ends a point there.
+tight tolerance rarely ends a point there, unless its tries end at the
+contact crossings (`AdaptiveStep(events=True)`): then each revolution's
+tries cut the orbit at the same places, the samples repeat to ~1e-10, and
+1e-8 ends most lateral points early (74 of 82 Figure 3 speeds, after 252 of
+500 revolutions on average, the fill within 4.3e-8 of the amplitude of the
+full run; `tests/test_settle.py`).
 """
 
 from __future__ import annotations

@@ -121,3 +121,27 @@ def test_cli_sweep_settles_and_refuses_bad_settings(tmp_path, capsys):
         capsys.readouterr()
         assert main([*args, *bad, "--out", str(tmp_path / "x.npz")]) == 2
         assert msg in capsys.readouterr().err
+
+
+#: adaptive tries that end at the contact crossing (`AdaptiveStep(events=True)`)
+#: make the revolution-end states repeat to ~1e-10, so adaptive points settle
+#: too; the issue's bar for the fill: within 1e-6 of the amplitude
+ADAPTIVE_HZ = (51.0, 92.0, 150.0, 292.0)
+ADAPTIVE_BOUND = 1e-6
+
+
+@pytest.mark.slow
+def test_adaptive_events_settle_to_the_full_runs_samples():
+    p = rj.Params()
+    s = np.asarray(p.speed_ratio(np.asarray(ADAPTIVE_HZ)))
+    kw = dict(model="lateral", n_rev=200, n_keep=40, progress=False)
+    full = rj.sweep(p, over={"s": s}, method=rj.AdaptiveStep(events=True), **kw)
+    method = rj.AdaptiveStep(events=True, settle=1e-8)
+    settled = rj.sweep(p, over={"s": s}, method=method, **kw)
+    assert np.all(_rel(settled.samples, full.samples) <= ADAPTIVE_BOUND)
+    # the period-1 points end early; the one that is not periodic runs on
+    assert np.all(settled.revolutions[:2] < 200)
+    assert rj.distinct_values(full.y)[2] > 12 and settled.revolutions[2] == 200
+    np.testing.assert_array_equal(
+        rj.distinct_values(settled.y), rj.distinct_values(full.y)
+    )
