@@ -15,8 +15,11 @@ workload (`rubjax.figures.figure3_speeds`' grid without the orbit speeds:
 * `plain_5e-7`: atol 5e-7 on the grid-wide scale (the former fast choice);
 * `fixed`, `fixed_settle`: `FixedStep()` and `FixedStep(settle=1e-9)`;
 * `adaptive_settle`: `AdaptiveStep(settle=1e-6)`;
+* `events`, `events_settle`: `AdaptiveStep(events=True)` (tries that end at
+  the contact crossing) and the same with `settle=1e-8`;
 * `reference`: `AdaptiveStep(rtol=1e-10, atol=1e-12, events=True)`, the
-  converged regime of every speed.
+  converged regime of every speed (its tries end at the contact crossings
+  since `events=True` means that; before, they were split there).
 
 The former code paths are restored for `before` and the grid-wide variants
 by replacing `rubjax._vector_field.sincos` and the rotor models'
@@ -34,9 +37,9 @@ reference finds periodic (the smallest max |y[k+p] - y[k]| over p <= 12,
 relative to the amplitude); for the settling variants also the largest
 difference of any kept sample from the same method without settling.
 
-Run: python -m benchmarks.bench_scales [--quick]
+Run: python -m benchmarks.bench_scales [--quick] [--only a,b] [--name NAME]
 Writes benchmarks/results/scales.json and scales.md (scales_quick.* with
---quick).
+--quick; NAME.* with --name, e.g. for a run of a few variants).
 """
 
 from __future__ import annotations
@@ -68,10 +71,16 @@ VARIANTS = {
     "fixed": ("rj.FixedStep()", ()),
     "fixed_settle": ("rj.FixedStep(settle=1e-9)", ()),
     "adaptive_settle": ("rj.AdaptiveStep(settle=1e-6)", ()),
+    "events": ("rj.AdaptiveStep(events=True)", ()),
+    "events_settle": ("rj.AdaptiveStep(events=True, settle=1e-8)", ()),
     "reference": ("rj.AdaptiveStep(rtol=1e-10, atol=1e-12, events=True)", ()),
 }
 #: settling variants and the variant without settling they are held to
-SETTLED = {"fixed_settle": "fixed", "adaptive_settle": "default"}
+SETTLED = {
+    "fixed_settle": "fixed",
+    "adaptive_settle": "default",
+    "events_settle": "events",
+}
 
 WORKER = r"""
 import json, sys, time
@@ -235,6 +244,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="every 10th Hz (41 speeds)")
     ap.add_argument("--only", help="comma-separated variants (the reference always)")
+    ap.add_argument("--name", help="results file name (default scales[_quick])")
     args = ap.parse_args(argv)
     import time
 
@@ -252,6 +262,10 @@ def main(argv=None) -> int:
             )
             print(f"{name}: {times}", file=sys.stderr, flush=True)
     command = "python -m benchmarks.bench_scales" + (" --quick" if args.quick else "")
+    if args.only:
+        command += f" --only {args.only}"
+    if args.name:
+        command += f" --name {args.name}"
     result = dict(
         **common.header(command),
         hz=hz,
@@ -260,7 +274,7 @@ def main(argv=None) -> int:
         seconds=time.perf_counter() - t0,
     )  # fmt: skip
     md = markdown(result)
-    name = "scales_quick" if args.quick else "scales"
+    name = args.name or ("scales_quick" if args.quick else "scales")
     common.write_results(name, result, md)
     print(md)
     return 0
