@@ -16,7 +16,9 @@ workload (`rubjax.figures.figure3_speeds`' grid without the orbit speeds:
 * `fixed`, `fixed_settle`: `FixedStep()` and `FixedStep(settle=1e-9)`;
 * `adaptive_settle`: `AdaptiveStep(settle=1e-6)`;
 * `events`, `events_settle`: `AdaptiveStep(events=True)` (tries that end at
-  the contact crossing) and the same with `settle=1e-8`;
+  the contact crossing) and the same with `settle=1e-8`; `events_fast`: the
+  latter at rtol 5e-6 (`bench_work_precision`: still more accurate at the
+  gate speeds than the default);
 * `reference`: `AdaptiveStep(rtol=1e-10, atol=1e-12, events=True)`, the
   converged regime of every speed (its tries end at the contact crossings
   since `events=True` means that; before, they were split there).
@@ -73,6 +75,7 @@ VARIANTS = {
     "adaptive_settle": ("rj.AdaptiveStep(settle=1e-6)", ()),
     "events": ("rj.AdaptiveStep(events=True)", ()),
     "events_settle": ("rj.AdaptiveStep(events=True, settle=1e-8)", ()),
+    "events_fast": ("rj.AdaptiveStep(events=True, rtol=5e-6, settle=1e-8)", ()),
     "reference": ("rj.AdaptiveStep(rtol=1e-10, atol=1e-12, events=True)", ()),
 }
 #: settling variants and the variant without settling they are held to

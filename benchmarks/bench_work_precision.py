@@ -16,8 +16,9 @@ own process one after another:
 
 * rubjax: `AdaptiveStep` (the default, rtol 5e-7; also 5e-6 and 5e-8),
   `AdaptiveStep(events=True)` (tries that end at the contact crossing) at the
-  same rtols and with `settle=1e-8`, `FixedStep()` (RK4, 48 steps per contact
-  period; also 96) and `FixedStep(settle=1e-9)`; 2 XLA host devices;
+  same rtols and with `settle=1e-8` (rtol 5e-7 and 5e-6), `FixedStep()`
+  (RK4, 48 steps per contact period; also 96) and `FixedStep(settle=1e-9)`;
+  2 XLA host devices; time also as CPU seconds (all threads);
 * numba fixed RK4 (`baselines.poincare_numba_rk4_grid`, one thread, rubjax's
   step counts at 48 and 96 steps per contact period);
 * numba Dormand-Prince 5(4) (`baselines.poincare_numba_dp5_grid`), one thread
@@ -38,6 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -59,6 +61,9 @@ RUBJAX = {
     "events": "rj.AdaptiveStep(events=True)",
     "events rtol 5e-8": "rj.AdaptiveStep(events=True, rtol=5e-8)",
     "events + settle 1e-8": "rj.AdaptiveStep(events=True, settle=1e-8)",
+    "events rtol 5e-6 + settle 1e-8": (
+        "rj.AdaptiveStep(events=True, rtol=5e-6, settle=1e-8)"
+    ),
     "fixed RK4 48": "rj.FixedStep()",
     "fixed RK4 96": "rj.FixedStep(steps_per_period=96)",
     "fixed RK4 48 + settle 1e-9": "rj.FixedStep(settle=1e-9)",
@@ -298,7 +303,8 @@ def plot(rows: list[dict], path, title: str) -> None:
         sub = [r for r in rows if r["family"] == fam]
         groups: dict[str, list] = {}
         for r in sub:
-            key = r["setting"].split(" rtol")[0]
+            # one line per method, through its tolerances
+            key = re.sub(r" rtol \S+", "", r["setting"]).replace(" (default)", "")
             groups.setdefault(key, []).append(r)
         for key, g in groups.items():
             g = sorted(g, key=lambda r: r["error"])
