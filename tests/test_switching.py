@@ -13,7 +13,12 @@ Three checks, each against something independent of the code under test:
   r = R0 four times per period: its multipliers at 28-224 steps per
   revolution against 1792;
 - the saltation matrix: both sides' fields, friction included, agree at
-  points on the surface r = R0, so the flow's derivative needs no jump there.
+  points on the surface r = R0, so the flow's derivative needs no jump there;
+- a touch shorter than a step: the same oscillator with its stiffer side
+  beyond x = a > 0, on a trajectory that grazes it for less than a step,
+  whose flow's derivative is again a product of the sides' matrix
+  exponentials over the times spent on each (closed form but for the two
+  crossing times, solved to rounding from the exact solution).
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg as sl
+import scipy.optimize as so
 
 import rubjax as rj
 from rubjax._attractors.convergence import (
@@ -39,6 +45,7 @@ from rubjax._vector_field import AbstractSwitchedModel
 
 PLAIN = SolverStepper(RK4())
 EVENTS = Switching(SolverStepper(RK4()))
+TOUCHES = Switching(SolverStepper(RK4()), touches=True)
 
 
 class Bilinear(AbstractSwitchedModel):
@@ -222,3 +229,75 @@ def test_fields_agree_on_the_surface(model):
     touching = model.field(t, u, c, jnp.ones(n, bool))
     scale = np.abs(np.asarray(inside)).max(axis=1, keepdims=True)
     assert np.all(np.abs(np.asarray(inside - touching)) <= 1e-12 * scale)
+
+
+class Offset(Bilinear):
+    """x'' + c x' + w1^2 x + (w2^2 - w1^2) max(x - a, 0) = 0: the stiffer side
+    beyond x = a, the force and so the field continuous across it."""
+
+    name: ClassVar[str] = "offset"
+
+    def surface(self, u, c):
+        return u[0] - c["a"]
+
+    def field(self, t, u, c, side):
+        side = u[0] > c["a"] if side is None else side
+        k = jnp.where(side, c["w2"] ** 2 - c["w1"] ** 2, 0.0)
+        return jnp.stack(
+            [u[1], -(c["w1"] ** 2) * u[0] - k * (u[0] - c["a"]) - c["c"] * u[1]]
+        )
+
+
+#: from (0, V0) the free oscillation (w1) passes x = a = 1 at t1 = 1.482 and
+#: comes back after 0.081, inside one step of 2 pi / n for every n here
+V0, GAP = 1.08, 1.0
+TOUCH_STEPS = (12, 16, 24, 32)
+
+
+def _touching():
+    """(model, coefficients, start, exact derivative of the flow over 2 pi,
+    the touch's (t1, t2))."""
+
+    def A(w):
+        return np.array([[0.0, 1.0], [-(w**2), -DAMP]])
+
+    u0 = np.array([0.0, V0])
+    x = lambda t: (sl.expm(A(W1) * t) @ u0)[0] - GAP  # noqa: E731
+    t1 = so.brentq(x, 0.5, 1.5, xtol=1e-15)
+    uc = sl.expm(A(W1) * t1) @ u0
+    rest = np.array([(W2**2 - W1**2) * GAP / W2**2, 0.0])  # the stiff side's
+    x2 = lambda s: (rest + sl.expm(A(W2) * s) @ (uc - rest))[0] - GAP  # noqa: E731
+    d = so.brentq(x2, 1e-6, 0.5, xtol=1e-15)
+    T = 2 * np.pi
+    mono = sl.expm(A(W1) * (T - t1 - d)) @ sl.expm(A(W2) * d) @ sl.expm(A(W1) * t1)
+    model = Offset()
+    c = model.coefficients(dict(w1=W1, w2=W2, c=DAMP, a=GAP, T=T), None)
+    return model, c, jnp.asarray(u0), mono, (t1, t1 + d)
+
+
+def test_touch_within_a_step_converges_at_rk4_order():
+    """A contact that begins and ends inside one step (0.081 s long, the steps
+    0.52-0.20 s) is found on g's cubic and the step cut at both ends: the
+    flow's derivative then converges at order 4 or better (errors 0.073,
+    0.015, 1.8e-3, 4.4e-4 over 12-32 steps, fitted 5.3), until the part
+    inside the contact, one step of its own length whatever the step,
+    dominates (2e-4 at 48 and 64 steps). Uncut, as before, the contact's
+    whole effect on the derivative is missed: errors of 0.05-0.5 that do not
+    fall (0.27 at 16 steps, 0.09 at 32, 0.28 at 64)."""
+    model, c, u0, exact, (t1, t2) = _touching()
+    T = float(c["T"])
+    for n in TOUCH_STEPS:  # the whole touch inside one step at each
+        assert np.floor(t1 / (T / n)) == np.floor(t2 / (T / n))
+
+    def errors(stepper, steps):
+        def mono(n):
+            run = lambda u: run_fixed_steps(model, stepper, c, u, n, 1)[0]  # noqa: E731
+            return np.asarray(jax.jacfwd(run)(u0))
+
+        return np.array([np.abs(mono(n) - exact).max() for n in steps])
+
+    cut = errors(TOUCHES, TOUCH_STEPS)
+    plain = errors(PLAIN, TOUCH_STEPS[1::2])
+    assert _order(cut, TOUCH_STEPS) > 3.5, cut
+    assert cut[-1] < 1e-3, cut
+    assert plain.min() > 0.05 and np.all(cut[1::2] < 0.06 * plain), plain

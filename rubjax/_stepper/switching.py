@@ -29,9 +29,28 @@ vanish there), so S = I (`tests/test_switching.py` checks the fields on the
 surface), and the derivative of the cut step (each part on its own smooth
 field, the crossing time differentiated) is the derivative of the flow.
 
-One crossing per step is resolved. A step that enters and leaves contact
-within itself (a grazing orbit touching for less than a step) ends on its
-first side and is not cut; its stages straddle the kink as before.
+Contacts shorter than a step. By default one crossing per step is resolved:
+a step that enters and leaves contact within itself (a grazing orbit
+touching for less than a step) ends on its first side and is not cut; its
+stages straddle the kink, and the contact's whole effect on the derivative
+can be missed. With `touches=True` such a step is found from g's cubic
+Hermite polynomial on the step (an interior extremum on the other side,
+`rubjax._stepper.instep`: a few flops per lane, the rates of g from the
+state for the rotor) and cut at both ends: up to the first crossing (the
+cubic's root before the extremum) on the first side, then the rest of the
+step on the other side, cut where it crosses back as a crossing step is, so
+that the contact ends where the other side's field takes it. Both cuts share
+the one branch, taken when some lane needs it. The touch's crossing times
+carry no derivative (saltation I: the derivative is the parts' at fixed
+times; differentiated, the parts' O(d^4) error in d(part)/d(length), d the
+contact's length, would enter multiplied by 1 / (dg/dt), large at a graze).
+On a trajectory touching for 0.081 s with steps of 0.52-0.20 s the flow's
+derivative then converges at order 4 or better down to ~2e-4, where the one
+step inside the contact dominates (uncut: errors 0.05-0.5 that do not fall;
+`tests/test_switching.py`). The same option takes, where Newton from the
+secant guess fails to locate a crossing (g flat near an end: the iterates
+thrown against the ends, the step then not cut at all), the root bracketed
+on g's cubic. With `stop=True` a touching try stops at its first crossing.
 """
 
 from __future__ import annotations
@@ -44,10 +63,16 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool
 
 from .._shapes import where_lanes
+from . import instep
 from .base import AbstractStepper, Step
 from .pair import PairState
 
 __all__ = ["SwitchState", "Switching"]
+
+#: a crossing located by Newton on the interpolant whose residual |g| is
+#: above this, relative to |g| at the step's ends, did not converge (a
+#: converged one is at rounding, ~1e-16)
+FAILED = 1e-8
 
 
 class SwitchState(eqx.Module):
@@ -80,12 +105,18 @@ class Switching(AbstractStepper):
             ~120 MB instead of ~410 MB), though XLA contracts multiply-adds
             differently in it, so results differ from the written-out steps'
             in the last bits.
+        touches: also find contacts that begin and end within one step
+            (`rubjax._stepper.instep`) and cut such a step at both ends; and
+            where Newton fails to locate a crossing (a step that crosses
+            while grazing), take the root bracketed on g's cubic. Off, the
+            steps are bit for bit those without either.
     """
 
     stepper: AbstractStepper
     stop: bool = eqx.field(default=False, static=True)
     newton_iters: int = eqx.field(default=4, static=True)
     loop_parts: bool = eqx.field(default=False, static=True)
+    touches: bool = eqx.field(default=False, static=True)
 
     def init(self, model, c, t, h, y):
         if not _switches(model):
@@ -106,8 +137,17 @@ class Switching(AbstractStepper):
         if self.stop:
             # Cheap enough to compute on every lane (no branch to carry the
             # loop's state through): the crossing on the interpolant, and the
-            # other side's state there.
-            theta, yc = self._locate(model, first, c, t, h, y, y1, g1, state, inner)
+            # other side's state there; for a step that touches the other
+            # side within itself, its first crossing.
+            f0, f1 = _end_fields(first, c, t, h, y, y1, state, inner)
+            theta, yc = self._locate(model, c, h, y, y1, g1, f0, f1)
+            if self.touches:
+                g0, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
+                touch, th_max = instep.touch(g0, g1, d0, d1, side)
+                th1 = instep.entry(g0, g1, d0, d1, side, th_max)
+                theta = jnp.where(touch, th1, theta)
+                yc = where_lanes(touch, _hermite(h, y, y1, f0, f1)(th1), yc)
+                cross = cross | touch
             tau = theta * h
             other = model.on_side(~side)
             inner_c = self.stepper.init(other, c, t + tau, h - tau, yc)
@@ -117,20 +157,62 @@ class Switching(AbstractStepper):
                 y1, err, SwitchState(inner, jnp.where(cross, ~side, side)), taken
             )
 
-        def cut(_):
-            return self._split(model, c, t, h, y, state, y1, g1, inner)
+        if not self.touches:
 
-        y2, err2, inner2 = jax.lax.cond(
-            jnp.any(cross), cut, lambda _: (y1, err, inner), None
+            def cut(_):
+                return self._split(model, c, t, h, y, state, y1, g1, inner)
+
+            y2, err2, inner2 = jax.lax.cond(
+                jnp.any(cross), cut, lambda _: (y1, err, inner), None
+            )
+            y1, err, inner = where_lanes(cross, (y2, err2, inner2), (y1, err, inner))
+            side = jnp.where(cross, model.surface(y1, c) > 0, side)
+            return Step(y1, err, SwitchState(inner, side), s.h_taken)
+
+        # Contacts within the step: the test on every lane from the rates of
+        # g at the ends (for the rotor, from the velocities in the state,
+        # `instep.surface_rate`); one branch for both kinds of cut, taken
+        # when some lane needs one, so that an iteration with none pays one
+        # test and one branch, as before.
+        touch, th_max = self._touches(model, first, c, t, h, y, y1, g1, state, inner)
+        touch = touch & ~cross
+
+        def cut(_):
+            y2, err2, inner2 = self._split(model, c, t, h, y, state, y1, g1, inner)
+            y2, err2, inner2 = where_lanes(cross, (y2, err2, inner2), (y1, err, inner))
+
+            def cut3(_):
+                return self._split3(model, c, t, h, y, state, y1, g1, inner, th_max)
+
+            y3, err3, inner3 = jax.lax.cond(
+                jnp.any(touch), cut3, lambda _: (y2, err2, inner2), None
+            )
+            return where_lanes(touch, (y3, err3, inner3), (y2, err2, inner2))
+
+        y1, err, inner = jax.lax.cond(
+            jnp.any(cross | touch), cut, lambda _: (y1, err, inner), None
         )
-        y1, err, inner = where_lanes(cross, (y2, err2, inner2), (y1, err, inner))
         # The side where the step ended: the other one, unless the second part
         # crossed back (then the next step starts on its own side).
-        side = jnp.where(cross, model.surface(y1, c) > 0, side)
+        side = jnp.where(cross | touch, model.surface(y1, c) > 0, side)
         # Cut or not, the step ends at t + h.
         return Step(y1, err, SwitchState(inner, side), s.h_taken)
 
-    def _split(self, model, c, t, h, y, state, y1, g1, inner1):
+    def _touches(self, model, first, c, t, h, y, y1, g1, state, inner1):
+        """(whether the step touches the other side within itself, its
+        extremum), per lane, from the values and rates of g at its ends
+        (`instep.touch`); no derivatives."""
+        y, y1, g1 = jax.lax.stop_gradient((y, y1, g1))
+        if isinstance(inner1, PairState):  # the pair carries the fields
+            f0, f1 = jax.lax.stop_gradient((state.inner.k0, inner1.k0))
+            g0, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
+        else:  # the rates without a field evaluation where the model allows
+            g0 = model.surface(y, c)
+            d0 = h * instep.surface_rate(model, first, c, t, y)
+            d1 = h * instep.surface_rate(model, first, c, t + h, y1)
+        return instep.touch(g0, g1, d0, d1, state.side)
+
+    def _split(self, model, c, t, h, y, state, y1, g1, inner1, fixed=False):
         """The step in two parts, at the located crossing.
 
         Each part is a step of the wrapped stepper (the interpolant only
@@ -140,10 +222,14 @@ class Switching(AbstractStepper):
         a controller that saw only the second part's would accept a first
         part of any error (measured: spurious scatter at 6 of 407 Figure 3
         speeds before it did).
+
+        `fixed`: the crossing time carries no derivative (the end of a touch
+        within a step, `_split3`).
         """
         first = model.on_side(state.side)
-        theta, _ = self._locate(model, first, c, t, h, y, y1, g1, state, inner1)
-        tau = theta * h
+        f0, f1 = _end_fields(first, c, t, h, y, y1, state, inner1)
+        theta, _ = self._locate(model, c, h, y, y1, g1, f0, f1)
+        tau = jax.lax.stop_gradient(theta * h) if fixed else theta * h
         if self.loop_parts:
             return self._parts_in_loop(model, c, t, h, tau, y, state)
         part1 = self.stepper.step(first, c, t, tau, y, state.inner)
@@ -179,27 +265,57 @@ class Switching(AbstractStepper):
         inner = jax.tree_util.tree_map(lambda a: a[1], inners)
         return y2, None if errs is None else _larger(errs[0], errs[1]), inner
 
-    def _locate(self, model, first, c, t, h, y, y1, g1, state, inner1):
+    def _split3(self, model, c, t, h, y, state, y1, g1, inner1, th_max):
+        """A step that touches the other side within itself, cut at both ends
+        of the touch: up to its first crossing on its first side, then the
+        rest of the step on the other side, cut where it crosses back as a
+        crossing step is (`_split`), so that the touch ends where the other
+        side's field takes it, not where the first side's would.
+
+        The first crossing is the root of g's cubic before its extremum
+        `th_max` (`instep.touch_crossings`), differentiated; the second is
+        located on the rest's own interpolant."""
+        first = model.on_side(state.side)
+        f0, f1 = _end_fields(first, c, t, h, y, y1, state, inner1)
+        g0, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
+        th1 = instep.entry(g0, g1, d0, d1, state.side, th_max)
+        # The touch's crossing times carry no derivative: the field is
+        # continuous across the surface, so the flow's derivative is the
+        # product of the parts' at fixed times (saltation I). Differentiated,
+        # they would add d(part)/d(length) - f at the crossing, an O(d^4)
+        # error of the part inside the contact (its length d, not the
+        # step's, so it does not fall with the step), times the crossing
+        # times' sensitivity 1 / (dg/dt), large at a graze (measured: 5e-3 in
+        # a monodromy whose parts at fixed times are right to 7e-5).
+        tau = jax.lax.stop_gradient(th1 * h)
+        part1 = self.stepper.step(first, c, t, tau, y, state.inner)
+        yc = part1.y1
+        # The rest, from the first crossing on the other side: where it ends
+        # back on the first side (the touch ends within the step), it is cut
+        # there; else the step ends in contact.
+        t2, h2 = t + tau, h - tau
+        other = model.on_side(~state.side)
+        rest = SwitchState(self.stepper.init(other, c, t2, h2, yc), ~state.side)
+        probe = self.stepper.step(other, c, t2, h2, yc, rest.inner)
+        g2 = model.surface(probe.y1, c)
+        back = (g2 > 0) == state.side
+        y3, err3, inner3 = self._split(
+            model, c, t2, h2, yc, rest, probe.y1, g2, probe.state, fixed=True
+        )
+        y3, err3, inner3 = where_lanes(
+            back, (y3, err3, inner3), (probe.y1, probe.err, probe.state)
+        )
+        return y3, _larger(part1.err, err3), inner3
+
+    def _locate(self, model, c, h, y, y1, g1, f0, f1):
         """The crossing `(theta, state there)`, at t + theta h, of the step on
         the first side.
 
         On the step's cubic Hermite interpolant (from its ends and the first
-        side's field there, which a first-same-as-last pair carries): a secant
-        guess from the step's two ends, then Newton iterations on the cubic.
+        side's field there, `f0`, `f1`): a secant guess from the step's two
+        ends, then Newton iterations on the cubic.
         """
-        if isinstance(inner1, PairState):
-            f0, f1 = state.inner.k0, inner1.k0
-        else:
-            f0, f1 = first(t, y, c), first(t + h, y1, c)
-
-        def at(theta):
-            t2, t3 = theta * theta, theta * theta * theta
-            return (
-                (2 * t3 - 3 * t2 + 1) * y
-                + (t3 - 2 * t2 + theta) * (h * f0)
-                + (3 * t2 - 2 * t3) * y1
-                + (t3 - t2) * (h * f1)
-            )
+        at = _hermite(h, y, y1, f0, f1)
 
         def newton(theta):
             gt, dg = jax.jvp(
@@ -220,7 +336,53 @@ class Switching(AbstractStepper):
         else:
             for _ in range(self.newton_iters):
                 theta = newton(theta)
+        # Newton from the secant guess fails where g is flat near an end (a
+        # step that crosses while grazing: the root far from the guess, the
+        # iterates thrown against the ends). There the root bracketed on g's
+        # cubic (`instep.crossing`), to the interpolant's accuracy; elsewhere
+        # Newton's root, unchanged.
+        if not self.touches:
+            return theta, at(theta)
+        _, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
+        gt = model.surface(at(theta), c)
+        failed = jnp.abs(gt) > FAILED * (jnp.abs(g0) + jnp.abs(g1))
+        theta = jnp.where(failed, instep.crossing(g0, g1, d0, d1), theta)
         return theta, at(theta)
+
+
+def _end_fields(first, c, t, h, y, y1, state, inner1):
+    """The first side's field at the step's two ends (a first-same-as-last
+    pair carries them)."""
+    if isinstance(inner1, PairState):
+        return state.inner.k0, inner1.k0
+    return first(t, y, c), first(t + h, y1, c)
+
+
+def _hermite(h, y, y1, f0, f1):
+    """The step's cubic Hermite interpolant, a function of theta in [0, 1]."""
+
+    def at(theta):
+        t2, t3 = theta * theta, theta * theta * theta
+        return (
+            (2 * t3 - 3 * t2 + 1) * y
+            + (t3 - 2 * t2 + theta) * (h * f0)
+            + (3 * t2 - 2 * t3) * y1
+            + (t3 - t2) * (h * f1)
+        )
+
+    return at
+
+
+def _rates(model, c, h, y, y1, f0, f1):
+    """(g at the start, h dg/dt at the start, h dg/dt at the end) on the
+    first side's field."""
+
+    def g(u):
+        return model.surface(u, c)
+
+    g0, r0 = jax.jvp(g, (y,), (f0,))
+    _, r1 = jax.jvp(g, (y1,), (f1,))
+    return g0, h * r0, h * r1
 
 
 def _switches(model) -> bool:
