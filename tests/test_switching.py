@@ -23,6 +23,7 @@ Three checks, each against something independent of the code under test:
 
 from __future__ import annotations
 
+import functools
 from typing import ClassVar
 
 import jax
@@ -275,29 +276,47 @@ def _touching():
     return model, c, jnp.asarray(u0), mono, (t1, t1 + d)
 
 
+@functools.cache
+def _touch_monodromy(stepper):
+    """The derivative of the flow over 2 pi by `stepper`, a function of the
+    step count (traced: one program per stepper for every count)."""
+    model, c, u0, _, _ = _touching()
+
+    @jax.jit
+    def mono(n):
+        run = lambda u: run_fixed_steps(model, stepper, c, u, n, 1)[0]  # noqa: E731
+        return jax.jacfwd(run)(u0)
+
+    return lambda n: np.asarray(mono(jnp.int32(n)))
+
+
+def _touch_errors(stepper, steps):
+    _, c, _, exact, (t1, t2) = _touching()
+    T = float(c["T"])
+    for n in steps:  # the whole touch inside one step at each
+        assert np.floor(t1 / (T / n)) == np.floor(t2 / (T / n))
+    return np.array([np.abs(_touch_monodromy(stepper)(n) - exact).max() for n in steps])
+
+
+def test_touch_within_a_step_is_cut():
+    """A contact that begins and ends inside one step (0.081 s long, the step
+    0.39 s) is found on g's cubic and the step cut at both ends: the flow's
+    derivative is then off by 0.015, where the uncut step misses the
+    contact's effect, 0.27."""
+    (cut,), (plain,) = _touch_errors(TOUCHES, (16,)), _touch_errors(PLAIN, (16,))
+    assert cut < 0.02 and plain > 0.2, (cut, plain)
+
+
+@pytest.mark.slow
 def test_touch_within_a_step_converges_at_rk4_order():
-    """A contact that begins and ends inside one step (0.081 s long, the steps
-    0.52-0.20 s) is found on g's cubic and the step cut at both ends: the
-    flow's derivative then converges at order 4 or better (errors 0.073,
-    0.015, 1.8e-3, 4.4e-4 over 12-32 steps, fitted 5.3), until the part
+    """The same over 12-32 steps (0.52-0.20 s): the error converges at order 4
+    or better (0.073, 0.015, 1.8e-3, 4.4e-4, fitted 5.3), until the part
     inside the contact, one step of its own length whatever the step,
     dominates (2e-4 at 48 and 64 steps). Uncut, as before, the contact's
     whole effect on the derivative is missed: errors of 0.05-0.5 that do not
     fall (0.27 at 16 steps, 0.09 at 32, 0.28 at 64)."""
-    model, c, u0, exact, (t1, t2) = _touching()
-    T = float(c["T"])
-    for n in TOUCH_STEPS:  # the whole touch inside one step at each
-        assert np.floor(t1 / (T / n)) == np.floor(t2 / (T / n))
-
-    def errors(stepper, steps):
-        def mono(n):
-            run = lambda u: run_fixed_steps(model, stepper, c, u, n, 1)[0]  # noqa: E731
-            return np.asarray(jax.jacfwd(run)(u0))
-
-        return np.array([np.abs(mono(n) - exact).max() for n in steps])
-
-    cut = errors(TOUCHES, TOUCH_STEPS)
-    plain = errors(PLAIN, TOUCH_STEPS[1::2])
+    cut = _touch_errors(TOUCHES, TOUCH_STEPS)
+    plain = _touch_errors(PLAIN, TOUCH_STEPS[1::2])
     assert _order(cut, TOUCH_STEPS) > 3.5, cut
     assert cut[-1] < 1e-3, cut
     assert plain.min() > 0.05 and np.all(cut[1::2] < 0.06 * plain), plain
