@@ -50,7 +50,12 @@ step inside the contact dominates (uncut: errors 0.05-0.5 that do not fall;
 `tests/test_switching.py`). The same option takes, where Newton from the
 secant guess fails to locate a crossing (g flat near an end: the iterates
 thrown against the ends, the step then not cut at all), the root bracketed
-on g's cubic. With `stop=True` a touching try stops at its first crossing.
+on g's cubic. With `stop=True` touches are not looked for: stopping a try at
+a touch's first crossing leaves the next try starting on the surface and
+crossing back within itself, and the secant guess from there finds the root
+at its start (measured: tries of zero length, over and over); that needs the
+crossing bracketed away from the start (between the cubic's extremum and the
+end) first.
 """
 
 from __future__ import annotations
@@ -106,7 +111,8 @@ class Switching(AbstractStepper):
             differently in it, so results differ from the written-out steps'
             in the last bits.
         touches: also find contacts that begin and end within one step
-            (`rubjax._stepper.instep`) and cut such a step at both ends; and
+            (`rubjax._stepper.instep`) and cut such a step at both ends
+            (not with `stop`, see the module's docstring); and
             where Newton fails to locate a crossing (a step that crosses
             while grazing), take the root bracketed on g's cubic. Off, the
             steps are bit for bit those without either.
@@ -137,17 +143,12 @@ class Switching(AbstractStepper):
         if self.stop:
             # Cheap enough to compute on every lane (no branch to carry the
             # loop's state through): the crossing on the interpolant, and the
-            # other side's state there; for a step that touches the other
-            # side within itself, its first crossing.
+            # other side's state there. (Touches within a try are not
+            # stopped at: the next try would start on the surface and cross
+            # back within itself, and the secant guess from there finds the
+            # root at its start, so it would not advance.)
             f0, f1 = _end_fields(first, c, t, h, y, y1, state, inner)
             theta, yc = self._locate(model, c, h, y, y1, g1, f0, f1)
-            if self.touches:
-                g0, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
-                touch, th_max = instep.touch(g0, g1, d0, d1, side)
-                th1 = instep.entry(g0, g1, d0, d1, side, th_max)
-                theta = jnp.where(touch, th1, theta)
-                yc = where_lanes(touch, _hermite(h, y, y1, f0, f1)(th1), yc)
-                cross = cross | touch
             tau = theta * h
             other = model.on_side(~side)
             inner_c = self.stepper.init(other, c, t + tau, h - tau, yc)
@@ -343,10 +344,17 @@ class Switching(AbstractStepper):
         # Newton's root, unchanged.
         if not self.touches:
             return theta, at(theta)
-        _, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
         gt = model.surface(at(theta), c)
-        failed = jnp.abs(gt) > FAILED * (jnp.abs(g0) + jnp.abs(g1))
-        theta = jnp.where(failed, instep.crossing(g0, g1, d0, d1), theta)
+        failed = (jnp.abs(gt) > FAILED * (jnp.abs(g0) + jnp.abs(g1))) & (
+            (g0 > 0) != (g1 > 0)
+        )
+
+        def bracketed(theta):
+            _, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
+            return jnp.where(failed, instep.crossing(g0, g1, d0, d1), theta)
+
+        # In a branch of its own: rare, and a crossing step pays it otherwise.
+        theta = jax.lax.cond(jnp.any(failed), bracketed, lambda v: v, theta)
         return theta, at(theta)
 
 
