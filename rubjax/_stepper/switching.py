@@ -274,8 +274,8 @@ class Switching(AbstractStepper):
         side's field takes it, not where the first side's would.
 
         The first crossing is the root of g's cubic before its extremum
-        `th_max` (`instep.touch_crossings`), differentiated; the second is
-        located on the rest's own interpolant."""
+        `th_max` (`instep.entry`); the second is located on the rest's own
+        interpolant; neither carries a derivative (see below)."""
         first = model.on_side(state.side)
         f0, f1 = _end_fields(first, c, t, h, y, y1, state, inner1)
         g0, d0, d1 = _rates(model, c, h, y, y1, f0, f1)
