@@ -54,6 +54,7 @@ from ._stepper.base import AbstractStepper
 from ._stepper.pair import TABLEAUX, EmbeddedPair
 from ._stepper.rk4 import RK4
 from ._stepper.solver import SolverStepper
+from ._stepper.stop_at_switch import StopAtSwitch
 from ._stepper.switching import Switching
 
 __all__ = [
@@ -568,12 +569,23 @@ class AdaptiveStep(AbstractStepControlMethod):
             (accepted: [1, factormax], rejected: [factormin, safety]).
         h0_fraction: first trial step as a fraction of the fastest natural
             period `2 pi / model.fastest_rate(c)`.
-        events: cut tries at the contact switch (`rubjax._stepper.switching`).
+        events: end tries at the contact switch: a try that crosses r = R0
+            stops at the located crossing (`Switching(stop=True)`'s tries,
+            located cheaply: `rubjax._stepper.stop_at_switch`), and the
+            next starts there on the other side, so that error control sees
+            one smooth piece per try (`benchmarks/results/events.md`: orbits
+            repeat to ~1e-10 instead of ~5e-5, at about a third of the
+            rejected tries).
         settle: end a point early once its samples repeat, as for
-            `FixedStep`. The step sequence here differs from revolution to
-            revolution, so samples repeat only to about the integrator's error
-            (5e-5 of the amplitude, median over Figure 3): a tolerance far
-            below it rarely ends a point. Default None.
+            `FixedStep`. Without `events` the step sequence differs from
+            revolution to revolution, so samples repeat only to about the
+            integrator's error (5e-5 of the amplitude, median over Figure 3)
+            and a tolerance far below it rarely ends a point; with `events`
+            they repeat to ~1e-10 (lateral), and 1e-8 ends 74 of 82 lateral
+            Figure 3 speeds after 252 of 500 revolutions on average, every
+            kept sample within 4.3e-8 of the amplitude of the full run (the
+            lightly damped torsional twist: 18 of 82, within 4.8e-8).
+            Default None.
     """
 
     pair: str = eqx.field(default="tsit5", static=True)
@@ -653,7 +665,9 @@ class AdaptiveStep(AbstractStepControlMethod):
         )
         return LaneParts(
             model,
-            with_events(EmbeddedPair(self.pair), self.events),
+            StopAtSwitch(EmbeddedPair(self.pair))
+            if self.events
+            else EmbeddedPair(self.pair),
             controller,
             settle=make_settle(self.settle),
         )
