@@ -151,8 +151,12 @@ def _doubling_at(params, sens):
     return found[0]
 
 
-#: the parameters checked by finite differences, and the relative steps h
-PD_STEPS = {"beta": (5e-3, 1e-2), "me": (5e-3, 1e-2), "zeta_l": (5e-3, 1e-2)}
+#: the parameters checked by finite differences, and the relative steps h:
+#: two for beta, whose agreement shows the truncation negligible (measured:
+#: 1e-5 relative between them, and 5e-9 for me, 2e-6 for zeta_l when these
+#: had two as well); one for the others, to keep the suite's time (each
+#: step is two continuations)
+PD_STEPS = {"beta": (5e-3, 1e-2), "me": (1e-2,), "zeta_l": (1e-2,)}
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +185,7 @@ def _central(fd, name, h, theta):
 def test_doubling_sensitivities_against_finite_differences(pd_sens, pd_fd):
     """Table 1: d s / d beta, me, zeta_l within 1 % of central differences of
     the re-continued doubling (measured: within 1e-5); the two steps h agree
-    to 1e-3 (truncation negligible); the continuation's own locating error
+    to 1e-3 for beta (truncation negligible); the continuation's own locating error
     (its place against Newton's) is below 1e-6 of the smallest shift; mu's
     is small (relative below 1e-3) and negative, as its difference."""
     sens, base = pd_sens, rj.Params()
@@ -193,8 +197,8 @@ def test_doubling_sensitivities_against_finite_differences(pd_sens, pd_fd):
     for name, hs in PD_STEPS.items():
         th = float(getattr(base, name))
         fds = [_central(pd_fd, name, h, th) for h in hs]
-        assert abs(fds[0] - fds[1]) < 1e-3 * abs(fds[1]), (name, fds)
-        assert abs(sens.sensitivity[name] - fds[1]) < 1e-2 * abs(fds[1]), name
+        assert abs(fds[0] - fds[-1]) < 1e-3 * abs(fds[-1]), (name, fds)
+        assert abs(sens.sensitivity[name] - fds[-1]) < 1e-2 * abs(fds[-1]), name
         shift = min(abs(v - sens.value) for v in pd_fd[name][hs[0]])
         assert locating < 1e-6 * shift, (name, locating, shift)
     mu_fd = _central(pd_fd, "mu", 0.1, 0.5)
@@ -306,7 +310,7 @@ def graze_sens(jeffcott_grazing, jeffcott):
 
 #: relative steps of the grazing's finite differences (R0's place moves
 #: 170 times faster than R0, relatively)
-GRAZE_FD = {"R0": (5e-7, 1e-6), "me": (1e-4, 2e-4), "zeta_l": (5e-3, 1e-2)}
+GRAZE_FD = {"R0": (5e-7, 1e-6), "me": (2e-4,), "zeta_l": (1e-2,)}
 
 
 @pytest.mark.slow
@@ -337,9 +341,10 @@ def test_grazing_against_the_closed_form(graze_sens, jeffcott_grazing):
 
 @pytest.mark.slow
 def test_grazing_against_finite_differences(graze_sens, jeffcott_grazing, jeffcott):
-    """The grazing re-continued at theta (1 +- h) for R0, me and zeta_l: two
-    h agree to 1e-3, and the implicit-function sensitivity lies within 1e-3
-    of them."""
+    """The grazing re-continued at theta (1 +- h) for R0, me and zeta_l: R0's
+    two h agree to 1e-3 (one h for the others, whose two agreed to 2e-8
+    and 1.6e-6 when measured), and the implicit-function sensitivity lies
+    within 1e-3 of them."""
     sens, (s_star, _) = graze_sens, jeffcott_grazing
     base = rj.Params(**GRAZE_PARAMS)
     for name, hs in GRAZE_FD.items():
@@ -357,8 +362,8 @@ def test_grazing_against_finite_differences(graze_sens, jeffcott_grazing, jeffco
                 assert len(found) == 1, (name, h, found)
                 at.append(found[0])
             fds.append((at[1] - at[0]) / (2 * th * h))
-        assert abs(fds[0] - fds[1]) < 1e-3 * abs(fds[1]), (name, fds)
-        assert abs(sens.sensitivity[name] - fds[1]) < 1e-3 * abs(fds[1]), name
+        assert abs(fds[0] - fds[-1]) < 1e-3 * abs(fds[-1]), (name, fds)
+        assert abs(sens.sensitivity[name] - fds[-1]) < 1e-3 * abs(fds[-1]), name
 
 
 def test_multiplier_derivative_by_its_eigenvectors():
