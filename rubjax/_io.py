@@ -338,6 +338,37 @@ def load_npz(
     return arrays, meta
 
 
+#: the keys of a fit's JSON (`IdentifyResult.to_dict`, `rubjax identify --json`)
+FIT_KEYS = ("free", "estimates", "covariance", "params")
+
+
+def read_fit_json(path) -> dict:
+    """The JSON object of a fit, as `rubjax identify --json` prints it.
+
+    Read with the standard library alone (the command line checks a fit's
+    file before JAX starts). Raises `ValueError` naming the file when it is
+    missing, a folder, not JSON, or JSON without a fit's `FIT_KEYS`.
+    """
+    hint = "write it with `rubjax identify ... --json > fit.json`"
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        raise ValueError(f"no such file: {path}") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path} is a folder, not a fit's JSON file") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        where = f" ({err.msg} at line {err.lineno})" if hasattr(err, "lineno") else ""
+        raise ValueError(f"{path} is not JSON{where}; {hint}") from None
+    missing = [k for k in FIT_KEYS if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise ValueError(
+            f"{path} is not the JSON of a fit: it has no {', '.join(missing)} ({hint})"
+        )
+    return data
+
+
 def check_output_dir(folder) -> Path:
     """Create `folder` if needed and prove it writable, before any computing.
 

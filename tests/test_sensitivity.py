@@ -34,16 +34,7 @@ from rubjax._attractors import (
 )
 from rubjax._attractors.sensitivity import _eigen, sensitivity_at
 from rubjax._methods import FixedStep
-
-#: a period-2 orbit at s = 2.5816 (SI), as in tests/test_grazing.py
-P2_GUESS = [
-    -9.058182801695169e-07,
-    1.344092903715199e-06,
-    -0.0004694469891620888,
-    -0.0037272157692747757,
-    -1.130842860259097e-05,
-    0.007219642976245115,
-]
+from tests.sensitivity_cases import branch_at
 
 #: the half-width of the windows the finite differences re-continue in
 PD_WINDOW = 0.003
@@ -111,19 +102,9 @@ def test_names_are_checked():
 
 @pytest.fixture(scope="module")
 def pd_file(tmp_path_factory):
-    """The period-2 branch through the doubling, as `rubjax branches` saves it."""
-    res = rj.continuation(
-        rj.Params(),
-        "s",
-        2.585,
-        2.595,
-        period=2,
-        model="torsional",
-        orbit=np.array(P2_GUESS),
-        switch=False,
-        ds_max=0.02,
-    )
-    return res.save(tmp_path_factory.mktemp("sensitivity") / "branches.npz")
+    """The period-2 branch through the doubling, as `rubjax branches` saves it
+    (the branch of the CLI's tests, made once per process)."""
+    return branch_at().save(tmp_path_factory.mktemp("sensitivity") / "branches.npz")
 
 
 @pytest.fixture(scope="module")

@@ -18,13 +18,13 @@ a sign that the fit does not determine that parameter well.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 from collections.abc import Mapping
 
 import numpy as np
 
+from .._io import FIT_KEYS, read_fit_json
 from .._names import PARAM_RANGES
 from .._params import Params
 
@@ -131,25 +131,12 @@ class FitSummary:
     @classmethod
     def load(cls, path) -> FitSummary:
         """Read the JSON object that `rubjax identify --json` prints."""
-        try:
-            with open(path, encoding="utf-8") as f:
-                data = json.load(f)
-        except FileNotFoundError:
-            raise ValueError(f"--fit: no such file: {os.fspath(path)}") from None
-        except json.JSONDecodeError as err:
-            raise ValueError(
-                f"--fit: {os.fspath(path)} is not JSON ({err.msg} at line "
-                f"{err.lineno}); "
-                "write it with `rubjax identify ... --json > fit.json`"
-            ) from None
-        return cls.from_dict(data, source=os.fspath(path))
+        return cls.from_dict(read_fit_json(path), source=os.fspath(path))
 
     @classmethod
     def from_dict(cls, data: Mapping, source: str = "dict") -> FitSummary:
         """From `IdentifyResult.to_dict()` (what `identify --json` prints)."""
-        missing = [
-            k for k in ("free", "estimates", "covariance", "params") if k not in data
-        ]
+        missing = [k for k in FIT_KEYS if k not in data]
         if missing:
             raise ValueError(
                 f"{source} is not the JSON of a fit: it has no {', '.join(missing)} "

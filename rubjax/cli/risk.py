@@ -36,7 +36,6 @@ DEFAULTS = arguments.api_defaults("rubjax._chaos.risk:regime_probability")
 FILES = folder_files("risk")
 
 #: the keys a fit's JSON must have (`FitSummary.from_dict`)
-_FIT_KEYS = ("free", "estimates", "covariance", "params")
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -78,25 +77,12 @@ def _check(args) -> None:
 
 def _check_fit_file(path: str) -> None:
     """Refuse a fit file that is missing or is not the JSON of a fit."""
+    from .._io import read_fit_json
+
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise CLIError(f"--fit: no such file: {path}") from None
-    except IsADirectoryError:
-        raise CLIError(f"--fit: {path} is a folder, not a fit's JSON file") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        where = f" ({err.msg} at line {err.lineno})" if hasattr(err, "lineno") else ""
-        raise CLIError(
-            f"--fit: {path} is not JSON{where}; write it with "
-            "`rubjax identify ... --json > fit.json`"
-        ) from None
-    missing = [k for k in _FIT_KEYS if not isinstance(data, dict) or k not in data]
-    if missing:
-        raise CLIError(
-            f"--fit: {path} is not the JSON of a fit: it has no {', '.join(missing)} "
-            "(write it with `rubjax identify ... --json > fit.json`)"
-        )
+        read_fit_json(path)
+    except ValueError as err:
+        raise CLIError(f"--fit: {err}") from None
 
 
 def _handler(args) -> int:

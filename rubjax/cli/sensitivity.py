@@ -120,22 +120,12 @@ def _names_of(text: str | None, param: str, option: str) -> tuple[str, ...] | No
 
 def _fit_free(path: str) -> list[str]:
     """The free parameters of a fit's JSON (read without JAX)."""
+    from .._io import read_fit_json
+
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise CLIError(f"--fit: no such file: {path}") from None
-    except json.JSONDecodeError as err:
-        raise CLIError(
-            f"--fit: {path} is not JSON ({err.msg} at line {err.lineno}); write it "
-            "with `rubjax identify ... --json > fit.json`"
-        ) from None
-    if not isinstance(data, dict) or not isinstance(data.get("free"), list):
-        raise CLIError(
-            f"--fit: {path} is not the JSON of a fit (no 'free'); write it with "
-            "`rubjax identify ... --json > fit.json`"
-        )
-    return [str(n) for n in data["free"]]
+        return [str(n) for n in read_fit_json(path)["free"]]
+    except ValueError as err:
+        raise CLIError(f"--fit: {err}") from None
 
 
 def _out_png(args, branches: Path) -> Path:
