@@ -149,20 +149,6 @@ def _finite(x: float):
     return float(x) if math.isfinite(x) else None
 
 
-def batched(params, changes: dict[str, np.ndarray], n: int):
-    """`params` with `changes` (name -> (n,)) set and every other numeric field
-    broadcast to (n,): one leading batch axis on every leaf, as a vmap over
-    the batch needs."""
-    fields = {}
-    for name in type(params).NUMERIC:
-        value = getattr(params, name)
-        if value is None:
-            continue
-        given = changes.get(name, value)
-        fields[name] = np.broadcast_to(np.asarray(given, dtype=float), (n,)).copy()
-    return params.replace(**fields)
-
-
 def bifurcation_uncertainty(
     sens,
     fit,
@@ -236,7 +222,9 @@ def bifurcation_uncertainty(
                 f"locating the {sens.type} in {samples} draws of the fit's "
                 "Gaussian (one batched Newton program)"
             )
-        v, _, ok = locate_bifurcation(sens, batched(sens.params, changes, samples))
+        # the free fields (samples,), the rest scalars: `locate_bifurcation`
+        # broadcasts them onto its batch axis
+        v, _, ok = locate_bifurcation(sens, sens.params.replace(**changes))
         v, ok = np.asarray(v, dtype=float), np.asarray(ok, dtype=bool)
         located = ok & np.isfinite(v)
         values = np.where(located, v, np.nan)

@@ -50,14 +50,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
+from .._attractors.lane_newton import COMPACT_STEPPER
 from .._checks import check_int
 from .._identify.fit_file import FitSummary
 from .._methods import AdaptiveStep
 from .._names import check_speed
 from .._results import SavedInFolder, load_result
 from .._step_policy import fixed_step_counts
-from .._stepper import RK4, SolverStepper, Switching
-from .._sweep import CHUNK_WORK, ChunkTask, Progress, run_chunk_task
+from .._sweep import ChunkTask, Progress, run_chunk_task
+from .._sweep import _chunks as sweep_chunks
 from .._vector_field import make_model, model_params, point_coefficients
 from .classify import CHAOTIC, FAILED, PERIODIC, QUASI_PERIODIC, UNRESOLVED, classify
 
@@ -70,9 +71,9 @@ OTHER_REGIMES = ("quasi-periodic", "chaotic", "unresolved", "failed")
 Z95 = 1.959963984540054
 
 #: the contact probe's steps: the shooting's (RK4, cut at the switch), a
-#: cut step's two parts in one loop (`Switching.loop_parts`: the same steps
-#: to the last bits, in a program that compiles in 9 s instead of 15)
-PROBE_STEPPER = Switching(SolverStepper(RK4()), loop_parts=True)
+#: cut step's two parts in one loop (the same steps to the last bits, in a
+#: program that compiles in 9 s instead of 15)
+PROBE_STEPPER = COMPACT_STEPPER
 
 
 def regime_names(max_period: int) -> tuple[str, ...]:
@@ -345,18 +346,11 @@ def _per_point(model, method, drawn, free, s_run):
 
 
 def _chunks(work: np.ndarray) -> list[np.ndarray]:
-    """Consecutive points in chunks of about `CHUNK_WORK` point-steps each
-    (the sweep's rule: a chunk is the unit of memory and of progress)."""
-    chunks, current, load = [], [], 0.0
-    for p, w in enumerate(work):
-        current.append(p)
-        load += float(w)
-        if load >= CHUNK_WORK:
-            chunks.append(np.array(current))
-            current, load = [], 0.0
-    if current:
-        chunks.append(np.array(current))
-    return chunks
+    """Consecutive points in the sweep's chunks (`rubjax._sweep._chunks`:
+    about `CHUNK_WORK` point-steps each, the unit of memory and of
+    progress), each as an array of point indices."""
+    groups = [[p] for p in range(len(work))]
+    return [np.concatenate(chunk) for chunk in sweep_chunks(groups, work, None)]
 
 
 def run_points(model, method, coeffs, n_steps, *, n_rev, n_keep, progress):

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 from .._shapes import where_lanes
 from .base import AbstractStepper, Step
 from .pair import PairState
-from .switching import Switching, SwitchState
+from .switching import Switching, SwitchState, _hermite
 
 __all__ = ["StopAtSwitch", "circle_root"]
 
@@ -93,17 +93,6 @@ def circle_root(y, y1, f0, f1, h, centre_y, radius, newton_iters: int = 4):
     return theta
 
 
-def _hermite(y, y1, f0, f1, h, theta):
-    """The cubic Hermite interpolant at theta, `(n, B)`."""
-    t2, t3 = theta * theta, theta * theta * theta
-    return (
-        (2 * t3 - 3 * t2 + 1) * y
-        + (t3 - 2 * t2 + theta) * (h * f0)
-        + (3 * t2 - 2 * t3) * y1
-        + (t3 - t2) * (h * f1)
-    )
-
-
 class StopAtSwitch(AbstractStepper):
     """`Switching(stepper, stop=True)`'s tries, with the crossing located
     cheaply (see the module docstring): what `AdaptiveStep(events=True)`
@@ -140,7 +129,7 @@ class StopAtSwitch(AbstractStepper):
             theta = circle_root(
                 y, y1, f0, f1, h, c.delta, c.R0, newton_iters=self.newton_iters
             )
-            yc = _hermite(y, y1, f0, f1, h, theta)
+            yc = _hermite(h, y, y1, f0, f1)(theta)
             tau = theta * h
             inner_c = self.stepper.init(model.on_side(~side), c, t + tau, h - tau, yc)
             out = where_lanes(cross, (yc, inner_c), (y1, inner))
