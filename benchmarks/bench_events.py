@@ -17,6 +17,9 @@ speeds), for a smoke run. Methods, everything else equal, progress off:
   (`rubjax._methods.AdaptiveStep.lane_parts`): a try that crosses r = R0
   stops at the located crossing (the PI controller advances by the step's
   `h_taken`), and the next try starts there on the other side;
+* `events_switching`: the same tries, with the crossing located by
+  `Switching(..., stop=True)` in every loop iteration, as the library did
+  before `StopAtSwitch` (its cost against `events`');
 * `events_split` (unless `--no-split`): the same pair wrapped in
   `Switching(..., stop=False)`, as the library built `events=True` before
   (a try that crosses is split at the located crossing into a step up to it
@@ -125,21 +128,45 @@ def _methods(with_split: bool) -> dict:
     """The methods compared, by name (plain first: the reference)."""
     import rubjax as rj
     from rubjax._methods import LaneParts
+    from rubjax._stepper.stop_at_switch import StopAtSwitch
     from rubjax._stepper.switching import Switching
+
+    def pair_of(parts):
+        """The embedded pair inside `AdaptiveStep(events=True)`'s stepper."""
+        inner = parts.stepper
+        return inner.stepper if isinstance(inner, Switching | StopAtSwitch) else inner
 
     class _SplitAtSwitch(rj.AdaptiveStep):
         """`AdaptiveStep(events=True)` with `Switching(stop=False)` (benchmark only)."""
 
         def lane_parts(self, model):
             parts = rj.AdaptiveStep.lane_parts(self, model)
-            inner = parts.stepper
-            inner = inner.stepper if isinstance(inner, Switching) else inner
-            return LaneParts(model, Switching(inner, stop=False), parts.controller)
+            return LaneParts(
+                model, Switching(pair_of(parts), stop=False), parts.controller
+            )
 
         def to_dict(self):
             return {**rj.AdaptiveStep.to_dict(self), "switching": "split"}
 
-    out = {"plain": rj.AdaptiveStep(), "events": rj.AdaptiveStep(events=True)}
+    class _StopBySwitching(rj.AdaptiveStep):
+        """`AdaptiveStep(events=True)` as it was before `StopAtSwitch`:
+        `Switching(stop=True)`, its crossing located in every iteration
+        (benchmark only: the same tries, to compare their cost)."""
+
+        def lane_parts(self, model):
+            parts = rj.AdaptiveStep.lane_parts(self, model)
+            return LaneParts(
+                model, Switching(pair_of(parts), stop=True), parts.controller
+            )
+
+        def to_dict(self):
+            return {**rj.AdaptiveStep.to_dict(self), "switching": "stop"}
+
+    out = {
+        "plain": rj.AdaptiveStep(),
+        "events": rj.AdaptiveStep(events=True),
+        "events_switching": _StopBySwitching(events=True),
+    }
     if with_split:
         out["events_split"] = _SplitAtSwitch(events=True)
     return out
